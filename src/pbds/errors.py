@@ -1,0 +1,41 @@
+"""Exception hierarchy: every error raised on purpose by ``pbds`` derives from PBDSError."""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConstraintViolationError",
+    "DomainError",
+    "IllPosedPolicyError",
+    "NonFiniteError",
+    "OffManifoldError",
+    "PBDSError",
+    "ShapeError",
+]
+
+
+class PBDSError(Exception):
+    """Root of all errors raised by pbds."""
+
+
+class ShapeError(PBDSError, ValueError):
+    """An array has the wrong shape for the manifold, map or task."""
+
+
+class OffManifoldError(PBDSError, ValueError):
+    """A point (or velocity) is farther from the manifold (tangent space) than the tolerance."""
+
+
+class NonFiniteError(PBDSError, FloatingPointError):
+    """An input or a computed result contains NaN or inf."""
+
+
+class DomainError(PBDSError, ValueError):
+    """A task map, task or tree does not fit the manifold it is attached to, or bad parameters."""
+
+
+class IllPosedPolicyError(PBDSError, ArithmeticError):
+    """(A2) fails: sum_i J_i^T W_i J_i is singular, so the least-squares policy is not unique."""
+
+
+class ConstraintViolationError(PBDSError, ValueError):
+    """A state lies inside an obstacle or beyond a constraint (distance <= 0)."""

@@ -6,6 +6,7 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from pbds import manifolds, maps, tasks  # noqa: E402
 from pbds.errors import (  # noqa: E402
     ConstraintViolationError,
     DomainError,
@@ -15,6 +16,8 @@ from pbds.errors import (  # noqa: E402
     PBDSError,
     ShapeError,
 )
+from pbds.policy import Node, Policy, TaskTree  # noqa: E402
+from pbds.rollout import Trajectory, rollout, rollout_batch  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -22,9 +25,18 @@ __all__ = [
     "ConstraintViolationError",
     "DomainError",
     "IllPosedPolicyError",
+    "Node",
     "NonFiniteError",
     "OffManifoldError",
     "PBDSError",
+    "Policy",
     "ShapeError",
+    "TaskTree",
+    "Trajectory",
     "__version__",
+    "manifolds",
+    "maps",
+    "rollout",
+    "rollout_batch",
+    "tasks",
 ]

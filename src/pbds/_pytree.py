@@ -11,7 +11,7 @@ from typing import Any
 
 import jax
 
-__all__ = ["pytree", "static"]
+__all__ = ["pytree", "replace", "static"]
 
 
 def static(default: Any = dataclasses.MISSING, **kwargs: Any) -> Any:
@@ -24,7 +24,16 @@ def static(default: Any = dataclasses.MISSING, **kwargs: Any) -> Any:
 
 def pytree(cls: type) -> type:
     """Register ``cls`` as a frozen dataclass pytree (fields marked ``static`` are aux data)."""
-    cls = dataclasses.dataclass(frozen=True, eq=False, repr=True)(cls)
+    # Classes with only static fields (manifolds, ...) compare and hash by value, so equal
+    # objects used as static data hit the same jit cache; others compare by identity.
+    own = cls.__dict__.get("__annotations__", {})
+    inherited = dataclasses.fields(cls) if dataclasses.is_dataclass(cls) else ()
+    all_static = all(f.metadata.get("static", False) for f in inherited) and all(
+        isinstance(cls.__dict__.get(n), dataclasses.Field)
+        and cls.__dict__[n].metadata.get("static", False)
+        for n in own
+    )
+    cls = dataclasses.dataclass(frozen=True, eq=all_static, repr=True)(cls)
     fields = dataclasses.fields(cls)
     data = tuple(f.name for f in fields if not f.metadata.get("static", False))
     meta = tuple(f.name for f in fields if f.metadata.get("static", False))
@@ -46,3 +55,17 @@ def pytree(cls: type) -> type:
 
     jax.tree_util.register_pytree_with_keys(cls, flatten_with_keys, unflatten, flatten)
     return cls
+
+
+def replace(obj: Any, **changes: Any) -> Any:
+    """A copy of a pytree dataclass with some fields replaced, skipping ``__init__``.
+
+    Unlike ``dataclasses.replace`` this runs no construction-time validation, so it works
+    with traced values (e.g. a time-varying obstacle position inside ``jit``/``scan``).
+    """
+    new = object.__new__(type(obj))
+    for f in dataclasses.fields(obj):
+        object.__setattr__(new, f.name, changes.pop(f.name, getattr(obj, f.name)))
+    if changes:
+        raise TypeError(f"{type(obj).__name__} has no fields {sorted(changes)}")
+    return new

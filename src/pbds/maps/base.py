@@ -1,0 +1,199 @@
+"""Task maps f: M -> N between embedding coordinates.
+
+A map takes a point of the parent manifold in embedding coordinates (``x``, shape
+``(domain_dim,)``) and returns the image in the embedding coordinates of its codomain N:
+shape ``(N.embed_dim,)``, or ``(batch, N.embed_dim)`` for a *family* of ``batch`` homogeneous
+maps (one per obstacle, sphere pair, joint, ...). Families are single objects whose parameters
+carry a leading axis, so the policy vectorises over them instead of unrolling Python loops.
+
+Jacobians and J-dot q-dot are never written per map: the policy obtains them generically with
+nested ``jax.jvp`` (see ``pbds.policy``). Charts of M and N are composed automatically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError, ShapeError
+from pbds.manifolds import Euclidean, Manifold, Product
+
+__all__ = ["Compose", "FunctionMap", "Map", "ProductMap", "compose"]
+
+Array = jax.Array
+
+
+class Map:
+    """Abstract task map. Subclasses define ``codomain``, ``domain_dim`` and ``__call__``."""
+
+    @property
+    def codomain(self) -> Manifold:
+        raise NotImplementedError
+
+    @property
+    def domain_dim(self) -> int | None:
+        """Embedding dimension of the parent this map accepts (None: any)."""
+        raise NotImplementedError
+
+    @property
+    def batch(self) -> int | None:
+        """Number of maps in a family (None for a single map)."""
+        return None
+
+    def __call__(self, x: Array) -> Array:
+        raise NotImplementedError
+
+    def out_shape(self) -> tuple[int, ...]:
+        d = self.codomain.embed_dim
+        return (d,) if self.batch is None else (self.batch, d)
+
+    def check_domain(self, embed_dim: int, where: str = "") -> None:
+        """Raise DomainError unless the map accepts points of R^embed_dim."""
+        if self.domain_dim is not None and self.domain_dim != embed_dim:
+            raise DomainError(
+                f"{type(self).__name__} expects points of R^{self.domain_dim} but {where or 'its parent'}"
+                f" has embedding dimension {embed_dim}"
+            )
+
+
+def as_array(value: Any, name: str, ndim: tuple[int, ...] | None = None) -> np.ndarray:
+    """float64 numpy array with a finiteness and ndim check (construction-time validation)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if ndim is not None and arr.ndim not in ndim:
+        raise ShapeError(f"{name} must have ndim in {ndim}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DomainError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def family_call(one: Callable[..., Array], batch: int | None, x: Array, *params: Array) -> Array:
+    """Evaluate ``one(x, *params)`` once, or vmapped over the leading axis of ``params``."""
+    if batch is None:
+        return one(x, *params)
+    return jax.vmap(one, in_axes=(None,) + (0,) * len(params))(x, *params)
+
+
+@pytree
+class FunctionMap(Map):
+    """A user map from any jax-traceable function ``fn(x) -> y``.
+
+    ``fn`` maps (domain_dim,) embedding coordinates to (codomain.embed_dim,) (or
+    (batch, codomain.embed_dim) when ``batch`` is set).
+    """
+
+    fn: Callable[[Array], Array] = static()
+    codomain_: Manifold = static()
+    domain_dim_: int | None = static(default=None)
+    batch_: int | None = static(default=None)
+
+    def __init__(
+        self,
+        fn: Callable[[Array], Array],
+        codomain: Manifold | int,
+        domain_dim: int | None = None,
+        batch: int | None = None,
+    ) -> None:
+        if isinstance(codomain, int):
+            codomain = Euclidean(codomain)
+        object.__setattr__(self, "fn", fn)
+        object.__setattr__(self, "codomain_", codomain)
+        object.__setattr__(self, "domain_dim_", domain_dim)
+        object.__setattr__(self, "batch_", batch)
+
+    @property
+    def codomain(self) -> Manifold:
+        return self.codomain_
+
+    @property
+    def domain_dim(self) -> int | None:
+        return self.domain_dim_
+
+    @property
+    def batch(self) -> int | None:
+        return self.batch_
+
+    def __call__(self, x: Array) -> Array:
+        y = self.fn(x)
+        if y.shape != self.out_shape():
+            raise ShapeError(f"FunctionMap returned shape {y.shape}, expected {self.out_shape()}")
+        return y
+
+
+@pytree
+class Compose(Map):
+    """outer o inner (inner is applied first)."""
+
+    outer: Map
+    inner: Map
+
+    def __post_init__(self) -> None:
+        if self.inner.batch is not None:
+            raise DomainError("Compose: the inner map must not be a family")
+        self.outer.check_domain(self.inner.codomain.embed_dim, "the inner map's codomain")
+
+    @property
+    def codomain(self) -> Manifold:
+        return self.outer.codomain
+
+    @property
+    def domain_dim(self) -> int | None:
+        return self.inner.domain_dim
+
+    @property
+    def batch(self) -> int | None:
+        return self.outer.batch
+
+    def __call__(self, x: Array) -> Array:
+        return self.outer(self.inner(x))
+
+
+def compose(*maps: Map) -> Map:
+    """compose(f, g, h) = f o g o h."""
+    if not maps:
+        raise DomainError("compose needs at least one map")
+    out = maps[-1]
+    for m in reversed(maps[:-1]):
+        out = Compose(m, out)
+    return out
+
+
+@pytree
+class ProductMap(Map):
+    """x -> (f1(x), f2(x), ...) onto the product of the codomains (Appx. A-III toggles).
+
+    Families are allowed when all factors have the same batch size.
+    """
+
+    factors: tuple[Map, ...]
+
+    def __init__(self, *factors: Map) -> None:
+        if not factors:
+            raise DomainError("ProductMap needs at least one map")
+        batches = {f.batch for f in factors}
+        if len(batches) != 1:
+            raise DomainError(f"ProductMap factors must share a batch size, got {batches}")
+        dims = {f.domain_dim for f in factors} - {None}
+        if len(dims) > 1:
+            raise DomainError(f"ProductMap factors disagree on the domain: {dims}")
+        object.__setattr__(self, "factors", tuple(factors))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Product(*(f.codomain for f in self.factors))
+
+    @property
+    def domain_dim(self) -> int | None:
+        dims = [f.domain_dim for f in self.factors if f.domain_dim is not None]
+        return dims[0] if dims else None
+
+    @property
+    def batch(self) -> int | None:
+        return self.factors[0].batch
+
+    def __call__(self, x: Array) -> Array:
+        return jnp.concatenate([f(x) for f in self.factors], axis=-1)

@@ -1,0 +1,426 @@
+"""Built-in task maps: identity, coordinates, distances, angular positions, joint limits.
+
+Distance maps accept a single shape (parameters without a leading axis) or a family (a
+leading axis of length K on every parameter), giving outputs (1,) or (K, 1).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import geometry
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError, ShapeError
+from pbds.manifolds import Euclidean, Manifold, Sphere
+from pbds.maps.base import Map, as_array, family_call
+
+__all__ = [
+    "DEFAULT_POINT_SMOOTHING",
+    "AngularPositionAroundPoint",
+    "Coordinate",
+    "DistanceToBox",
+    "DistanceToCylinder",
+    "DistanceToPoint",
+    "DistanceToSegment",
+    "DistanceToSphere",
+    "Identity",
+    "JointLimitDistances",
+    "SphereDistances",
+]
+
+Array = jax.Array
+
+DEFAULT_POINT_SMOOTHING = 1e-2
+"""Default eps of ``DistanceToPoint``: y = sqrt(|x - c|^2 + eps^2).
+
+The exact distance has J = (x - c)/|x - c| (undefined at c) and J-dot q-dot = |v_perp|^2 / d,
+unbounded as d -> 0 with tangential velocity; an attractor on it can blow up right at its
+goal. With eps > 0, |J| <= 1, J -> 0 at the goal and |J-dot q-dot| <= |v|^2 / eps, while
+J^T grad(y^2) = 2 (x - c) is unchanged. The relative change of y is below eps^2 / (2 d^2),
+i.e. 5e-5 at d = 1. Pass ``smoothing=0.0`` for the exact distance."""
+
+
+def _family_size(arr: np.ndarray, single_ndim: int, name: str) -> int | None:
+    if arr.ndim == single_ndim:
+        return None
+    if arr.ndim == single_ndim + 1:
+        return int(arr.shape[0])
+    raise ShapeError(f"{name} must have ndim {single_ndim} or {single_ndim + 1}, got {arr.shape}")
+
+
+def _broadcast(arr: np.ndarray, batch: int | None, single_shape: tuple[int, ...], name: str):
+    if batch is None:
+        if arr.shape != single_shape:
+            raise ShapeError(f"{name} must have shape {single_shape}, got {arr.shape}")
+        return arr
+    if arr.shape == single_shape:
+        return np.broadcast_to(arr, (batch, *single_shape)).copy()
+    if arr.shape != (batch, *single_shape):
+        raise ShapeError(f"{name} must have shape {(batch, *single_shape)}, got {arr.shape}")
+    return arr
+
+
+@pytree
+class Identity(Map):
+    """Id_M: the task manifold is M itself (e.g. damping on S^2)."""
+
+    manifold: Manifold = static()
+
+    @property
+    def codomain(self) -> Manifold:
+        return self.manifold
+
+    @property
+    def domain_dim(self) -> int:
+        return self.manifold.embed_dim
+
+    def __call__(self, x: Array) -> Array:
+        return x
+
+
+@pytree
+class Coordinate(Map):
+    """x -> x[indices] in R^len(indices) (``Coordinate(i)`` for one coordinate)."""
+
+    indices: tuple[int, ...] = static()
+    dim: int | None = static(default=None)
+
+    def __init__(self, indices: int | tuple[int, ...], dim: int | None = None) -> None:
+        idx = (int(indices),) if np.isscalar(indices) else tuple(int(i) for i in indices)
+        if not idx or min(idx) < 0 or (dim is not None and max(idx) >= dim):
+            raise DomainError(f"Coordinate indices {idx} out of range for dimension {dim}")
+        object.__setattr__(self, "indices", idx)
+        object.__setattr__(self, "dim", dim)
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(len(self.indices))
+
+    @property
+    def domain_dim(self) -> int | None:
+        return self.dim
+
+    def check_domain(self, embed_dim: int, where: str = "") -> None:
+        super().check_domain(embed_dim, where)
+        if max(self.indices) >= embed_dim:
+            raise DomainError(
+                f"Coordinate{self.indices} out of range for dimension {embed_dim} ({where})"
+            )
+
+    def __call__(self, x: Array) -> Array:
+        return x[jnp.asarray(self.indices)]
+
+
+@pytree
+class DistanceToPoint(Map):
+    """y = sqrt(|x - c|^2 + eps^2) (eps = ``smoothing``; exact |x - c| when 0).
+
+    See ``DEFAULT_POINT_SMOOTHING`` for why the default is not 0.
+    """
+
+    center: Array
+    smoothing: float = static(default=DEFAULT_POINT_SMOOTHING)
+
+    def __init__(self, center: Array, smoothing: float = DEFAULT_POINT_SMOOTHING) -> None:
+        c = as_array(center, "center", (1, 2))
+        if smoothing < 0:
+            raise DomainError(f"smoothing must be >= 0, got {smoothing}")
+        object.__setattr__(self, "center", jnp.asarray(c))
+        object.__setattr__(self, "smoothing", float(smoothing))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.center.shape[-1])
+
+    @property
+    def batch(self) -> int | None:
+        return None if self.center.ndim == 1 else int(self.center.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        eps = self.smoothing
+
+        def one(x, c):
+            if eps > 0.0:
+                return geometry.smooth_norm(x - c, eps)[None]
+            return geometry.safe_norm(x - c)[None]
+
+        return family_call(one, self.batch, x, self.center)
+
+
+@pytree
+class DistanceToSphere(Map):
+    """y = |x - c| - r (ambient Euclidean distance to a ball's surface; < 0 inside)."""
+
+    center: Array
+    radius: Array
+
+    def __init__(self, center: Array, radius: Array) -> None:
+        c = as_array(center, "center", (1, 2))
+        batch = _family_size(c, 1, "center")
+        r = _broadcast(as_array(radius, "radius"), batch, (), "radius")
+        if np.any(r <= 0):
+            raise DomainError(f"sphere radius must be positive, got {r}")
+        object.__setattr__(self, "center", jnp.asarray(c))
+        object.__setattr__(self, "radius", jnp.asarray(r))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.center.shape[-1])
+
+    @property
+    def batch(self) -> int | None:
+        return None if self.center.ndim == 1 else int(self.center.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        def one(x, c, r):
+            return geometry.sphere_distance(x, c, r)[None]
+
+        return family_call(one, self.batch, x, self.center, self.radius)
+
+
+@pytree
+class DistanceToBox(Map):
+    """Signed distance to an oriented box (rectangle in 2-D): exact outside, C1 across the
+    Voronoi regions of faces/edges/corners; with ``rounding > 0`` the distance to a box with
+    rounded edges of that radius (same outer size), which is smooth outside."""
+
+    center: Array
+    half_extents: Array
+    rotation: Array
+    rounding: float = static(default=0.0)
+
+    def __init__(
+        self,
+        center: Array,
+        half_extents: Array,
+        rotation: Array | None = None,
+        rounding: float = 0.0,
+    ) -> None:
+        c = as_array(center, "center", (1, 2))
+        batch = _family_size(c, 1, "center")
+        d = c.shape[-1]
+        if d not in (2, 3):
+            raise ShapeError(f"DistanceToBox works in 2-D or 3-D, got dimension {d}")
+        h = _broadcast(as_array(half_extents, "half_extents"), batch, (d,), "half_extents")
+        if np.any(h <= 0):
+            raise DomainError(f"box half extents must be positive, got {h}")
+        R = np.eye(d) if rotation is None else as_array(rotation, "rotation")
+        R = _broadcast(R, batch, (d, d), "rotation")
+        if not np.allclose(np.einsum("...ji,...jk->...ik", R, R), np.eye(d), atol=1e-8):
+            raise DomainError("box rotation must be orthonormal")
+        if rounding < 0 or np.any(rounding >= h):
+            raise DomainError(f"rounding must be in [0, min half extent), got {rounding}")
+        object.__setattr__(self, "center", jnp.asarray(c))
+        object.__setattr__(self, "half_extents", jnp.asarray(h))
+        object.__setattr__(self, "rotation", jnp.asarray(R))
+        object.__setattr__(self, "rounding", float(rounding))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.center.shape[-1])
+
+    @property
+    def batch(self) -> int | None:
+        return None if self.center.ndim == 1 else int(self.center.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        rounding = self.rounding
+
+        def one(x, c, h, R):
+            if rounding > 0.0:
+                return geometry.box_distance_smooth(x, c, R, h, rounding)[None]
+            return geometry.box_distance(x, c, R, h)[None]
+
+        return family_call(one, self.batch, x, self.center, self.half_extents, self.rotation)
+
+
+@pytree
+class DistanceToCylinder(Map):
+    """Signed distance to a solid capped cylinder (base centre, unit axis, radius, height)."""
+
+    base: Array
+    axis: Array
+    radius: Array
+    height: Array
+
+    def __init__(self, base: Array, axis: Array, radius: Array, height: Array) -> None:
+        b = as_array(base, "base", (1, 2))
+        batch = _family_size(b, 1, "base")
+        a = _broadcast(as_array(axis, "axis"), batch, (3,), "axis")
+        a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+        r = _broadcast(as_array(radius, "radius"), batch, (), "radius")
+        h = _broadcast(as_array(height, "height"), batch, (), "height")
+        if np.any(r <= 0) or np.any(h <= 0):
+            raise DomainError("cylinder radius and height must be positive")
+        for k, v in (("base", b), ("axis", a), ("radius", r), ("height", h)):
+            object.__setattr__(self, k, jnp.asarray(v))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return 3
+
+    @property
+    def batch(self) -> int | None:
+        return None if self.base.ndim == 1 else int(self.base.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        def one(x, b, a, r, h):
+            return geometry.cylinder_distance(x, b, a, r, h)[None]
+
+        return family_call(one, self.batch, x, self.base, self.axis, self.radius, self.height)
+
+
+@pytree
+class DistanceToSegment(Map):
+    """Distance to the segment [a, b] minus ``radius`` (a capsule when radius > 0)."""
+
+    a: Array
+    b: Array
+    radius: Array
+
+    def __init__(self, a: Array, b: Array, radius: Array = 0.0) -> None:
+        a_ = as_array(a, "a", (1, 2))
+        batch = _family_size(a_, 1, "a")
+        b_ = _broadcast(as_array(b, "b"), batch, a_.shape[-1:], "b")
+        r = _broadcast(as_array(radius, "radius"), batch, (), "radius")
+        if np.any(r < 0):
+            raise DomainError("segment radius must be >= 0")
+        object.__setattr__(self, "a", jnp.asarray(a_))
+        object.__setattr__(self, "b", jnp.asarray(b_))
+        object.__setattr__(self, "radius", jnp.asarray(r))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.a.shape[-1])
+
+    @property
+    def batch(self) -> int | None:
+        return None if self.a.ndim == 1 else int(self.a.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        def one(x, a, b, r):
+            return geometry.capsule_distance(x, a, b, r)[None]
+
+        return family_call(one, self.batch, x, self.a, self.b, self.radius)
+
+
+@pytree
+class AngularPositionAroundPoint(Map):
+    """x -> (x - c) / |x - c|: R^2 -> S^1 or R^3 -> S^2 (undefined at c: finite there,
+    the direction (0, ..., 0, 1) is substituted)."""
+
+    center: Array
+
+    def __init__(self, center: Array) -> None:
+        c = as_array(center, "center", (1,))
+        if c.shape[0] not in (2, 3):
+            raise ShapeError("AngularPositionAroundPoint works in R^2 or R^3")
+        object.__setattr__(self, "center", jnp.asarray(c))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Sphere(int(self.center.shape[0]) - 1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.center.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        d = x - self.center
+        n2 = d @ d
+        ok = n2 > 1e-24
+        e = jnp.zeros_like(d).at[-1].set(1.0)
+        return jnp.where(ok, d / jnp.sqrt(jnp.where(ok, n2, 1.0)), e)
+
+
+@pytree
+class JointLimitDistances(Map):
+    """q -> (q - lower, upper - q): a family of 2n distances to the joint limits."""
+
+    lower: Array
+    upper: Array
+
+    def __init__(self, lower: Array, upper: Array) -> None:
+        lo = as_array(lower, "lower", (1,))
+        hi = as_array(upper, "upper", (1,))
+        if lo.shape != hi.shape or np.any(hi <= lo):
+            raise DomainError("joint limits need lower < upper with equal shapes")
+        object.__setattr__(self, "lower", jnp.asarray(lo))
+        object.__setattr__(self, "upper", jnp.asarray(hi))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.lower.shape[0])
+
+    @property
+    def batch(self) -> int:
+        return 2 * int(self.lower.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        return jnp.concatenate([x - self.lower, self.upper - x])[:, None]
+
+
+@pytree
+class SphereDistances(Map):
+    """Distances between pairs of spheres whose centres are given by the parent.
+
+    The parent point is a flat array of S sphere centres (3 S,) (e.g. a robot's collision
+    spheres from one kinematics pass); for each pair k the map gives
+    |c[i_k] - o_k| - r_k, with o_k either another parent sphere (``other_index``) or a fixed
+    point (``other_center``), r_k the summed radii. Used for arm-obstacle and self-collision
+    families in a task tree (kinematics computed once, pairs vectorised).
+    """
+
+    index: Array  # (K,) int
+    other_index: Array  # (K,) int, -1 where a fixed point is used
+    other_center: Array  # (K, 3)
+    radius_sum: Array  # (K,)
+    num_spheres: int = static()
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return 3 * self.num_spheres
+
+    @property
+    def batch(self) -> int:
+        return int(self.index.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        c = x.reshape(self.num_spheres, 3)
+        a = c[self.index]
+        b = jnp.where(
+            (self.other_index >= 0)[:, None],
+            c[jnp.maximum(self.other_index, 0)],
+            self.other_center,
+        )
+        return (jax.vmap(geometry.safe_norm)(a - b) - self.radius_sum)[:, None]

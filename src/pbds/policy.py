@@ -1,0 +1,316 @@
+"""The multi-task PBDS policy (eq. 7-8) evaluated over a tree of task maps (Appx. B).
+
+In a chart q of the robot manifold M, with task coordinates y_i = f_i(q),
+
+    qdd = (sum_i J_i^T W_i J_i)^+ sum_i J_i^T W_i A_i,
+    A_i = g_i^-1 (F_D,i - grad Phi_i) - (Jdot_i + Xi_i) qd,   Xi_i qd = Gamma_i(ydot_i, ydot_i).
+
+The sign of Xi is that of the derivation (Appx. C-III, Sec. IV-C): the task-space geodesic
+acceleration is subtracted; eq. 8 as printed has ``- Xi``.
+
+Kinematics are shared through the tree: every node carries the second-order jet of its
+coordinates along the robot's motion, (y, ydot, Jdot qd, J) with J = dy/dq, pushed through
+each edge map once with nested ``jax.jvp`` (J by one batched jvp over the m columns). A leaf
+task then adds J^T W J and J^T W A to the sums. This is forward accumulation of the same
+quantities that eq. 16-19 pull up the tree (see ``pbds.tree`` for the pull-up form); both
+equal the flat policy, in which every task's map is composed down to the root.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import (
+    DomainError,
+    IllPosedPolicyError,
+    NonFiniteError,
+    OffManifoldError,
+    ShapeError,
+)
+from pbds.manifolds import Manifold
+from pbds.maps.base import Map
+from pbds.tasks.task import Task
+
+__all__ = ["Jet", "Node", "Policy", "TaskTree", "pinv_solve", "push_jet"]
+
+Array = jax.Array
+Jet = tuple[Array, Array, Array, Array]
+"""(y, ydot, Jdot qd, J): position, velocity, second-order term and Jacobian w.r.t. q."""
+
+MANIFOLD_TOL = 1e-6
+"""Largest accepted distance of an input point from the manifold (and relative tangent error)."""
+
+
+def push_jet(f: Any, jet: Jet) -> Jet:
+    """Push a jet through f: y' = f(y), y'dot = Df ydot, k' = Df k + D^2 f(ydot, ydot), J' = Df J."""
+    y, u, k, J = jet
+
+    def f_dot(y_, u_):
+        return jax.jvp(f, (y_,), (u_,))
+
+    (y1, u1), (_, k1) = jax.jvp(f_dot, (y, u), (u, k))
+    J1 = jax.vmap(lambda t: jax.jvp(f, (y,), (t,))[1], in_axes=-1, out_axes=-1)(J)
+    return y1, u1, k1, J1
+
+
+def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
+    """P^+ r for symmetric PSD P (eq. 7), and the reciprocal condition lambda_min/lambda_max."""
+    lam, V = jnp.linalg.eigh(P)
+    lam_max = jnp.maximum(lam[-1], 0.0)
+    keep = lam > rcond * lam_max
+    inv = jnp.where(keep, 1.0 / jnp.where(keep, lam, 1.0), 0.0)
+    qdd = V @ (inv * (V.T @ r))
+    cond = jnp.where(
+        lam_max > 0, jnp.maximum(lam[0], 0.0) / jnp.where(lam_max > 0, lam_max, 1.0), 0.0
+    )
+    return qdd, cond
+
+
+@pytree
+class Node:
+    """An intermediate node of a task tree: an edge map from its parent and its children.
+
+    Intermediate coordinates are the embedding coordinates of ``map.codomain`` (no metric
+    lives there), e.g. the stacked collision-sphere centres of a robot from one kinematics
+    pass feeding many obstacle tasks.
+    """
+
+    map: Map
+    children: tuple[Any, ...]
+    name: str = static(default="node")
+
+    def __init__(self, map: Map, children: Sequence[Any], name: str = "node") -> None:
+        if map.batch is not None:
+            raise DomainError("an intermediate node's map must not be a family")
+        children = tuple(children)
+        _check_children(children, map.codomain.embed_dim, name)
+        object.__setattr__(self, "map", map)
+        object.__setattr__(self, "children", children)
+        object.__setattr__(self, "name", name)
+
+
+def _check_children(children: tuple[Any, ...], embed_dim: int, where: str) -> None:
+    if not children:
+        raise DomainError(f"{where}: the task list is empty")
+    for c in children:
+        if isinstance(c, Task):
+            c.map.check_domain(embed_dim, where)
+        elif isinstance(c, Node):
+            c.map.check_domain(embed_dim, where)
+        else:
+            raise DomainError(f"{where}: children must be Task or Node, got {type(c).__name__}")
+
+
+def _leaves(children: tuple[Any, ...]) -> list[Task]:
+    out: list[Task] = []
+    for c in children:
+        out.extend([c] if isinstance(c, Task) else _leaves(c.children))
+    return out
+
+
+def _leaf_chart_jet(task: Task, jet: Jet, chart: Any) -> tuple[Any, Jet]:
+    """Chart of N (forced or chosen at y) and the jet in that chart, for one task."""
+    N = task.manifold
+    if N.is_euclidean:
+        return 0, jet
+    c = N.choose_chart(jet[0]) if chart is None else chart
+    return c, push_jet(lambda z: N.embedding_to_chart(c, z), jet)
+
+
+def _leaf_contribution(task: Task, jet: Jet, chart: Any) -> tuple[Array, Array, Array, Array]:
+    """(J^T W J, J^T W A, kinetic, potential) summed over a task (family)."""
+
+    def one(jet_):
+        c, (y, u, k, J) = _leaf_chart_jet(task, jet_, chart)
+        W, a = task.terms(c, y, u)
+        WJ = W @ J
+        kin, pot = task.energy(c, y, u)
+        return J.T @ WJ, WJ.T @ (a - k), kin, pot
+
+    y, u, k, J = push_jet(task.map, jet)
+    if task.batch is None:
+        return one((y, u, k, J))
+    P, r, kin, pot = jax.vmap(one)((y, u, k, J))
+    if task.metric.is_barrier:
+        kin = jax.scipy.special.logsumexp(kin)
+    else:
+        kin = jnp.sum(kin)
+    return jnp.sum(P, 0), jnp.sum(r, 0), kin, jnp.sum(pot)
+
+
+@pytree
+class Policy:
+    """A multi-task PBDS policy on ``manifold`` (eq. 7-8).
+
+    ``tasks`` is a list of ``Task`` (a flat policy) and/or ``Node`` (a computational tree,
+    Appx. B); each child's map takes the embedding coordinates of its parent. Points and
+    velocities cross the public methods in embedding coordinates of M.
+    """
+
+    manifold: Manifold = static()
+    children: tuple[Any, ...]
+    rcond: float = static(default=1e-10)
+
+    def __init__(self, manifold: Manifold, tasks: Sequence[Any], rcond: float = 1e-10) -> None:
+        if not isinstance(manifold, Manifold):
+            raise DomainError(f"Policy needs a Manifold, got {type(manifold).__name__}")
+        if isinstance(tasks, (Task, Node)):
+            tasks = [tasks]
+        children = tuple(tasks)
+        _check_children(children, manifold.embed_dim, f"Policy on {manifold!r}")
+        object.__setattr__(self, "manifold", manifold)
+        object.__setattr__(self, "children", children)
+        object.__setattr__(self, "rcond", float(rcond))
+
+    @property
+    def tasks(self) -> list[Task]:
+        """The leaf tasks, depth first."""
+        return _leaves(self.children)
+
+    # -- pure, jit-able core (chart coordinates) -------------------------------------------
+    def root_jet(self, chart: Any, q: Array, qd: Array) -> Jet:
+        m = self.manifold.dim
+        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
+        if self.manifold.is_euclidean:
+            return jet
+        return push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
+
+    def _accumulate(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
+        leaves = self.tasks
+        if task_charts is None:
+            task_charts = (None,) * len(leaves)
+        elif len(task_charts) != len(leaves):
+            raise DomainError(f"task_charts needs {len(leaves)} entries")
+        charts = iter(task_charts)
+        m = self.manifold.dim
+        P = jnp.zeros((m, m))
+        r = jnp.zeros(m)
+        kin_regular = jnp.zeros(())
+        kin_barrier = []
+        pot = jnp.zeros(())
+
+        def visit(children, jet):
+            nonlocal P, r, kin_regular, pot
+            for child in children:
+                if isinstance(child, Node):
+                    visit(child.children, push_jet(child.map, jet))
+                    continue
+                dP, dr, kin, phi = _leaf_contribution(child, jet, next(charts))
+                P, r, pot = P + dP, r + dr, pot + phi
+                if child.metric.is_barrier:
+                    kin_barrier.append(kin)
+                else:
+                    kin_regular = kin_regular + kin
+
+        visit(self.children, self.root_jet(chart, q, qd))
+        log_barrier = (
+            jax.scipy.special.logsumexp(jnp.stack(kin_barrier)) if kin_barrier else -jnp.inf
+        )
+        return P, r, kin_regular + pot, jnp.asarray(log_barrier)
+
+    def chart_terms(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
+        """(P, r) = (sum J^T W J, sum J^T W A) in chart ``chart`` of M."""
+        P, r, _, _ = self._accumulate(chart, q, qd, task_charts)
+        return P, r
+
+    def chart_acceleration(
+        self, chart: Any, q: Array, qd: Array, task_charts: Any = None
+    ) -> tuple[Array, Array]:
+        """(qdd, rcond) in chart coordinates; rcond = lambda_min / lambda_max of P."""
+        P, r = self.chart_terms(chart, q, qd, task_charts)
+        return pinv_solve(P, r)
+
+    def chart_lyapunov(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
+        """Eq. 9 split as (V of all non-barrier tasks, log of the barrier tasks' kinetic energy)."""
+        _, _, V, log_barrier = self._accumulate(chart, q, qd)
+        return V, log_barrier
+
+    def embedding_acceleration(
+        self, x: Array, v: Array, chart: Any = None, task_charts: Any = None
+    ) -> tuple[Array, Array]:
+        """(a, rcond): the acceleration in embedding coordinates of M at (x, v)."""
+        M = self.manifold
+        c = M.choose_chart(x) if chart is None else chart
+        q, qd = M.tangent_to_chart(c, x, v)
+        qdd, cond = self.chart_acceleration(c, q, qd, task_charts)
+        if M.is_euclidean:
+            return qdd, cond
+        return M.tangent_to_embedding(c, q, qd, qdd)[2], cond
+
+    # -- validated public API --------------------------------------------------------------
+    def acceleration(
+        self, x: Any, v: Any, chart: int | str | None = None, task_charts: Any = None
+    ) -> np.ndarray:
+        """The policy's acceleration at (x, v), embedding coordinates in and out.
+
+        Raises ShapeError / OffManifoldError / NonFiniteError on bad input,
+        IllPosedPolicyError when (A2) fails (sum J^T W J singular).
+        """
+        x, v = validate_state(self.manifold, x, v)
+        c = None if chart is None else self.manifold.chart_index(chart)
+        tc = None if task_charts is None else tuple(task_charts)
+        a, cond = _jit_embedding_acceleration(self, x, v, c, tc)
+        a, cond = np.asarray(a), float(cond)
+        if not cond > self.rcond:
+            raise IllPosedPolicyError(
+                f"(A2) fails at x={np.asarray(x)}: sum J^T W J is singular (rcond={cond:.2e}); "
+                "add a damping task on the whole manifold to regularise the policy"
+            )
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError(f"the policy produced a non-finite acceleration at x={x}")
+        return a
+
+    def lyapunov(self, x: Any, v: Any, chart: int | str | None = None) -> tuple[float, float]:
+        """(V, log_barrier) of eq. 9 at (x, v); see ``chart_lyapunov``."""
+        x, v = validate_state(self.manifold, x, v)
+        M = self.manifold
+        c = M.choose_chart(x) if chart is None else M.chart_index(chart)
+        q, qd = M.tangent_to_chart(c, x, v)
+        V, lb = _jit_lyapunov(self, c, q, qd)
+        return float(V), float(lb)
+
+    def jit(self, chart: int | str | None = None):
+        """A compiled ``(x, v) -> a`` closure for control loops (no validation, ~5 us dispatch)."""
+        c = None if chart is None else self.manifold.chart_index(chart)
+        return jax.jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
+
+
+def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) -> Policy:
+    """A policy whose children include intermediate ``Node``s (Appx. B computational tree)."""
+    return Policy(manifold, children, rcond)
+
+
+@functools.partial(jax.jit, static_argnums=(3, 4))
+def _jit_embedding_acceleration(policy: Policy, x, v, chart, task_charts):
+    return policy.embedding_acceleration(x, v, chart, task_charts)
+
+
+@jax.jit
+def _jit_lyapunov(policy: Policy, chart, q, qd):
+    return policy.chart_lyapunov(chart, q, qd)
+
+
+def validate_state(M: Manifold, x: Any, v: Any) -> tuple[Array, Array]:
+    """Check shape, finiteness and manifold membership; return projected (x, v) arrays."""
+    x = np.asarray(x, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    d = M.embed_dim
+    if x.shape != (d,) or v.shape != (d,):
+        raise ShapeError(f"{M!r} expects x and v of shape ({d},), got {x.shape} and {v.shape}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+        raise NonFiniteError(f"non-finite state: x={x}, v={v}")
+    dist = float(M.distance_to_manifold(jnp.asarray(x)))
+    if dist > MANIFOLD_TOL:
+        raise OffManifoldError(f"x={x} is {dist:.2e} from {M!r} (tolerance {MANIFOLD_TOL:g})")
+    xp = M.project(jnp.asarray(x))
+    res = float(M.tangent_residual(xp, jnp.asarray(v)))
+    if res > MANIFOLD_TOL:
+        raise OffManifoldError(f"v={v} is not tangent to {M!r} at x (relative error {res:.2e})")
+    return xp, M.project_tangent(xp, jnp.asarray(v))

@@ -1,0 +1,377 @@
+"""Serial kinematic chains with forward kinematics vectorised over joints.
+
+A :class:`SerialRobot` is a chain ``link_0 -(joint_0)- link_1 -(joint_1)- ... - link_J``.
+Joint ``i`` has a fixed origin ``T_parent_joint[i]`` (its frame in the parent link's frame at
+zero displacement), a unit axis in that frame and a type (revolute, prismatic or fixed); the
+child link's frame is ``T_parent_joint[i] @ motion(axis_i, q_i)``. Extra fixed frames (tool
+flange, hand, fingers, ...) hang off links with constant offsets, and collision spheres are
+given in link frames.
+
+Forward kinematics builds all joint transforms with one batched expression (each motion is
+``I + sin(t) A + (1 - cos(t)) B + d C`` with constant matrices ``A, B, C`` from the axis, so
+``T_parent_child = O + sin(t) OA + (1 - cos(t)) OB + d OC``) and then chains them with an
+unrolled product of 4x4 matrices (measured faster than ``lax.associative_scan`` after ``jit``
+for chains of ~10 joints on CPU). One pass gives every link pose, every extra frame and every
+sphere centre; everything is ``jit``/``vmap``/``jacfwd``-able.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError, NonFiniteError, ShapeError
+
+__all__ = ["JOINT_TYPES", "ForwardKinematics", "JointSpec", "SerialRobot"]
+
+JOINT_TYPES = ("revolute", "prismatic", "fixed")
+
+
+@dataclasses.dataclass(frozen=True)
+class JointSpec:
+    """One joint of a chain, as given to :meth:`SerialRobot.build`.
+
+    ``T_parent_joint`` (4, 4) is the joint frame in the parent link frame at zero displacement,
+    ``axis`` (3,) the motion axis in the joint frame, ``child`` the name of the child link.
+    ``lower``/``upper`` are ignored for fixed joints (use +-inf for continuous joints).
+    """
+
+    name: str
+    type: str
+    T_parent_joint: Any
+    child: str
+    axis: Any = (0.0, 0.0, 1.0)
+    lower: float = -np.inf
+    upper: float = np.inf
+
+
+@pytree
+class ForwardKinematics:
+    """Result of one forward-kinematics pass (world frame).
+
+    ``T_world_link`` (L, 4, 4), ``T_world_frame`` (F, 4, 4) for the extra frames,
+    ``sphere_centres`` (S, 3).
+    """
+
+    T_world_link: jax.Array
+    T_world_frame: jax.Array
+    sphere_centres: jax.Array
+
+
+def _as_transform(T: Any, what: str) -> np.ndarray:
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ShapeError(f"{what}: expected a (4, 4) transform, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise NonFiniteError(f"{what}: transform is not finite")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise DomainError(f"{what}: rotation block is not a proper rotation")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
+        raise DomainError(f"{what}: last row must be (0, 0, 0, 1)")
+    return T
+
+
+@pytree
+class SerialRobot:
+    """A serial chain of revolute/prismatic/fixed joints with extra frames and spheres.
+
+    Build it with :meth:`SerialRobot.build` (or :func:`pbds.robots.from_urdf`); the fields are
+    the stored representation. Array fields (pytree leaves): ``T_parent_joint`` (J, 4, 4),
+    ``joint_axis`` (J, 3), ``T_world_base`` (4, 4), ``T_link_frame`` (F, 4, 4),
+    ``sphere_centres_link`` (S, 3) and ``sphere_radii`` (S,). Static fields: names, joint
+    types, limits, the link each frame/sphere is attached to and the self-collision pairs.
+    """
+
+    T_parent_joint: jax.Array
+    joint_axis: jax.Array
+    T_world_base: jax.Array
+    T_link_frame: jax.Array
+    sphere_centres_link: jax.Array
+    sphere_radii: jax.Array
+    joint_types: tuple[str, ...] = static()
+    joint_names: tuple[str, ...] = static()
+    link_names: tuple[str, ...] = static()
+    limits: tuple[tuple[float, float], ...] = static()
+    frame_names: tuple[str, ...] = static()
+    frame_links: tuple[int, ...] = static()
+    sphere_links: tuple[int, ...] = static()
+    sphere_names: tuple[str, ...] = static()
+    pairs: tuple[tuple[int, int], ...] = static()
+    name: str = static("robot")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def build(
+        cls,
+        joints: Sequence[JointSpec],
+        *,
+        base: str = "base",
+        T_world_base: Any = None,
+        frames: Sequence[tuple[str, str, Any]] = (),
+        spheres: Sequence[tuple[str, Any, float]] = (),
+        sphere_names: Sequence[str] | None = None,
+        self_collision_pairs: Any = (),
+        name: str = "robot",
+    ) -> SerialRobot:
+        """Build and validate a chain.
+
+        ``frames``: ``(name, link_name, T_link_frame (4, 4))``; ``spheres``:
+        ``(link_name, centre_link (3,), radius)``; ``self_collision_pairs`` (P, 2) sphere
+        indices. Raises ShapeError/DomainError/NonFiniteError on bad input.
+        """
+        if not joints:
+            raise DomainError("a serial robot needs at least one joint")
+        link_names = [base]
+        origins, axes, types, limits = [], [], [], []
+        for j in joints:
+            if j.type not in JOINT_TYPES:
+                raise DomainError(f"joint {j.name!r}: type {j.type!r} not in {JOINT_TYPES}")
+            origins.append(_as_transform(j.T_parent_joint, f"joint {j.name!r}"))
+            axis = np.asarray(j.axis, dtype=np.float64).reshape(-1)
+            if axis.shape != (3,):
+                raise ShapeError(f"joint {j.name!r}: axis must have shape (3,), got {axis.shape}")
+            norm = float(np.linalg.norm(axis))
+            if j.type != "fixed" and not (np.isfinite(norm) and norm > 1e-12):
+                raise DomainError(f"joint {j.name!r}: axis must be a finite non-zero vector")
+            axes.append(axis / norm if norm > 1e-12 else np.array([0.0, 0.0, 1.0]))
+            types.append(j.type)
+            if j.type != "fixed":
+                lo, hi = float(j.lower), float(j.upper)
+                if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
+                    raise DomainError(f"joint {j.name!r}: bad limits ({lo}, {hi})")
+                limits.append((lo, hi))
+            link_names.append(j.child)
+        if len(set(link_names)) != len(link_names):
+            raise DomainError(f"link names must be unique, got {link_names}")
+        index = {n: i for i, n in enumerate(link_names)}
+
+        def link_of(link: str, what: str) -> int:
+            if link not in index:
+                raise DomainError(f"{what}: unknown link {link!r} (links: {link_names})")
+            return index[link]
+
+        frame_names = [f[0] for f in frames]
+        if len(set(frame_names) | set(link_names)) != len(frame_names) + len(link_names):
+            raise DomainError("frame names must be unique and differ from link names")
+        frame_links = [link_of(f[1], f"frame {f[0]!r}") for f in frames]
+        T_link_frame = [_as_transform(f[2], f"frame {f[0]!r}") for f in frames]
+
+        sphere_links = [link_of(s[0], f"sphere {k}") for k, s in enumerate(spheres)]
+        centres = np.asarray([s[1] for s in spheres], dtype=np.float64).reshape(-1, 3)
+        radii = np.asarray([s[2] for s in spheres], dtype=np.float64).reshape(-1)
+        if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(radii))):
+            raise NonFiniteError("sphere centres and radii must be finite")
+        if np.any(radii <= 0):
+            raise DomainError("sphere radii must be positive")
+        if sphere_names is None:
+            sphere_names = [f"{link_names[l]}/{k}" for k, l in enumerate(sphere_links)]
+        if len(sphere_names) != len(spheres):
+            raise ShapeError("sphere_names must have one name per sphere")
+        pairs = np.asarray(self_collision_pairs, dtype=np.int64).reshape(-1, 2)
+        if pairs.size and (pairs.min() < 0 or pairs.max() >= len(spheres)):
+            raise DomainError("self-collision pairs must index spheres")
+        if np.any(pairs[:, 0] == pairs[:, 1]):
+            raise DomainError("a self-collision pair needs two different spheres")
+
+        base_T = np.eye(4) if T_world_base is None else _as_transform(T_world_base, "base")
+        return cls(
+            T_parent_joint=np.stack(origins),
+            joint_axis=np.stack(axes),
+            T_world_base=base_T,
+            T_link_frame=np.asarray(T_link_frame, dtype=np.float64).reshape(-1, 4, 4),
+            sphere_centres_link=centres,
+            sphere_radii=radii,
+            joint_types=tuple(types),
+            joint_names=tuple(j.name for j in joints),
+            link_names=tuple(link_names),
+            limits=tuple(limits),
+            frame_names=tuple(frame_names),
+            frame_links=tuple(frame_links),
+            sphere_links=tuple(sphere_links),
+            sphere_names=tuple(sphere_names),
+            pairs=tuple((int(a), int(b)) for a, b in pairs),
+            name=name,
+        )
+
+    # ------------------------------------------------------------------ static data
+    @property
+    def dof(self) -> int:
+        """Number of movable (revolute or prismatic) joints."""
+        return len(self.limits)
+
+    @property
+    def num_links(self) -> int:
+        """Number L of link frames (the base included)."""
+        return len(self.link_names)
+
+    @property
+    def num_spheres(self) -> int:
+        """Number S of collision spheres."""
+        return len(self.sphere_links)
+
+    @property
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower (n,), upper (n,))`` limits of the movable joints (numpy)."""
+        lim = np.asarray(self.limits, dtype=np.float64).reshape(-1, 2)
+        return lim[:, 0].copy(), lim[:, 1].copy()
+
+    @property
+    def sphere_link(self) -> np.ndarray:
+        """(S,) index into ``link_names`` of the link carrying each sphere."""
+        return np.asarray(self.sphere_links, dtype=np.int64)
+
+    @property
+    def self_collision_pairs(self) -> np.ndarray:
+        """(P, 2) sphere index pairs checked for self-collision."""
+        return np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+
+    @property
+    def movable_joint_names(self) -> tuple[str, ...]:
+        """Names of the n movable joints, in the order of ``q``."""
+        return tuple(
+            n for n, t in zip(self.joint_names, self.joint_types, strict=True) if t != "fixed"
+        )
+
+    def replace(self, **changes: Any) -> SerialRobot:
+        """A copy with some fields replaced (e.g. ``T_world_base``)."""
+        return dataclasses.replace(self, **changes)
+
+    def validate_configuration(self, q: Any) -> np.ndarray:
+        """Check ``q`` (n,) on the host; returns it as float64 numpy.
+
+        Raises ShapeError (wrong shape), NonFiniteError (NaN/inf) or DomainError (outside
+        the joint limits).
+        """
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.dof,):
+            raise ShapeError(
+                f"{self.name}: configuration must have shape ({self.dof},), got {q.shape}"
+            )
+        if not np.all(np.isfinite(q)):
+            raise NonFiniteError(f"{self.name}: configuration is not finite: {q}")
+        lo, hi = self.joint_limits
+        bad = np.flatnonzero((q < lo) | (q > hi))
+        if bad.size:
+            names = self.movable_joint_names
+            msg = ", ".join(f"{names[i]}={q[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]" for i in bad)
+            raise DomainError(f"{self.name}: configuration outside the joint limits: {msg}")
+        return q
+
+    def _check_q(self, q: Any) -> jax.Array:
+        q = jnp.asarray(q, dtype=jnp.float64)
+        if q.shape != (self.dof,):
+            raise ShapeError(
+                f"{self.name}: configuration must have shape ({self.dof},), "
+                f"got {q.shape} (use jax.vmap for batches)"
+            )
+        return q
+
+    # ------------------------------------------------------------------ kinematics
+    def joint_transforms(self, q: Any) -> jax.Array:
+        """(J, 4, 4) ``T_parent_child`` of every joint at configuration ``q`` (n,)."""
+        q = self._check_q(q)
+        types = np.asarray(self.joint_types)
+        movable = np.flatnonzero(types != "fixed")
+        # Selection matrices from q (n,) to per-joint angle / displacement (J,), constants.
+        E_rev = np.zeros((len(types), self.dof))
+        E_pri = np.zeros((len(types), self.dof))
+        for k, j in enumerate(movable):
+            (E_rev if types[j] == "revolute" else E_pri)[j, k] = 1.0
+        O = jnp.asarray(self.T_parent_joint)
+        u = jnp.asarray(self.joint_axis)
+        zero = jnp.zeros(u.shape[:1])
+        K = jnp.stack(
+            [
+                jnp.stack([zero, -u[:, 2], u[:, 1]], -1),
+                jnp.stack([u[:, 2], zero, -u[:, 0]], -1),
+                jnp.stack([-u[:, 1], u[:, 0], zero], -1),
+            ],
+            -2,
+        )  # (J, 3, 3) cross-product matrices
+        A = jnp.zeros(O.shape).at[:, :3, :3].set(K)
+        B = jnp.zeros(O.shape).at[:, :3, :3].set(K @ K)
+        C = jnp.zeros(O.shape).at[:, :3, 3].set(u)
+        OA, OB, OC = O @ A, O @ B, O @ C
+        parts = [O]
+        if E_rev.any():
+            theta = jnp.asarray(E_rev) @ q
+            parts += [
+                jnp.sin(theta)[:, None, None] * OA,
+                (1.0 - jnp.cos(theta))[:, None, None] * OB,
+            ]
+        if E_pri.any():
+            parts.append((jnp.asarray(E_pri) @ q)[:, None, None] * OC)
+        return sum(parts[1:], parts[0])
+
+    def link_poses(self, q: Any) -> jax.Array:
+        """(L, 4, 4) world poses ``T_world_link`` of every link frame (base first)."""
+        T_parent_child = self.joint_transforms(q)
+        T = jnp.asarray(self.T_world_base)
+        out = [T]
+        for i in range(T_parent_child.shape[0]):
+            T = T @ T_parent_child[i]
+            out.append(T)
+        return jnp.stack(out)
+
+    def _frames_from_links(self, T_world_link: jax.Array) -> jax.Array:
+        if not self.frame_links:
+            return jnp.zeros((0, 4, 4))
+        return T_world_link[np.asarray(self.frame_links)] @ jnp.asarray(self.T_link_frame)
+
+    def _spheres_from_links(self, T_world_link: jax.Array) -> jax.Array:
+        if not self.sphere_links:
+            return jnp.zeros((0, 3))
+        T = T_world_link[self.sphere_link]  # (S, 4, 4)
+        c = jnp.asarray(self.sphere_centres_link)
+        return jnp.einsum("sij,sj->si", T[:, :3, :3], c) + T[:, :3, 3]
+
+    def forward(self, q: Any) -> ForwardKinematics:
+        """One FK pass: all link poses, extra frames and sphere centres (world frame)."""
+        T_world_link = self.link_poses(q)
+        return ForwardKinematics(
+            T_world_link=T_world_link,
+            T_world_frame=self._frames_from_links(T_world_link),
+            sphere_centres=self._spheres_from_links(T_world_link),
+        )
+
+    def frame_poses(self, q: Any) -> jax.Array:
+        """(F, 4, 4) world poses of the extra frames, in ``frame_names`` order."""
+        return self._frames_from_links(self.link_poses(q))
+
+    def frame_index(self, name: str) -> tuple[str, int]:
+        """``("link", i)`` or ``("frame", k)`` for a link or extra-frame name."""
+        if name in self.link_names:
+            return "link", self.link_names.index(name)
+        if name in self.frame_names:
+            return "frame", self.frame_names.index(name)
+        raise DomainError(
+            f"{self.name}: unknown frame {name!r}; links: {self.link_names}, "
+            f"frames: {self.frame_names}"
+        )
+
+    def frame_pose(self, q: Any, name: str) -> jax.Array:
+        """(4, 4) world pose of the link or extra frame called ``name``."""
+        kind, i = self.frame_index(name)
+        T_world_link = self.link_poses(q)
+        if kind == "link":
+            return T_world_link[i]
+        return T_world_link[self.frame_links[i]] @ jnp.asarray(self.T_link_frame)[i]
+
+    def collision_spheres(self, q: Any) -> tuple[jax.Array, jax.Array]:
+        """``(centres (S, 3) world, radii (S,))`` of the collision spheres at ``q``."""
+        centres = self._spheres_from_links(self.link_poses(q))
+        return centres, jnp.asarray(self.sphere_radii)
+
+    def self_collision_distances(self, q: Any) -> jax.Array:
+        """(P,) signed distances ``|c_a - c_b| - r_a - r_b`` of the self-collision pairs."""
+        centres, radii = self.collision_spheres(q)
+        P = self.self_collision_pairs
+        d = jnp.linalg.norm(centres[P[:, 0]] - centres[P[:, 1]], axis=-1)
+        return d - radii[P[:, 0]] - radii[P[:, 1]]

@@ -1,0 +1,5 @@
+"""placeholder"""
+
+
+def from_urdf(path, tip=None):
+    raise NotImplementedError

@@ -1,0 +1,47 @@
+"""Tasks and their components."""
+
+from pbds.tasks.components import (
+    BarrierMetric,
+    ConstantMetric,
+    ConstantWeight,
+    Dissipation,
+    Force,
+    FunctionMetric,
+    FunctionWeight,
+    IdentityMetric,
+    LinearDamping,
+    Metric,
+    MetricWeight,
+    Potential,
+    SmoothToggleWeight,
+    ToggleWeight,
+    Weight,
+    christoffel,
+    geodesic_term,
+)
+from pbds.tasks.task import Attractor, Damping, JointLimit, Obstacle, Task
+
+__all__ = [
+    "Attractor",
+    "BarrierMetric",
+    "ConstantMetric",
+    "ConstantWeight",
+    "Damping",
+    "Dissipation",
+    "Force",
+    "FunctionMetric",
+    "FunctionWeight",
+    "IdentityMetric",
+    "JointLimit",
+    "LinearDamping",
+    "Metric",
+    "MetricWeight",
+    "Obstacle",
+    "Potential",
+    "SmoothToggleWeight",
+    "Task",
+    "ToggleWeight",
+    "Weight",
+    "christoffel",
+    "geodesic_term",
+]

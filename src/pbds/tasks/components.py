@@ -1,0 +1,355 @@
+"""Task components: behaviour metrics, potentials, dissipative forces, weight pseudometrics.
+
+Each component is given either in *embedding* coordinates of the task manifold N (the
+default: e.g. the identity of R^3 for the round metric of S^2) or in *chart* coordinates
+(``coords="chart"``). The policy evaluates everything in a chart of N; components given in
+embedding coordinates are pulled back through the chart's parametrisation psi: chart -> R^d
+(eq. 15): g = Jpsi^T gbar Jpsi, F = Jpsi^T Fbar, w = Jpsi^T wbar Jpsi, Phi = Phibar o psi.
+On Euclidean task manifolds the two coincide and no pullback is computed.
+
+Christoffel convention: ``Gamma[k, i, j]`` = Gamma^k_ij = 1/2 g^kh (d_i g_jh + d_j g_ih - d_h g_ij)
+(eq. 20); the geodesic term used by the policy is Gamma(ydot, ydot)^k = Gamma^k_ij ydot^i ydot^j,
+which equals (Xi qdot)^k of eq. 8.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError
+
+__all__ = [
+    "BarrierMetric",
+    "ConstantMetric",
+    "ConstantWeight",
+    "Dissipation",
+    "Force",
+    "FunctionMetric",
+    "FunctionWeight",
+    "IdentityMetric",
+    "LinearDamping",
+    "Metric",
+    "MetricWeight",
+    "Potential",
+    "SmoothToggleWeight",
+    "ToggleWeight",
+    "Weight",
+    "christoffel",
+    "geodesic_term",
+]
+
+Array = jax.Array
+Coords = str  # "embedding" | "chart"
+
+
+def _check_coords(coords: str) -> str:
+    if coords not in ("embedding", "chart"):
+        raise DomainError(f"coords must be 'embedding' or 'chart', got {coords!r}")
+    return coords
+
+
+def christoffel(metric_fn: Callable[[Array], Array], y: Array) -> Array:
+    """Gamma[k, i, j] of the Levi-Civita connection of ``metric_fn`` at y (eq. 20)."""
+    g = metric_fn(y)
+    dg = jax.jacfwd(metric_fn)(y)  # dg[a, b, c] = d_c g_ab
+    first = 0.5 * (
+        jnp.einsum("jhi->hij", dg) + jnp.einsum("ihj->hij", dg) - jnp.einsum("ijh->hij", dg)
+    )
+    return jnp.linalg.solve(g, first.reshape(g.shape[0], -1)).reshape(first.shape)
+
+
+def geodesic_term(metric_fn: Callable[[Array], Array], y: Array, ydot: Array) -> Array:
+    """Gamma(ydot, ydot) = g^-1 (dg[ydot] ydot - 1/2 grad_y (ydot^T g ydot)) without the tensor."""
+    g, dg = jax.jvp(metric_fn, (y,), (ydot,))
+    grad = jax.grad(lambda z: ydot @ metric_fn(z) @ ydot)(y)
+    return jnp.linalg.solve(g, dg @ ydot - 0.5 * grad)
+
+
+# -- metrics -------------------------------------------------------------------------------
+class Metric:
+    """A Riemannian behaviour metric g on the task manifold, in ``coords`` coordinates."""
+
+    coords: Coords
+
+    def matrix(self, y: Array) -> Array:
+        raise NotImplementedError
+
+    def solve(self, y: Array, f: Array) -> Array:
+        """g(y)^-1 f."""
+        return jnp.linalg.solve(self.matrix(y), f)
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        """Gamma(ydot, ydot) at y."""
+        return geodesic_term(self.matrix, y, ydot)
+
+    def kinetic(self, y: Array, ydot: Array) -> Array:
+        """1/2 ydot^T g ydot."""
+        return 0.5 * ydot @ self.matrix(y) @ ydot
+
+    @property
+    def is_constant(self) -> bool:
+        return False
+
+    @property
+    def is_barrier(self) -> bool:
+        return False
+
+
+@pytree
+class IdentityMetric(Metric):
+    """g = I (Euclidean metric of R^n, or the round metric when given in embedding coords)."""
+
+    coords: Coords = static(default="embedding")
+
+    def matrix(self, y: Array) -> Array:
+        return jnp.eye(y.shape[-1])
+
+    def solve(self, y: Array, f: Array) -> Array:
+        return f
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        return jnp.zeros_like(ydot)
+
+    def kinetic(self, y: Array, ydot: Array) -> Array:
+        return 0.5 * ydot @ ydot
+
+    @property
+    def is_constant(self) -> bool:
+        return True
+
+
+@pytree
+class ConstantMetric(Metric):
+    """g = G, a constant symmetric positive-definite matrix."""
+
+    G: Array
+    coords: Coords = static(default="embedding")
+
+    def __init__(self, G: Array, coords: Coords = "embedding") -> None:
+        G = np.atleast_2d(np.asarray(G, dtype=np.float64))
+        if G.shape[0] != G.shape[1] or not np.allclose(G, G.T):
+            raise DomainError("ConstantMetric needs a symmetric square matrix")
+        if np.linalg.eigvalsh(G).min() <= 0:
+            raise DomainError("ConstantMetric needs a positive-definite matrix")
+        object.__setattr__(self, "G", jnp.asarray(G))
+        object.__setattr__(self, "coords", _check_coords(coords))
+
+    def matrix(self, y: Array) -> Array:
+        return self.G
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        return jnp.zeros_like(ydot)
+
+    @property
+    def is_constant(self) -> bool:
+        return True
+
+
+@pytree
+class FunctionMetric(Metric):
+    """g = fn(y), any smooth SPD-valued jax function; Christoffel symbols by autodiff."""
+
+    fn: Callable[[Array], Array] = static()
+    coords: Coords = static(default="embedding")
+
+    def matrix(self, y: Array) -> Array:
+        return self.fn(y)
+
+
+@pytree
+class BarrierMetric(Metric):
+    """The constraint metric of eq. 12 on R: g(x) = exp(a / (b x^b)), in log form.
+
+    ``barrier=(2, 2)`` is exp(1/x^2) (Sec. IV-C); Table I's exp(1/(2 x^2)) is (1, 2). g itself
+    overflows float64 for small x, so it is never formed: with l(x) = log g = a / (b x^b),
+    Gamma = 1/2 l'(x) = -a / (2 x^(b+1)), g^-1 f = exp(-l) f (underflows to 0 safely) and the
+    kinetic energy is reported as its logarithm ``log_kinetic``. Distances x <= 0 (inside the
+    constraint) are clamped to ``x_min`` so that values stay finite.
+    """
+
+    a: Array
+    b: Array
+    x_min: float = static(default=1e-12)
+    coords: Coords = static(default="embedding")
+
+    def __init__(self, a: float, b: float, x_min: float = 1e-12) -> None:
+        if not (np.isfinite(a) and np.isfinite(b)) or a <= 0 or b <= 0:
+            raise DomainError(f"barrier needs a > 0 and b > 0, got (a, b) = ({a}, {b})")
+        object.__setattr__(self, "a", jnp.asarray(float(a)))
+        object.__setattr__(self, "b", jnp.asarray(float(b)))
+        object.__setattr__(self, "x_min", float(x_min))
+        object.__setattr__(self, "coords", "embedding")
+
+    def _x(self, y: Array) -> Array:
+        return jnp.maximum(y[0], self.x_min)
+
+    def log_metric(self, y: Array) -> Array:
+        x = self._x(y)
+        return self.a / (self.b * x**self.b)
+
+    def matrix(self, y: Array) -> Array:
+        return jnp.exp(self.log_metric(y)).reshape(1, 1)
+
+    def solve(self, y: Array, f: Array) -> Array:
+        return jnp.exp(-self.log_metric(y)) * f
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        x = self._x(y)
+        return -0.5 * self.a / x ** (self.b + 1.0) * ydot**2
+
+    def kinetic(self, y: Array, ydot: Array) -> Array:
+        return jnp.exp(self.log_kinetic(y, ydot))
+
+    def log_kinetic(self, y: Array, ydot: Array) -> Array:
+        """log(1/2 g xdot^2) (-inf at rest)."""
+        v2 = ydot[0] ** 2
+        safe = jnp.where(v2 > 0, v2, 1.0)
+        return jnp.where(v2 > 0, self.log_metric(y) + jnp.log(0.5 * safe), -jnp.inf)
+
+    @property
+    def is_barrier(self) -> bool:
+        return True
+
+
+# -- potentials and forces -----------------------------------------------------------------
+@pytree
+class Potential:
+    """A potential Phi(y) (scalar-valued jax function) in ``coords`` coordinates."""
+
+    fn: Callable[[Array], Array] = static()
+    coords: Coords = static(default="embedding")
+
+    def __call__(self, y: Array) -> Array:
+        return jnp.asarray(self.fn(y)).reshape(())
+
+
+class Force:
+    """Dissipative forces F_D(y, ydot) -> covector (n,), in ``coords`` coordinates."""
+
+    coords: Coords
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        raise NotImplementedError
+
+
+@pytree
+class Dissipation(Force):
+    """Dissipative forces F_D(y, ydot) (a covector), any jax function, in ``coords``."""
+
+    fn: Callable[[Array, Array], Array] = static()
+    coords: Coords = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        return self.fn(y, ydot)
+
+
+@pytree
+class LinearDamping(Force):
+    """F_D = -K ydot with K a positive scalar, a (n,) diagonal or an (n, n) matrix."""
+
+    gain: Array
+    coords: Coords = static(default="embedding")
+
+    def __init__(self, gain: Any, coords: Coords = "embedding") -> None:
+        K = np.asarray(gain, dtype=np.float64)
+        if K.ndim > 2 or not np.all(np.isfinite(K)):
+            raise DomainError(f"damping gain must be a finite scalar, vector or matrix: {gain}")
+        if K.ndim < 2 and np.any(K < 0):
+            raise DomainError(f"damping gain must be >= 0, got {gain}")
+        object.__setattr__(self, "gain", jnp.asarray(K))
+        object.__setattr__(self, "coords", _check_coords(coords))
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        if self.gain.ndim == 2:
+            return -self.gain @ ydot
+        return -self.gain * ydot
+
+
+# -- weights -------------------------------------------------------------------------------
+class Weight:
+    """Operative block w^a(y, ydot) of a weight pseudometric (assumption A1)."""
+
+    coords: Coords
+
+
+@pytree
+class MetricWeight(Weight):
+    """w^a = g (the task's own behaviour metric): the default of Appx. A-IV."""
+
+    coords: Coords = static(default="embedding")
+
+
+@pytree
+class ConstantWeight(Weight):
+    """w^a = scale * I or a constant PSD matrix."""
+
+    W: Array
+    coords: Coords = static(default="embedding")
+
+    def __init__(self, W: Any = 1.0, coords: Coords = "embedding") -> None:
+        arr = np.asarray(W, dtype=np.float64)
+        if arr.ndim not in (0, 2) or not np.all(np.isfinite(arr)):
+            raise DomainError("ConstantWeight needs a scalar or a square matrix")
+        if arr.ndim == 0 and arr < 0:
+            raise DomainError("weights must be >= 0")
+        object.__setattr__(self, "W", jnp.asarray(arr))
+        object.__setattr__(self, "coords", _check_coords(coords))
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        n = ydot.shape[-1]
+        return self.W * jnp.eye(n) if self.W.ndim == 0 else self.W
+
+
+@pytree
+class FunctionWeight(Weight):
+    """w^a = fn(y, ydot), any jax function returning an (n, n) PSD matrix."""
+
+    fn: Callable[[Array, Array], Array] = static()
+    coords: Coords = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        return self.fn(y, ydot)
+
+
+@pytree
+class ToggleWeight(Weight):
+    """Eq. 13 (with the text's sign): w = 1 while the distance decreases (xdot < 0) and
+    x < beta, else 0. Discontinuous; see ``SmoothToggleWeight``."""
+
+    beta: Array
+    coords: Coords = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = (ydot[0] < 0.0) & (y[0] < self.beta)
+        return jnp.where(on, 1.0, 0.0).reshape(1, 1)
+
+
+@pytree
+class SmoothToggleWeight(Weight):
+    """A C1 version of eq. 13: w = s(-xdot / v_width) * s((beta - x) / x_width), with
+    s(t) = 0 for t <= 0, 3t^2 - 2t^3 on (0, 1), 1 for t >= 1 (``x_width`` ignored when beta
+    is infinite)."""
+
+    beta: Array
+    v_width: Array
+    x_width: Array
+    coords: Coords = static(default="embedding")
+
+    @staticmethod
+    def _step(t: Array) -> Array:
+        t = jnp.clip(t, 0.0, 1.0)
+        return t * t * (3.0 - 2.0 * t)
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        sv = self._step(-ydot[0] / self.v_width)
+        finite = jnp.isfinite(self.beta)
+        sx = jnp.where(
+            finite, self._step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
+        )
+        return (sv * sx).reshape(1, 1)

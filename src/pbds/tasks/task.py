@@ -1,0 +1,297 @@
+"""The task: (map, behaviour metric, potential, dissipative forces, weight pseudometric).
+
+One concrete class, ``Task``; ``Attractor``, ``Damping``, ``Obstacle`` and ``JointLimit``
+are constructors that fill its fields with the defaults of Appx. A-IV. A task evaluates its
+acceleration terms in a chart of its task manifold N; components given in embedding
+coordinates are pulled back through that chart here (eq. 15), once, for every task type.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError
+from pbds.manifolds import Manifold
+from pbds.maps.base import Map
+from pbds.maps.library import JointLimitDistances
+from pbds.tasks.components import (
+    BarrierMetric,
+    ConstantMetric,
+    ConstantWeight,
+    Dissipation,
+    Force,
+    FunctionMetric,
+    FunctionWeight,
+    IdentityMetric,
+    LinearDamping,
+    Metric,
+    MetricWeight,
+    Potential,
+    SmoothToggleWeight,
+    ToggleWeight,
+    Weight,
+    geodesic_term,
+)
+
+__all__ = ["Attractor", "Damping", "JointLimit", "Obstacle", "Task"]
+
+Array = jax.Array
+
+
+def _as_metric(metric: Any) -> Metric:
+    if metric is None:
+        return IdentityMetric()
+    if isinstance(metric, Metric):
+        return metric
+    if callable(metric):
+        return FunctionMetric(metric)
+    return ConstantMetric(metric)
+
+
+def _as_weight(weight: Any) -> Weight:
+    if weight is None or (isinstance(weight, str) and weight == "metric"):
+        return MetricWeight()
+    if isinstance(weight, Weight):
+        return weight
+    if callable(weight):
+        return FunctionWeight(weight)
+    return ConstantWeight(weight)
+
+
+@pytree
+class Task:
+    """A PBDS task on the task manifold ``map.codomain`` (Sec. III, Table I).
+
+    Fields: ``map`` (f: parent -> N, or a family of K such maps), ``metric`` (behaviour
+    metric g), ``potential`` (Phi, or None), ``dissipation`` (F_D, or None) and ``weight``
+    (operative block w^a of the weight pseudometric). Components accept objects from
+    ``pbds.tasks.components`` or, for convenience, plain callables/arrays (in embedding
+    coordinates of N).
+    """
+
+    map: Map
+    metric: Metric
+    potential: Potential | None
+    dissipation: Force | None
+    weight: Weight
+    name: str = static(default="task")
+
+    def __init__(
+        self,
+        map: Map,
+        metric: Any = None,
+        potential: Any = None,
+        dissipation: Any = None,
+        weight: Any = None,
+        name: str = "task",
+    ) -> None:
+        if not isinstance(map, Map):
+            raise DomainError(f"a task needs a pbds map, got {type(map).__name__}")
+        metric = _as_metric(metric)
+        weight = _as_weight(weight)
+        if potential is not None and not isinstance(potential, Potential):
+            if not callable(potential):
+                raise DomainError("potential must be a callable y -> scalar")
+            potential = Potential(potential)
+        if dissipation is not None and not isinstance(dissipation, Force):
+            if not callable(dissipation):
+                raise DomainError("dissipation must be a callable (y, ydot) -> force")
+            dissipation = Dissipation(dissipation)
+        if isinstance(weight, MetricWeight) and metric.is_barrier:
+            raise DomainError(
+                "a barrier metric cannot be its own weight (it overflows); use a toggle weight"
+            )
+        if metric.is_barrier and map.codomain.dim != 1:
+            raise DomainError("barrier metrics are defined on 1-D task manifolds (distances)")
+        for k, v in (
+            ("map", map),
+            ("metric", metric),
+            ("potential", potential),
+            ("dissipation", dissipation),
+            ("weight", weight),
+            ("name", str(name)),
+        ):
+            object.__setattr__(self, k, v)
+
+    @property
+    def manifold(self) -> Manifold:
+        return self.map.codomain
+
+    @property
+    def batch(self) -> int | None:
+        return self.map.batch
+
+    # -- chart representations (eq. 15) ----------------------------------------------------
+    def _pulled(self, coords: str) -> bool:
+        return coords == "embedding" and not self.manifold.is_euclidean
+
+    def _chart_metric(self, chart: Any) -> tuple[Callable, Callable, Callable, Callable]:
+        """(matrix, solve, geodesic, kinetic) of the metric in chart ``chart`` of N."""
+        m = self.metric
+        if not self._pulled(m.coords):
+            return m.matrix, m.solve, m.geodesic, m.kinetic
+        N = self.manifold
+
+        def psi(y):
+            return N.chart_to_embedding(chart, y)
+
+        def matrix(y):
+            J = jax.jacfwd(psi)(y)
+            return J.T @ m.matrix(psi(y)) @ J
+
+        def solve(y, f):
+            return jnp.linalg.solve(matrix(y), f)
+
+        def geodesic(y, ydot):
+            if not m.is_constant:
+                return geodesic_term(matrix, y, ydot)
+            # Constant ambient metric: Gamma_h,ij = J_h^T gbar d_i d_j psi.
+            x = psi(y)
+            J = jax.jacfwd(psi)(y)
+            _, hess = jax.jvp(lambda z: jax.jvp(psi, (z,), (ydot,))[1], (y,), (ydot,))
+            G = m.matrix(x)
+            return jnp.linalg.solve(J.T @ G @ J, J.T @ (G @ hess))
+
+        def kinetic(y, ydot):
+            x, xdot = jax.jvp(psi, (y,), (ydot,))
+            return m.kinetic(x, xdot)
+
+        return matrix, solve, geodesic, kinetic
+
+    def _chart_tangent(self, chart: Any, y: Array, ydot: Array) -> tuple[Array, Array, Array]:
+        N = self.manifold
+        J = jax.jacfwd(lambda z: N.chart_to_embedding(chart, z))(y)
+        return N.chart_to_embedding(chart, y), J @ ydot, J
+
+    def terms(self, chart: Any, y: Array, ydot: Array) -> tuple[Array, Array]:
+        """(W, a) in chart coordinates of N for one task (not a family).
+
+        W = w^a(y, ydot) (n, n); a = g^-1 (F_D - grad Phi) - Gamma(ydot, ydot) (n,), i.e.
+        A_i of eq. 8 without the -Jdot qdot term (added by the policy).
+        """
+        matrix, solve, geodesic, _ = self._chart_metric(chart)
+        n = y.shape[-1]
+        need_embed = any(
+            c is not None and self._pulled(c.coords)
+            for c in (self.potential, self.dissipation, self.weight)
+        )
+        if need_embed:
+            x, xdot, J = self._chart_tangent(chart, y, ydot)
+        force = jnp.zeros(n)
+        if self.dissipation is not None:
+            if self._pulled(self.dissipation.coords):
+                force = force + J.T @ self.dissipation(x, xdot)
+            else:
+                force = force + self.dissipation(y, ydot)
+        if self.potential is not None:
+            if self._pulled(self.potential.coords):
+                N = self.manifold
+                grad = jax.grad(lambda z: self.potential(N.chart_to_embedding(chart, z)))(y)
+            else:
+                grad = jax.grad(self.potential)(y)
+            force = force - grad
+        has_force = self.dissipation is not None or self.potential is not None
+        a = -geodesic(y, ydot)
+        if has_force:
+            a = a + solve(y, force)
+        w = self.weight
+        if isinstance(w, MetricWeight):
+            W = matrix(y)
+        elif self._pulled(w.coords):
+            W = J.T @ w(x, xdot) @ J
+        else:
+            W = w(y, ydot)
+        return W, a
+
+    def energy(self, chart: Any, y: Array, ydot: Array) -> tuple[Array, Array]:
+        """(kinetic, potential) terms of eq. 9 for this task; barrier kinetic as a logarithm."""
+        if self.metric.is_barrier:
+            kin = self.metric.log_kinetic(y, ydot)
+        else:
+            kin = self._chart_metric(chart)[3](y, ydot)
+        pot = jnp.zeros(())
+        if self.potential is not None:
+            if self._pulled(self.potential.coords):
+                pot = self.potential(self.manifold.chart_to_embedding(chart, y))
+            else:
+                pot = self.potential(y)
+        return kin, pot
+
+
+# -- constructors (Appx. A-IV defaults) ----------------------------------------------------
+def Attractor(
+    map: Map,
+    potential: Any,
+    metric: Any = None,
+    weight: Any = None,
+    dissipation: Any = None,
+    name: str = "attractor",
+) -> Task:
+    """Attraction by a potential Phi on N; identity metric and weight, no dissipation."""
+    if potential is None:
+        raise DomainError("an Attractor needs a potential")
+    return Task(map, metric, potential, dissipation, weight, name)
+
+
+def Damping(
+    map: Map, gain: Any = 1.0, metric: Any = None, weight: Any = None, name: str = "damping"
+) -> Task:
+    """Strict dissipation F_D = -gain * v (embedding coordinates of N), zero potential.
+
+    Metric and weight default to the manifold's default metric: the identity in embedding
+    coordinates (the round metric on spheres, the Frobenius metric on SO(3)).
+    """
+    dissipation = gain if isinstance(gain, Force) else LinearDamping(gain)
+    return Task(map, metric, None, dissipation, weight, name)
+
+
+def Obstacle(
+    map: Map,
+    barrier: tuple[float, float] = (2.0, 2.0),
+    beta: float = np.inf,
+    weight: str | Weight = "toggle",
+    smooth_width: tuple[float, float] = (0.05, 0.1),
+    name: str = "obstacle",
+) -> Task:
+    """Metric-based constraint on a distance map x > 0 (eq. 12-13).
+
+    g = exp(a / (b x^b)) with ``barrier=(a, b)``; weight ``"toggle"`` is eq. 13 (on while
+    xdot < 0 and x < beta), ``"smooth"`` its C1 variant with widths ``smooth_width =
+    (velocity width, distance width)``; zero potential and dissipation.
+    """
+    if map.codomain.dim != 1:
+        raise DomainError("Obstacle needs a distance map (1-D task manifold)")
+    a, b = barrier
+    if not beta > 0:
+        raise DomainError(f"activation distance beta must be > 0, got {beta}")
+    if isinstance(weight, str):
+        if weight == "toggle":
+            weight = ToggleWeight(jnp.asarray(float(beta)))
+        elif weight == "smooth":
+            vw, xw = smooth_width
+            if vw <= 0 or xw <= 0:
+                raise DomainError("smooth_width entries must be > 0")
+            weight = SmoothToggleWeight(
+                jnp.asarray(float(beta)), jnp.asarray(float(vw)), jnp.asarray(float(xw))
+            )
+        else:
+            raise DomainError(f"weight must be 'toggle', 'smooth' or a Weight, got {weight!r}")
+    return Task(map, BarrierMetric(a, b), None, None, weight, name)
+
+
+def JointLimit(
+    lower: Any,
+    upper: Any,
+    barrier: tuple[float, float] = (0.1, 2.0),
+    beta: float = np.inf,
+    weight: str | Weight = "toggle",
+    name: str = "joint_limits",
+) -> Task:
+    """Metric-based joint limits on both sides: a family of 2n distances q - lo, hi - q."""
+    return Obstacle(JointLimitDistances(lower, upper), barrier, beta, weight, name=name)

@@ -7,6 +7,7 @@ manifolds, maps, tasks and trees pass through ``jit``/``vmap``/``grad`` unchange
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from typing import Any
 
 import jax
@@ -26,7 +27,7 @@ def pytree(cls: type) -> type:
     """Register ``cls`` as a frozen dataclass pytree (fields marked ``static`` are aux data)."""
     # Classes with only static fields (manifolds, ...) compare and hash by value, so equal
     # objects used as static data hit the same jit cache; others compare by identity.
-    own = cls.__dict__.get("__annotations__", {})
+    own = inspect.get_annotations(cls)
     inherited = dataclasses.fields(cls) if dataclasses.is_dataclass(cls) else ()
     all_static = all(f.metadata.get("static", False) for f in inherited) and all(
         isinstance(cls.__dict__.get(n), dataclasses.Field)

@@ -49,7 +49,10 @@ MANIFOLD_TOL = 1e-6
 
 
 def push_jet(f: Any, jet: Jet) -> Jet:
-    """Push a jet through f: y' = f(y), y'dot = Df ydot, k' = Df k + D^2 f(ydot, ydot), J' = Df J."""
+    """Push a jet through f.
+
+    y' = f(y), y'dot = Df ydot, k' = Df k + D^2 f(ydot, ydot), J' = Df J.
+    """
     y, u, k, J = jet
 
     def f_dot(y_, u_):

@@ -216,12 +216,12 @@ class SO3(Manifold):
         return ("identity", "x", "y", "z")
 
     def chart_to_embedding(self, chart: Any, p: Array) -> Array:
-        branches = [lambda p, C=jnp.asarray(C): (C @ so3_exp(p)).reshape(9) for C in _SO3_CENTRES]
+        branches = [lambda p, C=C: (C @ so3_exp(p)).reshape(9) for C in _SO3_CENTRES]
         return switch_chart(chart, branches, p)
 
     def embedding_to_chart(self, chart: Any, x: Array) -> Array:
         branches = [
-            lambda x, C=jnp.asarray(C): so3_log(C.T @ x.reshape(3, 3)) for C in _SO3_CENTRES
+            lambda x, C=C: so3_log(C.T @ x.reshape(3, 3)) for C in _SO3_CENTRES
         ]
         return switch_chart(chart, branches, x)
 

@@ -56,8 +56,8 @@ class Map:
         """Raise DomainError unless the map accepts points of R^embed_dim."""
         if self.domain_dim is not None and self.domain_dim != embed_dim:
             raise DomainError(
-                f"{type(self).__name__} expects points of R^{self.domain_dim} but {where or 'its parent'}"
-                f" has embedding dimension {embed_dim}"
+                f"{type(self).__name__} expects points of R^{self.domain_dim} but "
+                f"{where or 'its parent'} has embedding dimension {embed_dim}"
             )
 
 

@@ -201,9 +201,105 @@ def fit_body(
                 break
             j = int(np.argmin(g[i]))
             S[j, 3] += g[i, j] + 1e-6
-    worst = gaps(S).min(1).max()
-    for j in sorted(range(len(S)), key=lambda j: S[j, 3]):  # prune redundant spheres
-        T = np.delete(S, j, axis=0) if len(S) > 1 else S
-        if len(T) < len(S) and gaps(T).min(1).max() <= max(worst, 0.0) + 1e-9:
-            S = T
+    worst = max(gaps(S).min(1).max(), 0.0) + 1e-9
+    pruned = True
+    while pruned and len(S) > 1:  # drop spheres the others make redundant, smallest first
+        pruned = False
+        for j in np.argsort(S[:, 3]):
+            T = np.delete(S, j, axis=0)
+            if gaps(T).min(1).max() <= worst:
+                S, pruned = T, True
+                break
     return S
+
+
+def fit_panda_spheres(model: Any) -> dict[str, np.ndarray]:
+    """Fit every body (``right_finger`` reuses ``left_finger``: the frames are mirrored)."""
+    BV = body_vertices(model)
+    out = {}
+    for body, k in NUM_SPHERES.items():
+        V = BV[body]
+        if body == "link0":  # stay 5 mm above the table; the 1 cm mounting plate is not fitted
+            S = fit_body(V[V[:, 2] >= 0.01], k, tol=-0.004, halfspace=(2, 0.005))
+        elif body == "left_finger":  # pads at y = 0 stay uncovered (within 5 mm)
+            S = fit_body(V, k, tol=-0.005, halfspace=(1, 0.0))
+        else:
+            S = fit_body(V, k)
+        out[body] = S
+    out["right_finger"] = out["left_finger"]
+    return out
+
+
+def self_collision_pairs(robot: Any, *, n_samples: int = 4096, margin: float = 0.01,
+                         refine_steps: int = 200, seed: int = 0) -> np.ndarray:
+    """(P, 2) sphere pairs by the rule in ``panda_spheres.py`` (deterministic, seeded)."""
+    import jax
+    import jax.numpy as jnp
+
+    link = robot.sphere_link
+    a, b = np.triu_indices(robot.num_spheres, 1)
+    cand = np.abs(link[a] - link[b]) >= 2  # not the same link, not adjacent links
+    a, b = a[cand], b[cand]
+    lo, hi = robot.joint_limits
+    radii = np.asarray(robot.sphere_radii)
+
+    def dist(q: Any) -> Any:
+        c, _ = robot.collision_spheres(q)
+        return jnp.linalg.norm(c[a] - c[b], axis=-1) - radii[a] - radii[b]
+
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(lo, hi, size=(n_samples, len(lo)))
+    D = np.asarray(jax.jit(jax.vmap(dist))(Q))  # (N, P)
+    starts = Q[np.argsort(D, axis=0)[:4]]  # (4, P, n): the 4 closest samples of each pair
+    pair_ids = np.broadcast_to(np.arange(len(a)), starts.shape[:2])
+
+    def one(q: Any, k: Any) -> Any:
+        return dist(q)[k]
+
+    grad = jax.jit(jax.vmap(jax.vmap(jax.value_and_grad(one))))
+    q, best = jnp.asarray(starts), D.min(axis=0)
+    for _ in range(refine_steps):  # projected gradient descent on each pair's distance
+        d, g = grad(q, pair_ids)
+        best = np.minimum(best, np.asarray(d).min(axis=0))
+        step = 0.05 * g / (jnp.linalg.norm(g, axis=-1, keepdims=True) + 1e-12)
+        q = jnp.clip(q - step, lo, hi)
+    at_q0 = np.asarray(dist((lo + hi) / 2))
+    keep = (best < margin) & (at_q0 > 0.0)
+    return np.stack([a[keep], b[keep]], axis=1)
+
+
+def _write(spheres: dict[str, np.ndarray], pairs: np.ndarray, path: str) -> None:
+    with open(path) as f:
+        text = f.read()
+    head = text[: text.index("SPHERES")]
+    lines = [head.rstrip() + "\n", "", "SPHERES: dict[str, tuple[tuple[float, float, float, float], ...]] = {"]
+    for body, S in spheres.items():
+        lines.append(f"    {body!r}: (")
+        lines += [f"        ({c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f}, {c[3]:.4f})," for c in S]
+        lines.append("    ),")
+    lines += ["}", "", "SELF_COLLISION_PAIRS: tuple[tuple[int, int], ...] = ("]
+    for k in range(0, len(pairs), 8):
+        lines.append("    " + " ".join(f"({i}, {j})," for i, j in pairs[k : k + 8]))
+    lines += [")", ""]
+    with open(path, "w") as f:
+        f.write("\n".join(lines))
+
+
+def main() -> None:
+    """Refit the spheres and the pairs and rewrite ``panda_spheres.py``."""
+    from pbds.robots import panda_spheres
+    from pbds.robots.panda import Panda
+
+    spheres = fit_panda_spheres(load_mujoco_panda())
+    # Round like the written file, so that the pairs are computed for the stored numbers.
+    spheres = {k: np.round(v, 4) for k, v in spheres.items()}
+    spheres = {k: np.c_[v[:, :3], np.maximum(v[:, 3], 0.0)] for k, v in spheres.items()}
+    panda_spheres.SPHERES = {k: tuple(map(tuple, v)) for k, v in spheres.items()}
+    panda_spheres.SELF_COLLISION_PAIRS = ()
+    pairs = self_collision_pairs(Panda())
+    _write(spheres, pairs, panda_spheres.__file__)
+    print(f"{sum(map(len, spheres.values()))} spheres, {len(pairs)} self-collision pairs")
+
+
+if __name__ == "__main__":
+    main()

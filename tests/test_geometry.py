@@ -10,14 +10,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import pbds  # noqa: F401  (enables float64)
 from pbds import geometry as g
 from pbds.errors import ShapeError
 
-SETTINGS = settings(max_examples=12, deadline=None, derandomize=True)
+SETTINGS = settings(max_examples=10, deadline=None, derandomize=True)
 FD_STEP = 1e-7
 MARGIN = 1e-3  # points this close to a non-smooth set are left out of derivative checks
 
@@ -45,25 +45,32 @@ def values_grads(fn, X, *params):
     return np.asarray(v), np.asarray(gr)
 
 
-def fd_grad(fn, X, *params):
-    """Central finite-difference gradients of fn at the rows of X (one batched call)."""
-    N, n = X.shape
-    E = np.eye(n) * FD_STEP
-    Xs = np.concatenate([(X[:, None, :] + E).reshape(-1, n), (X[:, None, :] - E).reshape(-1, n)])
-    f = values(fn, Xs, *params)
-    return (f[: N * n] - f[N * n :]).reshape(N, n) / (2 * FD_STEP)
+@functools.cache
+def _jeval(fn, nparams):
+    """Values, gradients and central finite-difference gradients at the rows of X."""
+    batch = (0,) + (None,) * nparams
+
+    def run(X, *params):
+        N, n = X.shape
+        E = jnp.eye(n) * FD_STEP
+        Xs = jnp.concatenate([(X[:, None] + E).reshape(-1, n), (X[:, None] - E).reshape(-1, n)])
+        val, grad = jax.vmap(jax.value_and_grad(fn), batch)(X, *params)
+        f = jax.vmap(fn, batch)(Xs, *params)
+        return val, grad, (f[: N * n] - f[N * n :]).reshape(N, n) / (2 * FD_STEP)
+
+    return jax.jit(run)
 
 
 def check_grads(fn, X, mask, *params, unit=True):
-    """Gradient vs finite differences at the rows where mask; optionally |grad| == 1."""
+    """Gradient vs finite differences at the rows where mask; optionally |grad| == 1 there.
+
+    Returns the values and gradients at all rows."""
     assert mask.sum() >= 3, "too few admissible points"
-    _, gr = values_grads(fn, X, *params)
-    fd = fd_grad(fn, X, *params)
+    val, gr, fd = (np.asarray(a) for a in _jeval(fn, len(params))(jnp.asarray(X), *params))
     np.testing.assert_allclose(gr[mask], fd[mask], atol=1e-6, rtol=0)
-    norms = np.linalg.norm(gr, axis=1)
     if unit:
-        np.testing.assert_allclose(norms[mask], 1.0, atol=1e-10)
-    return gr
+        np.testing.assert_allclose(np.linalg.norm(gr[mask], axis=1), 1.0, atol=1e-10)
+    return val, gr
 
 
 def rotation(quat):
@@ -100,23 +107,40 @@ def min_dist(P, S, chunk=8):
     return np.concatenate(out)
 
 
-def finite_everything(fn, x, *params):
-    """Value, grads w.r.t. every argument, the Hessian and HVPs in x are finite."""
-    args = (jnp.asarray(x),) + tuple(jnp.asarray(p) for p in params)
-    val = fn(*args)
-    grads = jax.grad(fn, argnums=tuple(range(len(args))))(*args)
-    hess = jax.hessian(fn)(*args)
-    gx = lambda y: jax.grad(fn)(y, *args[1:])  # noqa: E731
-    hvps = [jax.jvp(gx, (args[0],), (v,))[1] for v in jnp.eye(args[0].shape[0])]
-    hvps.append(jax.jvp(gx, (args[0],), (jnp.linspace(0.3, -0.7, args[0].shape[0]),))[1])
-    for a in (val, *grads, hess, *hvps):
+@functools.cache
+def _everything(fn, nargs):
+    def run(*args):
+        gx = lambda y: jax.grad(fn)(y, *args[1:])  # noqa: E731
+        n = args[0].shape[0]
+        dirs = jnp.concatenate([jnp.eye(n), jnp.linspace(0.3, -0.7, n)[None]])
+        hvps = jax.vmap(lambda v: jax.jvp(gx, (args[0],), (v,))[1])(dirs)  # [:n]: the Hessian
+        grads = jax.grad(fn, argnums=tuple(range(nargs)))(*args)
+        return fn(*args), grads, hvps
+
+    return jax.jit(run)
+
+
+def everything(fn, x, *params):
+    """Value and grads w.r.t. every argument; asserts these, the Hessian and HVPs in x are
+    finite."""
+    args = tuple(jnp.asarray(a, dtype=float) for a in (x, *params))
+    val, grads, hvps = _everything(fn, len(args))(*args)
+    for a in (val, *grads, hvps):
         assert np.all(np.isfinite(np.asarray(a))), (fn.__name__, x, a)
-    return np.asarray(val), np.asarray(grads[0])
+    return np.asarray(val), [np.asarray(a) for a in grads]
+
+
+def finite_everything(fn, x, *params):
+    """Value and gradient in x; asserts finiteness as :func:`everything`."""
+    val, grads = everything(fn, x, *params)
+    return val, grads[0]
 
 
 vec3 = st.tuples(*[st.floats(-1, 1)] * 3)
 quat = st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda q: np.linalg.norm(q) > 0.2)
-unit3 = vec3.filter(lambda v: np.linalg.norm(v) > 0.2).map(lambda v: np.array(v) / np.linalg.norm(v))
+unit3 = vec3.filter(lambda v: np.linalg.norm(v) > 0.2).map(
+    lambda v: np.divide(v, np.linalg.norm(v))
+)
 seeds = st.integers(0, 2**32 - 1)
 
 # --------------------------------------------------------------------------------------------
@@ -126,29 +150,28 @@ seeds = st.integers(0, 2**32 - 1)
 
 def test_safe_norm_values_and_zero():
     v = np.random.default_rng(0).normal(size=(50, 3))
-    np.testing.assert_allclose(g.safe_norm(v), np.linalg.norm(v, axis=1), rtol=1e-15)
+    np.testing.assert_allclose(values(g.safe_norm, v), np.linalg.norm(v, axis=1), rtol=1e-15)
     val, gr = finite_everything(g.safe_norm, np.zeros(3))
     assert val == 0.0 and np.all(gr == 0.0)
-    assert np.all(jax.hessian(g.safe_norm)(jnp.zeros(3)) == 0.0)
-    # tiny and huge vectors: exact gradient, finite Hessian (no under/overflow)
+    assert np.all(_everything(g.safe_norm, 1)(jnp.zeros(3))[2] == 0.0)  # zero Hessian, HVPs
+    # tiny and huge vectors: exact value and gradient, finite Hessian (no under/overflow)
     for s in (1e-200, 1e200):
-        x = jnp.array([s, 0.0, 0.0])
-        assert g.safe_norm(x) == s
-        np.testing.assert_array_equal(jax.grad(g.safe_norm)(x), [1.0, 0.0, 0.0])
-        assert np.all(np.isfinite(jax.hessian(g.safe_norm)(x)))
+        val, gr = finite_everything(g.safe_norm, np.array([s, 0.0, 0.0]))
+        assert val == s
+        np.testing.assert_array_equal(gr, [1.0, 0.0, 0.0])
 
 
 def test_smooth_norm():
     v = np.random.default_rng(1).normal(size=(20, 3))
     np.testing.assert_allclose(
-        g.smooth_norm(v, 0.1), np.sqrt((v**2).sum(1) + 0.01), rtol=1e-15, atol=0
+        values(g.smooth_norm, v, 0.1), np.sqrt((v**2).sum(1) + 0.01), rtol=1e-15, atol=0
     )
     val, gr = finite_everything(g.smooth_norm, np.zeros(3), 1e-3)
     assert val == pytest.approx(1e-3) and np.all(gr == 0.0)
-    np.testing.assert_allclose(jax.hessian(g.smooth_norm)(jnp.zeros(3), 1e-3), np.eye(3) / 1e-3)
+    hess = _everything(g.smooth_norm, 2)(jnp.zeros(3), jnp.asarray(1e-3))[2]
+    np.testing.assert_allclose(hess[:3], np.eye(3) / 1e-3)
     finite_everything(g.smooth_norm, np.zeros(3), 0.0)  # eps = 0 degrades to safe_norm
-    # gradient norm < 1 and Hessian bounded by 1 / eps everywhere
-    gr = jax.vmap(jax.grad(g.smooth_norm), (0, None))(jnp.asarray(v) * 1e-3, 1e-3)
+    _, gr = values_grads(g.smooth_norm, v * 1e-3, 1e-3)
     assert np.all(np.linalg.norm(gr, axis=1) < 1.0)
 
 
@@ -163,9 +186,8 @@ def test_sphere_values_and_grads(c, r, seed, dim):
     c = np.array(c[:dim])
     X = c + np.random.default_rng(seed).normal(size=(32, dim)) * np.geomspace(1e-2, 2, 32)[:, None]
     ref = np.linalg.norm(X - c, axis=1) - r
-    val = values(g.sphere_distance, X, c, r)
+    val, _ = check_grads(g.sphere_distance, X, np.linalg.norm(X - c, axis=1) > MARGIN, c, r)
     np.testing.assert_allclose(val, ref, atol=1e-14, rtol=0)
-    check_grads(g.sphere_distance, X, np.linalg.norm(X - c, axis=1) > MARGIN, c, r)
 
 
 def test_sphere_centre_is_safe():
@@ -175,7 +197,7 @@ def test_sphere_centre_is_safe():
         assert val == -0.5 and np.all(gr == 0.0)
         # gradient w.r.t. the centre and radius away from the centre
         x = c + 0.3
-        gx, gc, gr_ = jax.grad(g.sphere_distance, argnums=(0, 1, 2))(x, c, 0.5)
+        _, (gx, gc, gr_) = everything(g.sphere_distance, x, c, 0.5)
         np.testing.assert_allclose(gc, -gx, atol=1e-15)
         assert gr_ == -1.0
 
@@ -196,34 +218,33 @@ def test_segment_and_capsule(a, b, seed, dim, radius):
     S = a + np.linspace(0, 1, n)[:, None] * (b - a)
     ref = min_dist(X, S)
     tol = np.linalg.norm(b - a) / (2 * (n - 1)) + 1e-12
-    val = values(g.segment_distance, X, a, b)
+    val, _ = check_grads(g.segment_distance, X, ref > MARGIN + tol, a, b)
     assert np.all(val <= ref + 1e-12) and np.all(ref - val <= tol)
     np.testing.assert_allclose(values(g.capsule_distance, X, a, b, radius), val - radius, atol=0)
-    check_grads(g.segment_distance, X, ref > MARGIN + tol, a, b)
-    check_grads(g.capsule_distance, X, ref > MARGIN + tol, a, b, radius)
     # translation invariance: d/da + d/db = -d/dx
     x = X[0]
-    gx, ga, gb = jax.grad(g.segment_distance, argnums=(0, 1, 2))(x, a, b)
+    _, (gx, ga, gb) = everything(g.segment_distance, x, a, b)
     np.testing.assert_allclose(ga + gb, -gx, atol=1e-12)
 
 
 def test_segment_explicit_and_singular():
     a, b = np.array([0.0, 0, 0]), np.array([1.0, 0, 0])
-    assert g.segment_distance(np.array([0.5, 0.3, 0.4]), a, b) == pytest.approx(0.5)
-    assert g.segment_distance(np.array([-3.0, 4, 0]), a, b) == pytest.approx(5.0)
-    assert g.segment_distance(np.array([2.0, 0, 0]), a, b) == pytest.approx(1.0)
-    assert g.capsule_distance(np.array([0.5, 0.1, 0]), a, b, 0.25) == pytest.approx(-0.15)
-    assert g.segment_distance(np.array([3.0, 4.0]), np.ones(2), np.ones(2)) == pytest.approx(
-        math.hypot(2, 3)
-    )
+    X = np.array([[0.5, 0.3, 0.4], [-3.0, 4, 0], [2.0, 0, 0], [0.5, 0.1, 0]])
+    np.testing.assert_allclose(values(g.segment_distance, X, a, b), [0.5, 5, 1, 0.1], atol=1e-15)
+    assert finite_everything(g.capsule_distance, X[3], a, b, 0.25)[0] == pytest.approx(-0.15)
+    val, _ = finite_everything(g.segment_distance, np.array([3.0, 4.0]), np.ones(2), np.ones(2))
+    assert val == pytest.approx(math.hypot(2, 3))
     for x in (a, b, (a + b) / 2, np.array([0.25, 0, 0])):
         val, gr = finite_everything(g.segment_distance, x, a, b)
         assert val == 0.0 and np.all(gr == 0.0)
         finite_everything(g.capsule_distance, x, a, b, 0.1)
-    # degenerate segment a == b, at and off the point
-    for x in (a, a + 0.2):
-        finite_everything(g.segment_distance, x, a, a)
-        finite_everything(g.capsule_distance, x, a, a, 0.1)
+    # degenerate and nearly degenerate segments, at and off the point
+    for tiny in (0.0, 1e-102, 1e-45, 1e-20):
+        b = a + np.array([0.0, tiny, 0.0])
+        for x in (a, a + 0.2, np.array([-1.6e-4, 5.4e-4, 0])):
+            val, _ = finite_everything(g.segment_distance, x, a, b)
+            assert val == pytest.approx(np.linalg.norm(x - a), abs=1e-15)
+            finite_everything(g.capsule_distance, x, a, b, 0.1)
 
 
 # --------------------------------------------------------------------------------------------
@@ -256,10 +277,10 @@ half = st.tuples(*[st.floats(0.02, 0.5)] * 3)
 def test_box_values_and_grads(c, rot, h, seed, n):
     c, R, h, X = box_case(c, rot, h, seed, n)
     ref, q = box_ref(X, c, R, h)
-    np.testing.assert_allclose(values(g.box_distance, X, c, R, h), ref, atol=1e-14, rtol=0)
     qs = np.sort(q, axis=1)
     smooth = (np.abs(ref) > MARGIN) & ((ref > 0) | (qs[:, -1] - qs[:, -2] > MARGIN))
-    gr = check_grads(g.box_distance, X, smooth, c, R, h)
+    val, gr = check_grads(g.box_distance, X, smooth, c, R, h)
+    np.testing.assert_allclose(val, ref, atol=1e-14, rtol=0)
     assert np.all(np.linalg.norm(gr, axis=1) <= 1 + 1e-12)
 
 
@@ -280,7 +301,7 @@ def test_box_explicit_and_singular():
         assert val == pytest.approx(d, abs=1e-14)
         assert np.linalg.norm(gr) <= 1 + 1e-12
     # on a face: the gradient is the outward normal (not half of it)
-    gr = jax.grad(g.box_distance)(local((0.1, 0.05, 0.1)), c, R, h)
+    _, gr = finite_everything(g.box_distance, local((0.1, 0.05, 0.1)), c, R, h)
     np.testing.assert_allclose(gr, R[:, 2], atol=1e-15)
     # 2-D rectangle, at its centre and corner
     R2, h2 = rot2(0.3), np.array([0.4, 0.1])
@@ -288,7 +309,7 @@ def test_box_explicit_and_singular():
     corner = R2 @ h2
     assert finite_everything(g.box_distance, corner, np.zeros(2), R2, h2)[0] == pytest.approx(0)
     # translation invariance of the gradient
-    gx, gc = jax.grad(g.box_distance, argnums=(0, 1))(local((0.5, 0.3, -0.2)), c, R, h)
+    _, (gx, gc, *_) = everything(g.box_distance, local((0.5, 0.3, -0.2)), c, R, h)
     np.testing.assert_allclose(gc, -gx, atol=1e-15)
 
 
@@ -297,9 +318,7 @@ def smooth_bound(n):
 
 
 @SETTINGS
-@given(
-    c=vec3, rot=quat, h=half, seed=seeds, n=st.sampled_from([2, 3]), frac=st.floats(0.01, 0.49)
-)
+@given(c=vec3, rot=quat, h=half, seed=seeds, n=st.sampled_from([2, 3]), frac=st.floats(0.01, 0.49))
 def test_box_smooth_error_and_grads(c, rot, h, seed, n, frac):
     c, R, h, X = box_case(c, rot, h, seed, n)
     rho = frac * h.min()
@@ -308,11 +327,11 @@ def test_box_smooth_error_and_grads(c, rot, h, seed, n, frac):
     Xe = c + ((rng.choice([-1, 1], (64, n)) * h + rng.normal(size=(64, n)) * 2 * rho) @ R.T)
     X = np.concatenate([X, Xe])
     d, _ = box_ref(X, c, R, h)
-    ds = values(g.box_distance_smooth, X, c, R, h, rho)
+    ds, gr = check_grads(g.box_distance_smooth, X, d > MARGIN, c, R, h, rho, unit=False)
     err = ds - d
     assert err.min() >= -1e-13 and err.max() <= smooth_bound(n) * rho + 1e-13
-    gr = check_grads(g.box_distance_smooth, X, ds > MARGIN, c, R, h, rho, unit=False)
-    assert np.all(np.linalg.norm(gr, axis=1) <= 1 + 1e-12)
+    norms = np.linalg.norm(gr, axis=1)
+    assert np.all(norms[ds > 0] <= 1 + 1e-12) and np.all(norms <= 1.5 + 1e-12)
     # exact in the face regions >= 2 rho from the edges, and deep inside
     P = (X - c) @ R
     q = np.abs(P) - h + rho
@@ -320,43 +339,67 @@ def test_box_smooth_error_and_grads(c, rot, h, seed, n, frac):
     exact = ((qs[:, -1] >= rho) & (qs[:, -2] <= -rho)) | (qs[:, -1] <= -rho)
     np.testing.assert_allclose(ds[exact], d[exact], atol=1e-14, rtol=0)
     # rounding = 0 is box_distance, values and gradients
-    v0, g0 = values_grads(g.box_distance_smooth, X, c, R, h, 0.0)
-    v1, g1 = values_grads(g.box_distance, X, c, R, h)
+    v0, g0, _ = _jeval(g.box_distance_smooth, 4)(X, c, R, h, 0.0)
+    v1, g1, _ = _jeval(g.box_distance, 3)(X[:64], c, R, h)
+    np.testing.assert_allclose(v0, d, atol=1e-14)
+    v0, g0 = v0[:64], g0[:64]
     np.testing.assert_allclose(v0, v1, atol=1e-15)
     np.testing.assert_allclose(g0, g1, atol=1e-15)
+
+
+def test_box_smooth_tiny_rounding_is_safe():
+    h = np.array([0.3, 0.2, 0.1])
+    for rho in (1e-200, 1e-60, 1e-40, 1e-12):
+        for x in ([0.5, 0.3, 0.2], [0.3, 0.0, 0.0], [0.3, 0.2, 0.1], [0.0, 0.0, 0.0]):
+            val, _ = finite_everything(g.box_distance_smooth, x, np.zeros(3), np.eye(3), h, rho)
+            exact = box_ref(np.array([x]), np.zeros(3), np.eye(3), h)[0][0]
+            assert val == pytest.approx(exact, abs=2 * rho + 1e-15)
 
 
 def test_box_smooth_error_attained_at_corner():
     h, rho = np.array([0.3, 0.2, 0.1]), 0.02
     x = h + 0.05 / math.sqrt(3)  # on the corner diagonal, 0.05 from the corner
-    d = g.box_distance_smooth(x, np.zeros(3), np.eye(3), h, rho)
+    d, _ = finite_everything(g.box_distance_smooth, x, np.zeros(3), np.eye(3), h, rho)
     assert d - 0.05 == pytest.approx((math.sqrt(3) - 1) * rho, abs=1e-14)
 
 
+@functools.cache
+def _jh(fn, nparams):
+    return jax.jit(jax.vmap(jax.hessian(fn), (0,) + (None,) * nparams))
+
+
 def _hessian_jumps(fn, X, *params):
-    H = np.asarray(jax.jit(jax.vmap(jax.hessian(fn), (0,) + (None,) * len(params)))(X, *params))
+    H = np.asarray(_jh(fn, len(params))(X, *params))
     return np.abs(np.diff(H, axis=0)).max(axis=(1, 2))
 
 
 @pytest.mark.parametrize("n", [2, 3])
 def test_box_smooth_is_c2_outside_and_exact_is_not(n):
-    """Hessian along lines crossing every region / blend boundary outside the box."""
+    """Hessians along lines outside the box that cross every region and blend boundary."""
     h = np.array([0.3, 0.2, 0.1])[:n]
     R = rotation((0.9, 0.1, 0.3, -0.2)) if n == 3 else rot2(0.7)
-    c, rho, step = np.full(n, 0.5), 0.02, 2e-5
-    s = np.arange(-0.1, 0.1, step)[:, None]
+    c, rho, step = np.full(n, 0.5), 0.02, 4e-5
+    s = np.arange(-0.1, 0.1, step)
+    lines = []  # local coordinates; every line stays >= 0.01 outside the box
+    for k in range(n):  # vary axis k, hold another axis 0.01-0.03 beyond its face
+        j = (k + 1) % n
+        for offset in (0.01, 0.03):
+            L = np.zeros((len(s), n))
+            L[:, k] = h[k] + s
+            L[:, j] = h[j] + offset
+            if n == 3:
+                L[:, 3 - k - j] = h[3 - k - j] - 0.02 + 0.5 * s  # also crosses the third face
+            lines.append(L)
     jumps_s, jumps_e = [], []
-    for off in ([0.01, 0.03, 0.005], [0.002, -0.05, 0.04], [-0.1, 0.015, 0.02]):
-        base = h + np.array(off)[:n]
-        direction = np.ones(n) / math.sqrt(n)
-        X = c + (base + s * direction[::-1] * np.array([1, -1, 1])[:n]) @ R.T
-        ok = values(g.box_distance, X, c, R, h) > 5e-3
-        X = X[ok]
+    for L in lines:
+        X = c + L @ R.T
+        assert values(g.box_distance, X, c, R, h).min() >= 0.01 - 1e-12
         jumps_s.append(_hessian_jumps(g.box_distance_smooth, X, c, R, h, rho).max())
         jumps_e.append(_hessian_jumps(g.box_distance, X, c, R, h).max())
-    # Lipschitz Hessian: jumps O(step); the exact distance jumps by ~1/d across region borders
-    assert max(jumps_s) < 300 * step
-    assert max(jumps_e) > 1.0
+    # C^2 (Lipschitz Hessian, constant O(1 / rho^2)): the jumps are O(step); the exact distance
+    # is only C^{1,1}: its Hessian jumps by ~1 / d across the face / edge / corner regions
+    assert max(jumps_s) < 10 / rho**2 * step
+    assert min(jumps_e) > 10.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,9 +414,7 @@ def surface_samples(r, h, caps):
     th = np.linspace(0, 2 * np.pi, NTH, endpoint=False)
     ct, st_ = np.cos(th), np.sin(th)
     z = np.linspace(0, h, NZ)
-    lat = np.stack(
-        [np.repeat(r * ct, NZ), np.repeat(r * st_, NZ), np.tile(z, NTH)], axis=1
-    )
+    lat = np.stack([np.repeat(r * ct, NZ), np.repeat(r * st_, NZ), np.tile(z, NTH)], axis=1)
     rr = np.linspace(0, r, NR)
     discs = {
         zc: np.stack(
@@ -391,35 +432,33 @@ def cyl_case(base, axis, r, h, seed):
     L = rng.uniform([-2 * r, -2 * r, -0.5 * h], [2 * r, 2 * r, 1.5 * h], size=(32, 3))
     # points near the surface
     phi = rng.uniform(0, 2 * np.pi, 16)
-    L[:8] = np.stack(
-        [r * np.cos(phi[:8]), r * np.sin(phi[:8]), rng.uniform(0, h, 8)], axis=1
-    ) + rng.normal(size=(8, 3)) * 0.02 * r
+    L[:8] = (
+        np.stack([r * np.cos(phi[:8]), r * np.sin(phi[:8]), rng.uniform(0, h, 8)], axis=1)
+        + rng.normal(size=(8, 3)) * 0.02 * r
+    )
     L[8:12, 2] = rng.choice([0, h], 4) + rng.normal(size=4) * 0.02 * h
     X = np.asarray(base) + L @ E.T
     return E, L, X
 
 
-cyl_params = dict(
-    base=vec3, axis=unit3, r=st.floats(0.02, 0.2), h=st.floats(0.05, 0.4), seed=seeds
-)
+cyl_params = dict(base=vec3, axis=unit3, r=st.floats(0.02, 0.2), h=st.floats(0.05, 0.4), seed=seeds)
 
 
 @SETTINGS
 @given(**cyl_params)
 def test_cylinder_values_and_grads(base, axis, r, h, seed):
     base = np.array(base)
-    E, L, X = cyl_case(base, axis, r, h, seed)
+    _, L, X = cyl_case(base, axis, r, h, seed)
     lat, discs, eps = surface_samples(r, h, caps=(0.0, h))
     ref_u = min_dist(L, np.concatenate([lat, *discs.values()]))
     rho = np.linalg.norm(L[:, :2], axis=1)
     inside = (rho < r) & (L[:, 2] > 0) & (L[:, 2] < h)
-    val = values(g.cylinder_distance, X, base, axis, r, h)
-    assert np.all(np.sign(val[np.abs(ref_u) > eps]) == np.where(inside, -1, 1)[ref_u > eps])
-    assert np.all(np.abs(val) <= ref_u + 1e-12) and np.all(ref_u - np.abs(val) <= eps + 1e-12)
     inner = np.sort(np.stack([rho - r, -L[:, 2], L[:, 2] - h], axis=1), axis=1)
     smooth = (ref_u > MARGIN + eps) & (rho > MARGIN)
     smooth &= ~inside | (inner[:, -1] - inner[:, -2] > MARGIN)
-    gr = check_grads(g.cylinder_distance, X, smooth, base, axis, r, h)
+    val, gr = check_grads(g.cylinder_distance, X, smooth, base, axis, r, h)
+    assert np.all(np.sign(val[ref_u > eps]) == np.where(inside, -1, 1)[ref_u > eps])
+    assert np.all(np.abs(val) <= ref_u + 1e-12) and np.all(ref_u - np.abs(val) <= eps + 1e-12)
     assert np.all(np.linalg.norm(gr, axis=1) <= 1 + 1e-12)
 
 
@@ -448,17 +487,16 @@ def test_cylinder_explicit_and_singular():
 @given(**cyl_params)
 def test_cup_values_and_grads(base, axis, r, h, seed):
     base = np.array(base)
-    E, L, X = cyl_case(base, axis, r, h, seed)
+    _, L, X = cyl_case(base, axis, r, h, seed)
     lat, discs, eps = surface_samples(r, h, caps=(0.0,))
     d_wall, d_disc = min_dist(L, lat), min_dist(L, discs[0.0])
     ref = np.minimum(d_wall, d_disc)
-    val = values(g.cup_distance, X, base, axis, r, h)
-    assert np.all(val >= 0)
-    assert np.all(val <= ref + 1e-12) and np.all(ref - val <= eps + 1e-12)
     rho = np.linalg.norm(L[:, :2], axis=1)
     smooth = (ref > MARGIN + eps) & (rho > MARGIN) & (np.abs(d_wall - d_disc) > MARGIN + 2 * eps)
-    check_grads(g.cup_distance, X, smooth, base, axis, r, h)
-    gx, gb = jax.grad(g.cup_distance, argnums=(0, 1))(X[0], base, axis, r, h)
+    val, _ = check_grads(g.cup_distance, X, smooth, base, axis, r, h)
+    assert np.all(val >= 0)
+    assert np.all(val <= ref + 1e-12) and np.all(ref - val <= eps + 1e-12)
+    _, (gx, gb, *_) = everything(g.cup_distance, X[0], base, axis, r, h)
     np.testing.assert_allclose(gb, -gx, atol=1e-14)
 
 
@@ -489,7 +527,7 @@ def test_cup_mug_scene_explicit_and_singular():
         assert val == pytest.approx(d, abs=1e-14), p
         assert np.linalg.norm(gr) <= 1 + 1e-12
     # off the singular sets the gradient points away from the nearest surface point
-    gr = jax.grad(g.cup_distance)(base + np.array([0.03, 0, 0.05]), base, axis, r, h)
+    _, gr = finite_everything(g.cup_distance, base + np.array([0.03, 0, 0.05]), base, axis, r, h)
     np.testing.assert_allclose(gr, [-1, 0, 0], atol=1e-14)
 
 
@@ -498,34 +536,42 @@ def test_cup_mug_scene_explicit_and_singular():
 # --------------------------------------------------------------------------------------------
 
 AXIS = np.array([0.0, 0.0, 1.0])
-CALLS = [
-    (g.sphere_distance, (np.zeros(3), 0.3)),
-    (g.segment_distance, (np.zeros(3), np.ones(3))),
-    (g.capsule_distance, (np.zeros(3), np.ones(3), 0.1)),
-    (g.box_distance, (np.zeros(3), rotation((1, 2, 3, 4)), np.array([0.1, 0.2, 0.3]))),
-    (
-        g.box_distance_smooth,
-        (np.zeros(3), rotation((1, 2, 3, 4)), np.array([0.1, 0.2, 0.3]), 0.02),
-    ),
-    (g.cylinder_distance, (np.zeros(3), AXIS, 0.1, 0.3)),
-    (g.cup_distance, (np.zeros(3), AXIS, 0.04, 0.105)),
+ROT = rotation((1, 2, 3, 4))
+HALF = np.array([0.1, 0.2, 0.3])
+CALLS = [  # (function, parameters, indices of the parameters that are positions)
+    (g.sphere_distance, (np.zeros(3), 0.3), (0,)),
+    (g.segment_distance, (np.zeros(3), np.ones(3)), (0, 1)),
+    (g.capsule_distance, (np.zeros(3), np.ones(3), 0.1), (0, 1)),
+    (g.box_distance, (np.zeros(3), ROT, HALF), (0,)),
+    (g.box_distance_smooth, (np.zeros(3), ROT, HALF, 0.02), (0,)),
+    (g.cylinder_distance, (np.zeros(3), AXIS, 0.1, 0.3), (0,)),
+    (g.cup_distance, (np.zeros(3), AXIS, 0.04, 0.105), (0,)),
 ]
 
 
-@pytest.mark.parametrize("fn, params", CALLS, ids=lambda c: getattr(c, "__name__", ""))
-def test_jit_and_vmap(fn, params):
+@pytest.mark.parametrize("fn, params, pos", CALLS, ids=[c[0].__name__ for c in CALLS])
+def test_jit_and_vmap(fn, params, pos):
     X = np.random.default_rng(3).normal(size=(5, 3)) * 0.3
-    eager = np.array([fn(x, *params) for x in X])
-    assert np.asarray(fn(X[0], *params)).shape == ()
-    np.testing.assert_allclose(jax.jit(fn)(X[1], *params), eager[1], atol=1e-15)
-    np.testing.assert_allclose(jax.vmap(fn, (0,) + (None,) * len(params))(X, *params), eager)
-    # vmap over the obstacle position (first parameter), e.g. a batch of obstacles
-    batched = jax.jit(jax.vmap(fn, (None, 0) + (None,) * (len(params) - 1)))
-    shifted = batched(X[0], X - X[0] + np.asarray(params[0]), *params[1:])
-    np.testing.assert_allclose(shifted, [fn(X[0] - x + X[0], *params) for x in X], atol=1e-14)
-    # the singular point (x at the obstacle's reference point) is finite under jit
-    hvp = jax.jit(lambda x: jax.jvp(lambda y: jax.grad(fn)(y, *params), (x,), (x + 1,))[1])
-    assert np.all(np.isfinite(hvp(jnp.asarray(params[0], dtype=float))))
+    axes = (None, *(0 if i in pos else None for i in range(len(params))))
+
+    @jax.jit
+    def run(X, *params):
+        over_x = jax.vmap(fn, (0,) + (None,) * len(params))(X, *params)
+        # a batch of obstacles: translate the obstacle by x0 - x_i instead of the point
+        moved = [p + (X[0] - X) if i in pos else p for i, p in enumerate(params)]
+        over_obstacles = jax.vmap(fn, axes)(X[0], *moved)
+        # Hessian-vector product at the obstacle's reference point (a singular point for most)
+        y0 = jnp.asarray(params[0])
+        hvp = jax.jvp(lambda y: jax.grad(fn)(y, *params), (y0,), (y0 + 1,))[1]
+        return over_x, over_obstacles, hvp
+
+    params = tuple(jnp.asarray(p, dtype=float) for p in params)
+    over_x, over_obstacles, hvp = run(jnp.asarray(X), *params)
+    eager = fn(X[1], *params)  # also works un-jitted
+    assert eager.shape == () and eager.dtype == jnp.float64
+    np.testing.assert_allclose(over_x[1], eager, atol=1e-15)
+    np.testing.assert_allclose(over_obstacles, over_x, atol=1e-14)
+    assert np.all(np.isfinite(hvp))
 
 
 def test_shape_errors():

@@ -13,23 +13,23 @@ centre of a sphere, the axis of a cylinder wall, the diagonal planes inside a bo
 Hessian of an exact distance jumps across the boundaries of the face / edge / corner regions of a
 polytope. At the kinks these functions return the exact value and a finite *safe substitute*
 for the derivatives instead of NaN (built from :func:`safe_norm`: ``|v|`` with zero gradient and
-zero Hessian at ``v == 0``, and ``jnp.where`` guards on both branches). Gradients, Hessians and
-Hessian-vector products are finite everywhere for finite inputs.
+zero Hessian at ``v == 0``, and ``jnp.where`` guards on both branches): values, gradients
+(w.r.t. the point and the shape parameters), Hessians and Hessian-vector products are finite
+at the singular points themselves. Near a medial set the exact Hessian grows like one over the
+distance to it (e.g. ``1 / rho`` near a cylinder axis); that is geometry, not round-off.
 
-==========================  ===========  ===========================================  ==========
-function                    sign         smoothness (outside / away from the surface)  singular
-==========================  ===========  ===========================================  ==========
-:func:`sphere_distance`     signed       C-infinity except at the centre               centre
-:func:`segment_distance`    unsigned     C^{1,1} off the segment (Hessian jumps at      segment
-                                         the end planes)
-:func:`capsule_distance`    signed       as :func:`segment_distance`                    segment
-:func:`box_distance`        signed       outside C^{1,1}; C^1 across the faces;        medial set
-                                         C-infinity inside the face regions
-:func:`box_distance_smooth` signed       C^2 outside, with bounded error (see there)    medial set
-:func:`cylinder_distance`   signed       as :func:`box_distance` in the meridian plane  axis (in)
-:func:`cup_distance`        unsigned     C^{1,1} off the surface and the medial set     surface,
-                                                                                       axis, medial
-==========================  ===========  ===========================================  ==========
+Summary (sign; smoothness away from the listed singular sets; singular sets):
+
+- :func:`sphere_distance`: signed; C-infinity; the centre.
+- :func:`segment_distance`: unsigned; C^{1,1} (Hessian jumps at the end planes); the segment.
+- :func:`capsule_distance`: signed; as :func:`segment_distance`; the segment.
+- :func:`box_distance`: signed; C^{1,1} outside, C^1 across the face interiors; edges and
+  corners (on the surface) and the inner medial set.
+- :func:`box_distance_smooth`: signed, approximate (bounded error); C^2 outside; inner set only.
+- :func:`cylinder_distance`: signed; as :func:`box_distance` in the meridian plane; the rims
+  and the inner medial set (including the axis where the lateral wall is nearest).
+- :func:`cup_distance`: unsigned; C^{1,1}; the surface, the axis where the wall is nearest and
+  the inner medial set (wall and bottom equally near).
 
 Away from those sets the exact distances have gradient norm exactly 1.
 """
@@ -54,6 +54,10 @@ __all__ = [
 ]
 
 _F = jnp.float64
+# Lengths below this (1e-50, in the units of the inputs) count as zero where a length divides:
+# a segment shorter than it is a point, a rounding smaller than it is no rounding. This keeps the
+# intermediate derivatives of 1 / length finite (no inf * 0 = NaN) up to second order.
+_TINY_LENGTH = 1e-50
 
 
 def _arr(a, name: str, shape: tuple[int, ...] | None = None) -> jnp.ndarray:
@@ -130,7 +134,7 @@ def _segment_closest(x, a, b) -> jnp.ndarray:
     ab = b - a
     ap = x - a
     l2 = jnp.dot(ab, ab)
-    pos = l2 > 0.0
+    pos = l2 > _TINY_LENGTH**2
     t = jnp.where(pos, jnp.dot(ap, ab) / jnp.where(pos, l2, 1.0), 0.0)
     t = jnp.clip(t, 0.0, 1.0)
     return ap - t * ab
@@ -139,7 +143,8 @@ def _segment_closest(x, a, b) -> jnp.ndarray:
 def segment_distance(x, a, b) -> jnp.ndarray:
     r"""Unsigned distance from ``x`` to the segment ``[a, b]`` (2-D or 3-D).
 
-    Exact, also for the degenerate segment ``a == b`` (then ``|x - a|``). C^{1,1} off the
+    Exact, also for the degenerate segment ``a == b`` (then ``|x - a|``; segments shorter than
+    1e-50 are treated as the point ``a``, an error below 1e-50). C^{1,1} off the
     segment (the Hessian jumps across the planes through the end points normal to the segment);
     on the segment the value is 0 and the gradient is the zero substitute.
     """
@@ -202,13 +207,14 @@ def _smooth_relu(s, b) -> jnp.ndarray:
     r"""C^2 ramp: ``max(s, 0)`` for ``|s| >= b``, a quartic in between (``b = 0``: the ramp).
 
     Second derivative ``3 / (4 b) (1 - (s / b)^2)`` on ``(-b, b)``; ``max(s, 0) <= ramp <=
-    max(s, 0) + 3 b / 16``, slope in ``[0, 1]``.
+    max(s, 0) + 3 b / 16``, slope in ``[0, 1]``. The quartic only ever sees ``|s| <= b`` (so
+    the unused branch of the ``where`` cannot overflow and poison gradients with ``0 * inf``).
     """
-    pos = b > 0.0
+    pos = b > _TINY_LENGTH
     b_safe = jnp.where(pos, b, 1.0)
-    u = s / b_safe
+    u = jnp.clip(s, -b_safe, b_safe) / b_safe
     poly = b_safe / 16.0 * (3.0 + u * (8.0 + u * (6.0 - u * u)))
-    return jnp.where(jnp.abs(s) < b, poly, jnp.maximum(s, 0.0))
+    return jnp.where(pos & (jnp.abs(s) < b), poly, jnp.maximum(s, 0.0))
 
 
 def box_distance_smooth(x, center, R_world_box, half_extents, rounding) -> jnp.ndarray:
@@ -226,9 +232,9 @@ def box_distance_smooth(x, center, R_world_box, half_extents, rounding) -> jnp.n
     *Smooth outside* means: ``d_s`` is C^2 (its Hessian is Lipschitz) on an open set containing
     the closed exterior ``{d_s >= 0}`` - precisely, wherever ``max_i q_i > 0`` - provided
     ``0 < rounding < min(half_extents) / 2``. Its Hessian norm is bounded there by
-    ``1 / (d_s + rho) + 3 / (4 rho) <= 7 / (4 rho)``. It is 1-Lipschitz everywhere (gradient
-    norm <= 1; = 1 in the face regions). Inside it is continuous, negative and piecewise smooth
-    like :func:`box_distance`.
+    ``1 / (d_s + rho) + 3 / (4 rho) <= 7 / (4 rho)``, and its gradient norm is <= 1 there
+    (= 1 in the face regions). Inside the box it is continuous, negative and piecewise smooth
+    like :func:`box_distance`, with a kink where ``max_i q_i = 0`` and gradient norm <= 3/2.
 
     Error vs the exact box distance ``d`` (:func:`box_distance`), everywhere::
 

@@ -137,7 +137,7 @@ class Sphere(Manifold):
             pole = [e, -e]
         xs = x / jnp.linalg.norm(x)
         return switch_chart(
-            chart, [lambda y: jnp.arccos(jnp.clip(y @ pk, -1.0, 1.0)) for pk in pole], xs
+            chart, [lambda y, pk=pk: jnp.arccos(jnp.clip(y @ pk, -1.0, 1.0)) for pk in pole], xs
         )
 
     # -- projections ----------------------------------------------------------------------
@@ -232,8 +232,11 @@ class SO3(Manifold):
         return jnp.argmax(traces).astype(jnp.int32)
 
     def chart_margin(self, chart: Any, x: Array) -> Array:
-        p = self.embedding_to_chart(chart, self.project(x))
-        return jnp.pi - jnp.linalg.norm(p)
+        """pi minus the rotation angle between x and the chart's centre."""
+        R = self.project(x).reshape(3, 3)
+        traces = jnp.einsum("kij,ij->k", jnp.asarray(_SO3_CENTRES), R)
+        cos = jnp.clip((traces - 1.0) / 2.0, -1.0, 1.0)
+        return jnp.pi - jnp.arccos(cos)[chart]
 
     def project(self, x: Array) -> Array:
         U, _, Vt = jnp.linalg.svd(x.reshape(3, 3))

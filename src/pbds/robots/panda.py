@@ -42,7 +42,7 @@ import numpy as np
 
 from pbds._pytree import pytree
 from pbds.robots import panda_spheres
-from pbds.robots.serial import JointSpec, SerialRobot
+from pbds.robots.serial import JointSpec, SerialRobot, _jitted
 
 __all__ = [
     "PANDA_DH",
@@ -127,10 +127,10 @@ def panda_frames() -> dict[str, np.ndarray]:
     }
 
 
-def _panda_spheres() -> tuple[list[tuple[str, np.ndarray, float]], list[str], list[str]]:
-    """Spheres moved into link frames; returns (spheres, names, body of each sphere)."""
+def _panda_spheres() -> tuple[list[tuple[str, np.ndarray, float]], list[str]]:
+    """Spheres moved into link frames; returns (spheres, names ``body/k``)."""
     T_7 = panda_frames()
-    spheres, names, bodies = [], [], []
+    spheres, names = [], []
     for body, data in panda_spheres.SPHERES.items():
         if body in LINKS:
             link, T = body, np.eye(4)
@@ -139,8 +139,7 @@ def _panda_spheres() -> tuple[list[tuple[str, np.ndarray, float]], list[str], li
         for k, (cx, cy, cz, r) in enumerate(np.asarray(data, dtype=np.float64)):
             spheres.append((link, T[:3, :3] @ [cx, cy, cz] + T[:3, 3], float(r)))
             names.append(f"{body}/{k}")
-            bodies.append(body)
-    return spheres, names, bodies
+    return spheres, names
 
 
 @pytree
@@ -155,7 +154,7 @@ class Panda(SerialRobot):
     """
 
     def __init__(self, T_world_base: Any = None) -> None:
-        spheres, names, bodies = _panda_spheres()
+        spheres, names = _panda_spheres()
         frames = panda_frames()
         robot = SerialRobot.build(
             panda_joint_specs(),
@@ -170,10 +169,19 @@ class Panda(SerialRobot):
         for f in robot.__dataclass_fields__:
             object.__setattr__(self, f, getattr(robot, f))
 
+    def __repr__(self) -> str:
+        return SerialRobot.__repr__(self)
+
     @property
     def sphere_bodies(self) -> tuple[str, ...]:
         """Body (``link0``..``link7``, ``hand``, ``left_finger``, ``right_finger``) per sphere."""
         return tuple(n.split("/")[0] for n in self.sphere_names)
+
+    @property
+    def moving_spheres(self) -> np.ndarray:
+        """Indices of the spheres not on the fixed base ``link0`` (the ones to keep away from
+        obstacles; the base spheres only matter for self-collision)."""
+        return np.flatnonzero(self.sphere_link != 0)
 
     @property
     def q0(self) -> np.ndarray:
@@ -193,15 +201,23 @@ class Panda(SerialRobot):
         return self._frame(q, "hand")
 
     def hand_pose(self, q: Any) -> jax.Array:
-        """(4, 4) world pose ``T_world_hand_centre`` of the hand centre (grasp point)."""
+        """(4, 4) world pose ``T_world_hand_centre`` of the hand centre (grasp point).
+
+        Same orientation as the hand: column 2 (z) is the approach axis, column 1 (y) the
+        finger-closing direction (towards ``left_finger``).
+        """
         return self._frame(q, "hand_centre")
 
+    @_jitted()
     def hand_position(self, q: Any) -> jax.Array:
         """(3,) world position of the hand centre."""
         return self.hand_pose(q)[:3, 3]
 
+    @_jitted()
     def finger_poses(self, q: Any) -> jax.Array:
         """(2, 4, 4) world poses of ``left_finger`` and ``right_finger``."""
-        T_world_link7 = self.link_poses(q)[7]
-        T = jnp.asarray(self.T_link_frame)[np.array([3, 4])]
-        return T_world_link7 @ T
+        T_world_link7 = self.link_poses(q)[LINKS.index("link7")]
+        idx = np.array(
+            [self.frame_names.index("left_finger"), self.frame_names.index("right_finger")]
+        )
+        return T_world_link7 @ jnp.asarray(self.T_link_frame)[idx]

@@ -103,7 +103,6 @@ def test_rmpflow_xi_is_not_pbds_geodesic_term():
 
 def test_rmpflow_heavy_barrier_stays_finite_and_acts_as_constraint():
     # barrier (20, 2) at distance 0.1: g = e^1000 overflows float64.
-    q = np.array([1.1, 0.0]) / np.sqrt(1.0) * np.array([1.0, 1.0])
     q = OBS_C + (OBS_R + 0.1) * np.array([np.cos(0.3), np.sin(0.3)])
     n = (q - OBS_C) / np.linalg.norm(q - OBS_C)
     t = np.array([-n[1], n[0]])

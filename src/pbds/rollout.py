@@ -19,7 +19,7 @@ import numpy as np
 from pbds.errors import ConstraintViolationError, DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.policy import Node, validate_state
 
-__all__ = ["Trajectory", "barrier_distances", "rollout", "rollout_batch"]
+__all__ = ["Trajectory", "barrier_distances", "rollout", "rollout_batch", "rollout_policies"]
 
 Array = jax.Array
 
@@ -200,3 +200,33 @@ def rollout_batch(
 @functools.partial(jax.jit, static_argnums=(3, 5))
 def _batch_core(policy, X0, V0, n, dt, fixed):
     return jax.vmap(lambda a, b: _rollout_core(policy, a, b, n, dt, fixed))(X0, V0)
+
+
+def rollout_policies(
+    policies: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    charts: int | str | None = "switch",
+    on_error: str = "return",
+) -> Trajectory:
+    """Roll out B policies of one structure, stacked leaf-wise into one pytree (leading axis
+    B on every array leaf, e.g. ``jax.tree.map(lambda *a: jnp.stack(a), *policies)``), each
+    from its own state (x0, v0 of shape (B, d)), in one vmapped scan.
+
+    Inputs are not validated here (the stacked policy is not a single valid policy); use it
+    for benchmarks over many scenes sharing one compiled function.
+    """
+    M = policies.manifold
+    X0 = jnp.asarray(x0, dtype=jnp.float64)
+    V0 = jnp.asarray(v0, dtype=jnp.float64)
+    n = _steps(duration, dt)
+    outs = _policies_core(policies, X0, V0, n, float(dt), _scheme(M, charts))
+    first = jax.tree.map(lambda a: a[0], policies)
+    return _finish(first, outs, n, float(dt), on_error)
+
+
+@functools.partial(jax.jit, static_argnums=(3, 5))
+def _policies_core(policies, X0, V0, n, dt, fixed):
+    return jax.vmap(lambda p, a, b: _rollout_core(p, a, b, n, dt, fixed))(policies, X0, V0)

@@ -43,7 +43,7 @@ from pbds import manifolds, maps, tasks
 from pbds.baselines import APF, RMPflow
 from pbds.bench.scenes2d import Scene2D, classic_traps, random_scenes
 from pbds.policy import Policy
-from pbds.rollout import _rollout_core
+from pbds.rollout import rollout_policies
 
 __all__ = [
     "CONFIG",
@@ -115,13 +115,6 @@ def build_policy(method: str, scene: Scene2D, n_circles: int | None = None) -> A
     raise ValueError(f"unknown method {method!r}; choose from {METHODS}")
 
 
-def _batched_core(policies, X0, V0, n: int, dt: float):
-    return jax.vmap(lambda p, a, b: _rollout_core(p, a, b, n, dt, 0))(policies, X0, V0)
-
-
-_batched_core = jax.jit(_batched_core, static_argnums=(3,))
-
-
 def rollout_scenes(
     method: str,
     scenes: Sequence[Scene2D],
@@ -142,9 +135,8 @@ def rollout_scenes(
     stacked = jax.tree.map(lambda *a: jnp.stack(a), *policies)
     X0 = jnp.asarray(np.stack([s.start for s in scenes]))
     V0 = jnp.asarray(np.stack([s.v0 for s in scenes]))
-    n = max(1, round(duration / dt))
-    outs = _batched_core(stacked, X0, V0, n, float(dt))
-    return np.asarray(outs[0]), np.asarray(outs[1])
+    traj = rollout_policies(stacked, X0, V0, duration, dt, charts=0)
+    return traj.x, traj.v
 
 
 def evaluate(

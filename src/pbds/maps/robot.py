@@ -1,0 +1,389 @@
+"""Robot-kinematics task maps: one kinematics pass feeding batched sphere-distance families.
+
+``ArmKinematics`` is the edge map of the kinematics node of an arm policy: q (n,) -> the
+stacked world coordinates ``(c_0, ..., c_{S-1}, p, z, y)`` of S selected collision-sphere
+centres and of one tool frame (origin p, unit z and y axes), flat of length 3 S + 9. Its
+children read that vector:
+
+- ``SphereBoxDistances``: a family of sphere-vs-oriented-box signed distances
+  ``box_distance(c_i, box) - r_i`` (exact, C^{1,1} outside the box);
+- ``SphereCupDistances``: a family of sphere-vs-open-cup distances ``cup_distance(c_i) - r_i``
+  (zero-thickness wall and bottom, open top), all pairs sharing one cup pose (a leaf, so a
+  moving cup is one replaced array);
+- ``SpherePairDistances``: a family of sphere-sphere distances ``|c_a - c_b| - r_a - r_b``
+  (self-collision);
+- ``KinematicsLayout`` names the slices.
+
+Derivatives: ``ArmKinematics`` carries an analytic forward-mode rule (``jax.custom_jvp``):
+for a revolute chain the velocity of a point p fixed to link k is
+``sum_{j <= k} qd_j z_j x (p - o_j)`` and the rate of a unit axis a fixed to link k is
+``w_k x a`` with ``w_k = sum_{j <= k} qd_j z_j`` (z_j, o_j the world axis and origin of joint
+j). The rule is written with jnp ops, so nested ``jvp`` (the J-dot q-dot term of the policy)
+differentiates it again; it is much cheaper than forward-mode through the chain of 4x4
+products. It is checked against plain autodiff of the same FK in ``tests/test_mug_scene.py``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import geometry
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError, ShapeError
+from pbds.manifolds import Euclidean, Manifold
+from pbds.maps.base import Map, as_array
+
+__all__ = [
+    "ArmKinematics",
+    "KinematicsLayout",
+    "SphereBoxDistances",
+    "SphereCupDistances",
+    "SpherePairDistances",
+]
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class KinematicsLayout:
+    """Slices of the flat output of :class:`ArmKinematics` (S spheres, then one frame)."""
+
+    num_spheres: int
+
+    @property
+    def dim(self) -> int:
+        return 3 * self.num_spheres + 9
+
+    @property
+    def spheres(self) -> slice:
+        return slice(0, 3 * self.num_spheres)
+
+    @property
+    def position(self) -> slice:
+        o = 3 * self.num_spheres
+        return slice(o, o + 3)
+
+    @property
+    def z_axis(self) -> slice:
+        o = 3 * self.num_spheres + 3
+        return slice(o, o + 3)
+
+    @property
+    def y_axis(self) -> slice:
+        o = 3 * self.num_spheres + 6
+        return slice(o, o + 3)
+
+    def centres(self, x: Array) -> Array:
+        """(S, 3) sphere centres from the flat vector."""
+        return x[self.spheres].reshape(self.num_spheres, 3)
+
+
+def _revolute_chain(robot: Any) -> None:
+    if any(t != "revolute" for t in robot.joint_types):
+        raise DomainError("ArmKinematics supports chains of revolute joints only")
+
+
+@pytree
+class ArmKinematics(Map):
+    """q -> (selected sphere centres, tool-frame origin, tool z axis, tool y axis), flat.
+
+    ``robot`` is a :class:`pbds.robots.SerialRobot` of revolute joints (held as static data,
+    so its numpy constants fold at trace time), ``spheres`` the indices of the collision
+    spheres to output (default: all), ``frame`` the tool frame (a link or extra frame name).
+    ``analytic=True`` (default) uses the closed-form forward-mode rule of the module
+    docstring; ``False`` differentiates the FK by plain autodiff (reference).
+    """
+
+    robot: Any = static()
+    spheres: tuple[int, ...] = static()
+    frame: str = static(default="hand_centre")
+    analytic: bool = static(default=True)
+
+    def __init__(
+        self,
+        robot: Any,
+        spheres: Any = None,
+        frame: str = "hand_centre",
+        analytic: bool = True,
+    ) -> None:
+        _revolute_chain(robot)
+        idx = np.arange(robot.num_spheres) if spheres is None else np.asarray(spheres)
+        idx = idx.astype(np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= robot.num_spheres):
+            raise DomainError(f"sphere indices must be in [0, {robot.num_spheres})")
+        robot.frame_index(frame)  # raises DomainError for unknown names
+        object.__setattr__(self, "robot", robot)
+        object.__setattr__(self, "spheres", tuple(int(i) for i in idx))
+        object.__setattr__(self, "frame", str(frame))
+        object.__setattr__(self, "analytic", bool(analytic))
+
+    @property
+    def layout(self) -> KinematicsLayout:
+        return KinematicsLayout(len(self.spheres))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(self.layout.dim)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.robot.dof)
+
+    # -- constants (numpy, folded at trace time) -------------------------------------------
+    def _constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        r = self.robot
+        idx = np.asarray(self.spheres, dtype=np.int64)
+        link = np.asarray(r.sphere_link, dtype=np.int64)[idx]
+        c_local = np.asarray(r.sphere_centres_link, dtype=np.float64)[idx]
+        kind, i = r.frame_index(self.frame)
+        if kind == "link":
+            f_link, T_lf = i, np.eye(4)
+        else:
+            f_link = int(r.frame_links[i])
+            T_lf = np.asarray(r.T_link_frame, dtype=np.float64)[i]
+        return link, c_local, T_lf, f_link
+
+    def _links(self, q: Array) -> Array:
+        return self.robot.link_poses(q)
+
+    def _points(self, T: Array) -> tuple[Array, Array, Array, Array]:
+        link, c_local, T_lf, f_link = self._constants()
+        Ts = T[link]
+        centres = jnp.einsum("sij,sj->si", Ts[:, :3, :3], c_local) + Ts[:, :3, 3]
+        Tf = T[f_link]
+        R = Tf[:3, :3]
+        p = R @ T_lf[:3, 3] + Tf[:3, 3]
+        Rf = R @ T_lf[:3, :3]
+        return centres, p, Rf[:, 2], Rf[:, 1]
+
+    def _fk(self, q: Array) -> Array:
+        centres, p, z, y = self._points(self._links(q))
+        return jnp.concatenate([centres.reshape(-1), p, z, y])
+
+    def __call__(self, x: Array) -> Array:
+        if x.shape != (self.domain_dim,):
+            raise ShapeError(f"ArmKinematics expects q of shape ({self.domain_dim},)")
+        if not self.analytic:
+            return self._fk(x)
+        return _arm_fk(self, x)
+
+
+def _analytic_tangent(m: ArmKinematics, q: Array, qd: Array) -> tuple[Array, Array]:
+    """(FK(q), D FK(q) qd) in closed form (see the module docstring)."""
+    link, _, _, f_link = m._constants()
+    T = m._links(q)  # (L, 4, 4): link k is moved by joints 0..k-1
+    centres, p, z, y = m._points(T)
+    axes_local = np.asarray(m.robot.joint_axis, dtype=np.float64)  # (J, 3) in joint frames
+    # Joint j rotates link j + 1 about its axis; the joint frame of a revolute joint is the
+    # child link frame up to the rotation about the axis itself (which leaves the axis fixed).
+    Tc = T[1:]
+    zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)  # (J, 3) world axes
+    oj = Tc[:, :3, 3]  # (J, 3) world origins
+    n_j = zj.shape[0]
+    moves = np.arange(n_j)[None, :] < np.concatenate([link, [f_link]])[:, None]  # (S+1, J)
+    pts = jnp.concatenate([centres, p[None]])  # (S+1, 3)
+    Jp = jnp.cross(zj[None], pts[:, None, :] - oj[None]) * moves[..., None]  # (S+1, J, 3)
+    Ja = jnp.cross(zj[None], jnp.stack([z, y])[:, None, :]) * moves[-1][None, :, None]
+    Jfull = jnp.concatenate([Jp, Ja], axis=0)  # (S+3, J, 3)
+    out = jnp.concatenate([centres.reshape(-1), p, z, y])
+    dout = jnp.einsum("sja,j->sa", Jfull, qd).reshape(-1)
+    return out, dout
+
+
+@jax.custom_jvp
+def _arm_fk(m: ArmKinematics, q: Array) -> Array:
+    return m._fk(q)
+
+
+@_arm_fk.defjvp
+def _arm_fk_jvp(primals: tuple[Any, Array], tangents: tuple[Any, Array]):
+    m, q = primals
+    _, qd = tangents
+    return _analytic_tangent(m, q, qd)
+
+
+# -- distance families ---------------------------------------------------------------------
+def _indices(values: Any, name: str, num_spheres: int) -> np.ndarray:
+    idx = np.asarray(values, dtype=np.int64).reshape(-1)
+    if idx.size and (idx.min() < 0 or idx.max() >= num_spheres):
+        raise DomainError(f"{name} must index the {num_spheres} spheres of the layout")
+    return idx
+
+
+def _radii(values: Any, k: int, name: str) -> np.ndarray:
+    r = np.broadcast_to(as_array(values, name), (k,)).copy()
+    if np.any(r <= 0):
+        raise DomainError(f"{name} must be positive, got {r}")
+    return r
+
+
+@pytree
+class SphereBoxDistances(Map):
+    """Family of K signed distances ``box_distance(c_{i_k}, box_k) - r_k`` (> 0 outside).
+
+    The parent point is the flat output of :class:`ArmKinematics` (``layout``); ``sphere``
+    (K,) indexes its spheres, ``radius`` (K,) their radii, and every pair has its own box
+    (``centre`` (K, 3), ``rotation`` (K, 3, 3) box-to-world, ``half_extents`` (K, 3)).
+    """
+
+    sphere: np.ndarray = static()
+    radius: Array
+    centre: Array
+    rotation: Array
+    half_extents: Array
+    layout: KinematicsLayout = static()
+
+    def __init__(self, layout, sphere, radius, centre, rotation, half_extents) -> None:
+        idx = _indices(sphere, "sphere", layout.num_spheres)
+        k = idx.size
+        c = as_array(centre, "centre").reshape(k, 3)
+        R = as_array(rotation, "rotation").reshape(k, 3, 3)
+        h = as_array(half_extents, "half_extents").reshape(k, 3)
+        if np.any(h <= 0):
+            raise DomainError("box half extents must be positive")
+        if not np.allclose(np.einsum("kji,kjl->kil", R, R), np.eye(3), atol=1e-8):
+            raise DomainError("box rotations must be orthonormal")
+        object.__setattr__(self, "sphere", _FrozenIndex(idx))
+        object.__setattr__(self, "radius", jnp.asarray(_radii(radius, k, "radius")))
+        object.__setattr__(self, "centre", jnp.asarray(c))
+        object.__setattr__(self, "rotation", jnp.asarray(R))
+        object.__setattr__(self, "half_extents", jnp.asarray(h))
+        object.__setattr__(self, "layout", layout)
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return self.layout.dim
+
+    @property
+    def batch(self) -> int:
+        return len(self.sphere)
+
+    def __call__(self, x: Array) -> Array:
+        c = self.layout.centres(x)[self.sphere.array]
+        # Box coordinates p = R^T (c - centre), signed distance of |p| - h (exact).
+        p = jnp.einsum("kji,kj->ki", self.rotation, c - self.centre)
+        q = jnp.abs(p) - self.half_extents
+        qmax = jnp.max(q, axis=-1)
+        outside = geometry.safe_norm(jnp.maximum(q, 0.0))
+        d = jnp.where(qmax > 0.0, outside, qmax)
+        return (d - self.radius)[:, None]
+
+
+@pytree
+class SphereCupDistances(Map):
+    """Family of K distances ``cup_distance(c_{i_k}) - r_k`` to one open, thin-walled cup.
+
+    The cup (``base`` (3,) bottom centre, unit ``axis``, ``cup_radius``, ``cup_height``) is
+    shared by the whole family: replacing the ``base`` leaf moves it (a moving mug).
+    """
+
+    sphere: np.ndarray = static()
+    radius: Array
+    base: Array
+    axis: Array
+    cup_radius: Array
+    cup_height: Array
+    layout: KinematicsLayout = static()
+
+    def __init__(self, layout, sphere, radius, base, cup_radius, cup_height, axis=(0, 0, 1)):
+        idx = _indices(sphere, "sphere", layout.num_spheres)
+        a = as_array(axis, "axis", (1,))
+        if a.shape != (3,) or not np.linalg.norm(a) > 0:
+            raise DomainError("cup axis must be a non-zero (3,) vector")
+        if not (float(cup_radius) > 0 and float(cup_height) > 0):
+            raise DomainError(f"cup radius and height must be positive: {cup_radius}, {cup_height}")
+        object.__setattr__(self, "sphere", _FrozenIndex(idx))
+        object.__setattr__(self, "radius", jnp.asarray(_radii(radius, idx.size, "radius")))
+        object.__setattr__(self, "base", jnp.asarray(as_array(base, "base").reshape(3)))
+        object.__setattr__(self, "axis", jnp.asarray(a / np.linalg.norm(a)))
+        object.__setattr__(self, "cup_radius", jnp.asarray(float(cup_radius)))
+        object.__setattr__(self, "cup_height", jnp.asarray(float(cup_height)))
+        object.__setattr__(self, "layout", layout)
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return self.layout.dim
+
+    @property
+    def batch(self) -> int:
+        return len(self.sphere)
+
+    def __call__(self, x: Array) -> Array:
+        c = self.layout.centres(x)[self.sphere.array]
+        d = jax.vmap(
+            lambda p: geometry.cup_distance(p, self.base, self.axis, self.cup_radius, self.cup_height)
+        )(c)
+        return (d - self.radius)[:, None]
+
+
+@pytree
+class SpherePairDistances(Map):
+    """Family of K distances ``|c_a - c_b| - r_a - r_b`` between spheres of the layout."""
+
+    a: np.ndarray = static()
+    b: np.ndarray = static()
+    radius_sum: Array
+    layout: KinematicsLayout = static()
+
+    def __init__(self, layout, a, b, radius_sum) -> None:
+        ia = _indices(a, "a", layout.num_spheres)
+        ib = _indices(b, "b", layout.num_spheres)
+        if ia.shape != ib.shape or np.any(ia == ib):
+            raise DomainError("pairs need two different spheres each")
+        object.__setattr__(self, "a", _FrozenIndex(ia))
+        object.__setattr__(self, "b", _FrozenIndex(ib))
+        object.__setattr__(self, "radius_sum", jnp.asarray(_radii(radius_sum, ia.size, "r")))
+        object.__setattr__(self, "layout", layout)
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return self.layout.dim
+
+    @property
+    def batch(self) -> int:
+        return len(self.a)
+
+    def __call__(self, x: Array) -> Array:
+        c = self.layout.centres(x)
+        d = geometry.safe_norm(c[self.a.array] - c[self.b.array])
+        return (d - self.radius_sum)[:, None]
+
+
+class _FrozenIndex:
+    """A hashable wrapper of an int index array (static pytree data, folded at trace time)."""
+
+    __slots__ = ("_hash", "array")
+
+    def __init__(self, array: np.ndarray) -> None:
+        self.array = np.asarray(array, dtype=np.int64)
+        self.array.setflags(write=False)
+        self._hash = hash(self.array.tobytes())
+
+    def __len__(self) -> int:
+        return int(self.array.size)
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _FrozenIndex) and np.array_equal(self.array, other.array)
+
+    def __repr__(self) -> str:
+        return f"index({self.array.size})"

@@ -1,0 +1,101 @@
+"""Figures of a simulated run: grasp geometry, tracking against the kinematic rollout,
+contacts, joint-limit margins, loop timing."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import numpy as np
+
+from pbds.sim.loop import SimRecord
+
+
+@dataclasses.dataclass
+class SimTrajectory:
+    """A recorded run in the shape of a rollout: ``t`` (N,), ``x`` joints (N, 7), ``v`` (N, 7)
+    (what ``scene.evaluate`` reads)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+def as_trajectory(record: SimRecord, dt: float | None = None) -> SimTrajectory:
+    """The run sampled every ``dt`` (a multiple of the control period; None: every step),
+    always ending with the final state (sample at t = n / rate)."""
+    n = record.n_steps
+    if dt is None:
+        idx = np.arange(n + 1)
+    else:
+        stride = max(1, round(dt * record.rate))
+        idx = np.arange(0, n + 1, stride)
+        if idx[-1] != n:
+            idx = np.append(idx, n)
+    return SimTrajectory(t=idx / record.rate, x=record.q[idx], v=record.qd[idx])
+
+
+_POSES: dict[int, Any] = {}
+
+
+def _hand_poses(robot: Any, Q: np.ndarray) -> np.ndarray:
+    f = _POSES.get(id(robot))
+    if f is None:
+        f = _POSES[id(robot)] = (robot, jax.jit(jax.vmap(robot.hand_pose)))
+    return np.asarray(f[1](np.asarray(Q, dtype=np.float64)))
+
+
+def grasp_figures(
+    robot: Any, Q: np.ndarray, mug: np.ndarray, radius: float = 0.04, height: float = 0.105
+) -> dict[str, np.ndarray]:
+    """Per sample: ``rim_distance`` (m) from the hand centre to the rim circle,
+    ``approach_deg`` angle between the approach axis (hand z) and straight down the mug axis,
+    ``closing_deg`` angle between the finger-closing line (hand y, either sign) and the
+    radial line through the hand centre. ``Q`` (N, 7), ``mug`` (N, 3) bottom centres."""
+    T = _hand_poses(robot, np.atleast_2d(Q))
+    p, z, y = T[:, :3, 3], T[:, :3, 2], T[:, :3, 1]
+    c = np.atleast_2d(mug) + [0.0, 0.0, height]
+    dxy = p[:, :2] - c[:, :2]
+    rho = np.linalg.norm(dxy, axis=1)
+    rim = np.hypot(rho - radius, p[:, 2] - c[:, 2])
+    approach = np.degrees(np.arccos(np.clip(-z[:, 2], -1.0, 1.0)))
+    radial = np.zeros_like(p)
+    radial[:, :2] = dxy / np.maximum(rho, 1e-12)[:, None]
+    closing = np.degrees(np.arccos(np.clip(np.abs(np.sum(y * radial, axis=1)), 0.0, 1.0)))
+    return {"rim_distance": rim, "approach_deg": approach, "closing_deg": closing}
+
+
+def tracking_error(record: SimRecord, kin: Any, robot: Any | None = None) -> dict[str, Any]:
+    """Compare the simulated joints with a kinematic rollout (``kin.t``, ``kin.x``) at the
+    rollout's sample times: ``max_joint`` (rad, over joints and time), ``per_joint`` (7,),
+    ``rms_joint``, ``final_joint``; with ``robot`` also ``max_hand``/``final_hand`` (m)
+    hand-centre position differences."""
+    t = np.asarray(kin.t, dtype=np.float64)
+    X = np.asarray(kin.x, dtype=np.float64)
+    idx = np.round(t * record.rate).astype(int)
+    keep = idx <= record.n_steps
+    idx, X = idx[keep], X[keep]
+    E = record.q[idx] - X
+    out: dict[str, Any] = {
+        "max_joint": float(np.abs(E).max()),
+        "per_joint": np.abs(E).max(axis=0),
+        "rms_joint": float(np.sqrt(np.mean(E**2))),
+        "final_joint": float(np.abs(E[-1]).max()),
+        "samples": len(idx),
+    }
+    if robot is not None:
+        Ps = _hand_poses(robot, record.q[idx])[:, :3, 3]
+        Pk = _hand_poses(robot, X)[:, :3, 3]
+        dp = np.linalg.norm(Ps - Pk, axis=1)
+        out["max_hand"] = float(dp.max())
+        out["final_hand"] = float(dp[-1])
+    return out
+
+
+def joint_limit_margin(record: SimRecord, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Smallest distance (rad) of any recorded joint to its limit (negative: beyond)."""
+    return float(np.minimum(record.q - lower, upper - record.q).min())

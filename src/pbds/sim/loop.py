@@ -8,11 +8,9 @@ for ``qdd`` (carrying the scene's state-machine state from call to call), and ap
 as ``qfrc_applied``, held (zero-order) over the ``substeps`` physics steps of the period.
 ``qfrc_passive`` holds the joint damping and the model's body gravity compensation, so
 ``tau`` is the torque a Franka torque interface takes (gravity excluded, as ``libfranka``).
-Dry friction (``frictionloss``) is a MuJoCo constraint, not part of ``qfrc_passive``; with
-``friction_compensation=True`` the loop adds ``f tanh(v_des / v_eps)`` with ``v_des`` the
-velocity the command asks for at the end of the period (``qd + qdd / rate``); the residual
-left (stiction near velocity reversals, the soft friction constraint) is what the tracking
-figures measure.
+Dry friction (``frictionloss``) is a MuJoCo constraint, not part of ``qfrc_passive``: the
+loop compensates it (see :class:`Simulator`, ``compensation``) and the tracking figures
+measure what is left.
 
 Physics: ``mj_step1`` (kinematics, M, bias, passive, collisions at the current state), torque,
 ``mj_step2`` (constraints, semi-implicit Euler). The mocap mug follows ``mug_position(t)``.
@@ -49,13 +47,14 @@ class SimRecord:
     ``q``, ``qd`` (n+1, 7) measured at t_k; ``qdd_cmd`` (n, 7) the policy's acceleration;
     ``qdd_real`` (n, 7) the realised mean acceleration over the period
     ``(qd[k+1] - qd[k]) * rate``; ``tau`` (n, 7) applied torque (friction compensation
-    included), ``tau_friction`` (n, 7) its compensation part; ``policy_time`` and
+    included), ``tau_compensation`` (n, 7) the friction-compensation part of it; ``policy_time`` and
     ``step_time`` (n,) wall seconds of the policy call (to a NumPy array) and of the rest of
     the period (torque, physics, recording); ``mug`` (n+1, 3) mug bottom centre;
     ``contacts_obstacle`` (n+1,) active robot-obstacle contacts seen at each state,
     ``contacts_self`` (n+1,) active robot-robot contacts, ``clearance`` (n+1,) smallest
     robot-obstacle mesh distance MuJoCo reported (capped at the model's clearance margin),
-    ``limit_active`` (n+1,) active joint-limit constraints; ``events`` every active
+    ``limit_active`` (n+1,) active joint-limit constraints; ``mode`` (n,) the policy state's
+    ``mode`` after each call (the mode that call used; -1 when the state has none); ``events`` every active
     robot-obstacle contact; ``state`` the policy state after the last call.
     """
 
@@ -67,7 +66,7 @@ class SimRecord:
     qdd_cmd: np.ndarray
     qdd_real: np.ndarray
     tau: np.ndarray
-    tau_friction: np.ndarray
+    tau_compensation: np.ndarray
     policy_time: np.ndarray
     step_time: np.ndarray
     mug: np.ndarray
@@ -75,10 +74,11 @@ class SimRecord:
     contacts_self: np.ndarray
     clearance: np.ndarray
     limit_active: np.ndarray
+    mode: np.ndarray
     events: list[ContactEvent]
     state: Any
     friction: bool
-    friction_compensation: bool
+    compensation: str
     wall_time: float
 
     @property
@@ -105,12 +105,30 @@ class SimRecord:
         return out
 
 
-class Simulator:
-    """Reusable closed-loop runner for one scene (build the MuJoCo model once).
+COMPENSATION = ("none", "feedforward", "observer", "feedforward+observer")
 
-    ``Simulator(scene, rate=1000, substeps=1, friction=True, friction_compensation=True,
-    v_eps=0.01, clearance_margin=0.02)``; :meth:`run` simulates ``scene.duration`` seconds
-    from ``scene.q0, scene.qd0`` (or the given state) and returns a :class:`SimRecord`.
+
+class Simulator:
+    """Reusable closed-loop runner for one scene (the MuJoCo model is built once).
+
+    ``Simulator(scene, rate=1000, substeps=1, friction=True, compensation="observer",
+    v_eps=0.01, observer_gain=1.0, clearance_margin=0.02)``; :meth:`run` simulates
+    ``scene.duration`` seconds from ``scene.q0, scene.qd0`` (or the given state) and returns
+    a :class:`SimRecord`.
+
+    Friction compensation ``compensation``:
+
+    - ``"none"``: pure computed torque; the dry friction is an unmodelled disturbance.
+    - ``"feedforward"``: ``f tanh(v_des / v_eps)``, ``f`` the joint's ``frictionloss`` and
+      ``v_des = qd + qdd / rate`` the velocity the command asks for at the end of the period.
+    - ``"observer"``: a one-step disturbance observer on the acceleration error,
+      ``u_k = clip(u_{k-1} - g M(q_k) (a_real,k-1 - qdd_k-1), +-(2 f + 0.1))``, with
+      ``a_real,k-1 = (qd_k - qd_k-1) rate`` from the measured velocities (gain ``g`` =
+      ``observer_gain``; 1 is dead-beat). It cancels what the model does not know (dry
+      friction, its soft stiction zone) within one period. The clip bounds what it can add
+      (it must not push into an unexpected contact). On hardware, a momentum observer on
+      the measured torques plays this role; velocity differencing is fine here (no noise).
+    - ``"feedforward+observer"``: both.
     """
 
     def __init__(
@@ -120,10 +138,9 @@ class Simulator:
         rate: float = 1000.0,
         substeps: int = 1,
         friction: bool = True,
-        friction_compensation: bool = True,
+        compensation: str = "observer",
         v_eps: float = 0.01,
-        t_ff: float | None = None,
-        alpha: float = 0.0,
+        observer_gain: float = 1.0,
         clearance_margin: float = 0.02,
         sim: SimModel | None = None,
     ) -> None:
@@ -131,15 +148,18 @@ class Simulator:
             raise DomainError(f"rate must be positive, got {rate}")
         if int(substeps) != substeps or substeps < 1:
             raise DomainError(f"substeps must be a positive integer, got {substeps}")
-        if v_eps <= 0:
+        if compensation not in COMPENSATION:
+            raise DomainError(f"compensation must be one of {COMPENSATION}, got {compensation!r}")
+        if not v_eps > 0:
             raise DomainError(f"v_eps must be positive, got {v_eps}")
+        if not 0.0 < observer_gain <= 1.5:
+            raise DomainError(f"observer_gain must be in (0, 1.5], got {observer_gain}")
         self.scene = scene
         self.rate = float(rate)
         self.substeps = int(substeps)
-        self.friction_compensation = bool(friction_compensation)
+        self.compensation = compensation
         self.v_eps = float(v_eps)
-        self.t_ff = 1.0 / rate if t_ff is None else float(t_ff)
-        self.alpha = float(alpha)
+        self.observer_gain = float(observer_gain)
         h = 1.0 / (self.rate * self.substeps)
         self.sim = sim or build_scene_model(
             scene, timestep=h, friction=friction, clearance_margin=clearance_margin
@@ -151,9 +171,9 @@ class Simulator:
     def _scan_contacts(self, d: Any, step: int, t: float, events: list[ContactEvent]):
         """(active robot-obstacle, active robot-robot, min robot-obstacle distance)."""
         n = d.ncon
-        sim = self.sim
         if n == 0:
             return 0, 0, np.inf
+        sim = self.sim
         con = d.contact
         geom = con.geom[:n]
         dist = con.dist[:n]
@@ -184,6 +204,7 @@ class Simulator:
         state: Any = None,
         warmup: bool = True,
     ) -> SimRecord:
+        """Simulate ``duration`` (default ``scene.duration``) seconds; see :class:`SimRecord`."""
         import mujoco
 
         scene, sim = self.scene, self.sim
@@ -193,29 +214,26 @@ class Simulator:
         n = round(duration * self.rate)
         if n < 1:
             raise DomainError(f"duration {duration} s is shorter than one control period")
-        qa, va = sim.qpos_adr, sim.dof_adr
-        d.qpos[qa] = np.asarray(scene.q0 if q0 is None else q0, dtype=np.float64)
-        d.qvel[va] = np.asarray(scene.qd0 if qd0 is None else qd0, dtype=np.float64)
+        d.qpos[:] = np.asarray(scene.q0 if q0 is None else q0, dtype=np.float64)
+        d.qvel[:] = np.asarray(scene.qd0 if qd0 is None else qd0, dtype=np.float64)
         state = scene.initial_state if state is None else state
         policy = scene.acceleration
         if warmup:  # compile outside the timed loop
-            np.asarray(policy(d.qpos[qa].copy(), d.qvel[va].copy(), 0.0, state)[0])
+            np.asarray(policy(d.qpos.copy(), d.qvel.copy(), 0.0, state)[0])
 
         S, rate = self.substeps, self.rate
         h = 1.0 / (rate * S)
-        mug = np.asarray([scene.mug_position(k / rate) for k in range(n + 1)], dtype=np.float64)
-        if not np.all(np.isfinite(mug)):
-            raise NonFiniteError("mug_position(t) returned a non-finite value")
-        mug_sub = None
-        if S > 1:
-            ts = np.arange(n * S) * h
-            mug_sub = np.asarray([scene.mug_position(float(t)) for t in ts], dtype=np.float64)
+        ts = np.arange(n * S + 1) * h
+        mug_all = np.asarray([scene.mug_position(float(t)) for t in ts], dtype=np.float64)
+        if mug_all.shape != (n * S + 1, 3) or not np.all(np.isfinite(mug_all)):
+            raise NonFiniteError("mug_position(t) must return a finite (3,) point")
+        mug = mug_all[::S]
 
         rec_q = np.empty((n + 1, 7))
         rec_qd = np.empty((n + 1, 7))
         qdd_cmd = np.empty((n, 7))
         tau_rec = np.empty((n, 7))
-        tauf_rec = np.zeros((n, 7))
+        tauc_rec = np.zeros((n, 7))
         t_pol = np.empty(n)
         t_step = np.empty(n)
         c_obs = np.zeros(n + 1, dtype=np.int64)
@@ -223,69 +241,72 @@ class Simulator:
         clear = np.full(n + 1, np.inf)
         lim = np.zeros(n + 1, dtype=np.int64)
         events: list[ContactEvent] = []
-        fl = sim.frictionloss if self.friction_compensation else None
-        Mqdd = np.empty(m.nv)
-        dob = np.zeros(7)
-        limit_type = int(mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
+        has_mode = hasattr(state, "mode")
+        modes = np.full(n, -1, dtype=np.int64)
+
+        fl = sim.frictionloss
+        use_ff = self.compensation in ("feedforward", "feedforward+observer")
+        use_obs = self.compensation in ("observer", "feedforward+observer")
+        gain, v_eps = self.observer_gain, self.v_eps
+        u_max = 2.0 * fl + 0.1
+        u_obs = np.zeros(7)
+        Mv = np.empty(7)
         mocap = sim.mug_mocap
+        scan = self._scan_contacts
+        step1, step2, mulM = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_mulM
         perf = time.perf_counter
         wall0 = perf()
 
         for k in range(n):
             t0 = perf()
+            tk = k / rate
             d.mocap_pos[mocap] = mug[k]
-            mujoco.mj_step1(m, d)
-            q = d.qpos[qa].copy()
-            qd = d.qvel[va].copy()
+            step1(m, d)
+            q = d.qpos.copy()
+            qd = d.qvel.copy()
             t1 = perf()
-            qdd_j, state = policy(q, qd, k / rate, state)
+            qdd_j, state = policy(q, qd, tk, state)
             qdd = np.asarray(qdd_j, dtype=np.float64)
+            if has_mode:
+                modes[k] = int(np.asarray(state.mode))
             t2 = perf()
             if not np.all(np.isfinite(qdd)):
-                raise NonFiniteError(f"policy returned a non-finite acceleration at t = {k / rate}")
-            full = np.zeros(m.nv)
-            full[va] = qdd
-            mujoco.mj_mulM(m, d, Mqdd, full)
-            tau = Mqdd + d.qfrc_bias - d.qfrc_passive
-            if fl is not None:
-                tf = np.zeros(m.nv)
-                tf[va] = fl * np.tanh((qd + qdd * self.t_ff) / self.v_eps)
-                if self.alpha > 0 and k > 0:
-                    a_real = (qd - rec_qd[k - 1]) * rate
-                    err = np.zeros(m.nv)
-                    err[va] = a_real - qdd_cmd[k - 1]
-                    mujoco.mj_mulM(m, d, Mqdd, err)
-                    dob = np.clip(dob - self.alpha * Mqdd[va], -2 * fl - 0.1, 2 * fl + 0.1)
-                tf[va] += dob
-                tau += tf
-                tauf_rec[k] = tf[va]
+                raise NonFiniteError(f"policy returned a non-finite acceleration at t = {tk}")
+            mulM(m, d, Mv, qdd)
+            tau = Mv + d.qfrc_bias - d.qfrc_passive
+            if use_obs and k > 0:
+                mulM(m, d, Mv, (qd - rec_qd[k - 1]) * rate - qdd_cmd[k - 1])
+                u_obs = np.clip(u_obs - gain * Mv, -u_max, u_max)
+            u = u_obs.copy() if use_obs else np.zeros(7)
+            if use_ff:
+                u += fl * np.tanh((qd + qdd / rate) / v_eps)
+            tau += u
             d.qfrc_applied[:] = tau
-            mujoco.mj_step2(m, d)
+            step2(m, d)
             # Contacts and limits found in step1 belong to the state at t_k.
-            c_obs[k], c_self[k], clear[k] = self._scan_contacts(d, k, k / rate, events)
-            lim[k] = int(np.sum(d.efc_type[: d.nefc] == limit_type))
+            c_obs[k], c_self[k], clear[k] = scan(d, k, tk, events)
+            lim[k] = d.nl
             for s in range(1, S):
-                d.mocap_pos[mocap] = mug_sub[k * S + s]
-                mujoco.mj_step1(m, d)
+                d.mocap_pos[mocap] = mug_all[k * S + s]
+                step1(m, d)
                 d.qfrc_applied[:] = tau
-                mujoco.mj_step2(m, d)
-                a, b, c = self._scan_contacts(d, k, (k * S + s) * h, events)
+                step2(m, d)
+                a, b, c = scan(d, k, (k * S + s) * h, events)
                 c_obs[k] += a
                 c_self[k] += b
                 clear[k] = min(clear[k], c)
-                lim[k] += int(np.sum(d.efc_type[: d.nefc] == limit_type))
+                lim[k] += d.nl
             rec_q[k], rec_qd[k] = q, qd
-            qdd_cmd[k], tau_rec[k] = qdd, tau[va]
+            qdd_cmd[k], tau_rec[k], tauc_rec[k] = qdd, tau, u
             t3 = perf()
             t_pol[k] = t2 - t1
             t_step[k] = (t1 - t0) + (t3 - t2)
         wall = perf() - wall0
-        d.mocap_pos[mocap] = mug[n]
+        d.mocap_pos[mocap] = mug_all[-1]
         mujoco.mj_forward(m, d)
-        rec_q[n], rec_qd[n] = d.qpos[qa], d.qvel[va]
-        c_obs[n], c_self[n], clear[n] = self._scan_contacts(d, n, n / rate, events)
-        lim[n] = int(np.sum(d.efc_type[: d.nefc] == limit_type))
-        qdd_real = np.diff(rec_qd, axis=0) * rate
+        rec_q[n], rec_qd[n] = d.qpos, d.qvel
+        c_obs[n], c_self[n], clear[n] = scan(d, n, n / rate, events)
+        lim[n] = d.nl
         return SimRecord(
             rate=rate,
             substeps=S,
@@ -293,20 +314,21 @@ class Simulator:
             q=rec_q,
             qd=rec_qd,
             qdd_cmd=qdd_cmd,
-            qdd_real=qdd_real,
+            qdd_real=np.diff(rec_qd, axis=0) * rate,
             tau=tau_rec,
-            tau_friction=tauf_rec,
+            tau_compensation=tauc_rec,
             policy_time=t_pol,
             step_time=t_step,
-            mug=mug,
+            mug=np.concatenate([mug[:n], mug_all[-1:]]),
             contacts_obstacle=c_obs,
             contacts_self=c_self,
             clearance=np.minimum(clear, sim.clearance_margin),
             limit_active=lim,
+            mode=modes,
             events=events,
             state=state,
             friction=sim.friction,
-            friction_compensation=self.friction_compensation,
+            compensation=self.compensation,
             wall_time=wall,
         )
 

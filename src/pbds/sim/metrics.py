@@ -14,12 +14,17 @@ from pbds.sim.loop import SimRecord
 
 @dataclasses.dataclass
 class SimTrajectory:
-    """A recorded run in the shape of a rollout: ``t`` (N,), ``x`` joints (N, 7), ``v`` (N, 7)
-    (what ``scene.evaluate`` reads)."""
+    """A recorded run in the shape of the scene's rollout (what ``scene.evaluate`` reads):
+    ``t`` (N,), joints ``x`` and ``v`` (N, 7), commanded acceleration ``a`` (N, 7) (the last
+    sample repeats the last command), state-machine ``mode`` (N,), mug bottom centre ``mug``
+    (N, 3)."""
 
     t: np.ndarray
     x: np.ndarray
     v: np.ndarray
+    a: np.ndarray
+    mode: np.ndarray
+    mug: np.ndarray
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -36,7 +41,15 @@ def as_trajectory(record: SimRecord, dt: float | None = None) -> SimTrajectory:
         idx = np.arange(0, n + 1, stride)
         if idx[-1] != n:
             idx = np.append(idx, n)
-    return SimTrajectory(t=idx / record.rate, x=record.q[idx], v=record.qd[idx])
+    k = np.minimum(idx, n - 1)
+    return SimTrajectory(
+        t=idx / record.rate,
+        x=record.q[idx],
+        v=record.qd[idx],
+        a=record.qdd_cmd[k],
+        mode=record.mode[k],
+        mug=record.mug[idx],
+    )
 
 
 _POSES: dict[int, Any] = {}
@@ -58,7 +71,7 @@ def grasp_figures(
     radial line through the hand centre. ``Q`` (N, 7), ``mug`` (N, 3) bottom centres."""
     T = _hand_poses(robot, np.atleast_2d(Q))
     p, z, y = T[:, :3, 3], T[:, :3, 2], T[:, :3, 1]
-    c = np.atleast_2d(mug) + [0.0, 0.0, height]
+    c = np.atleast_2d(mug) + np.array([0.0, 0.0, height])
     dxy = p[:, :2] - c[:, :2]
     rho = np.linalg.norm(dxy, axis=1)
     rim = np.hypot(rho - radius, p[:, 2] - c[:, 2])

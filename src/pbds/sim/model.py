@@ -167,6 +167,19 @@ def _hand_spec(assets: str) -> Any:
     return hand
 
 
+def _detection(clearance: float) -> dict[str, float]:
+    """Geom ``margin``/``gap`` so that pairs closer than ``clearance`` are *reported* and only
+    penetrations (dist < 0) are active contacts. MuJoCo >= 4 detects a pair when
+    dist < margin + gap and includes it in the solver when dist < margin; MuJoCo 3 detects
+    when dist < margin and includes it when dist < margin - gap."""
+    import mujoco
+
+    major = int(mujoco.__version__.split(".")[0])
+    if major >= 4:
+        return {"margin": 0.0, "gap": float(clearance)}
+    return {"margin": float(clearance), "gap": float(clearance)}
+
+
 def build_model(
     obstacle_boxes: Sequence[Box],
     mug_position0: Any,
@@ -238,6 +251,7 @@ def build_model(
         name="overview", pos=[1.75, 1.55, 1.05], xyaxes=[-0.67, 0.74, 0, -0.3, -0.27, 0.91]
     )
 
+    detect = _detection(clearance_margin)
     names: list[str] = []
     for name, centre, R, half in obstacle_boxes:
         half = np.asarray(half, dtype=np.float64)
@@ -256,8 +270,7 @@ def build_model(
             rgba=[0.55, 0.42, 0.30, 1.0] if is_table else [0.80, 0.62, 0.38, 1.0],
             contype=OBSTACLE_CONTYPE,
             conaffinity=OBSTACLE_CONAFFINITY,
-            margin=clearance_margin,
-            gap=clearance_margin,
+            **detect,
         )
     names.append("mug")
 
@@ -275,8 +288,7 @@ def build_model(
             rgba=[0.85, 0.20, 0.18, 1.0],
             contype=OBSTACLE_CONTYPE,
             conaffinity=OBSTACLE_CONAFFINITY,
-            margin=clearance_margin,
-            gap=clearance_margin,
+            **detect,
         )
     mug.add_geom(
         name="obstacle/mug/bottom",
@@ -308,10 +320,10 @@ def _index(model: Any, names: list[str], friction: bool, margin: float) -> SimMo
     import mujoco
 
     jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ARM_JOINTS]
-    if min(jids) < 0 or model.nv != 7:
-        raise RuntimeError(f"unexpected Panda model: nv = {model.nv}, joints {jids}")
     qpos_adr = np.asarray(model.jnt_qposadr[jids])
     dof_adr = np.asarray(model.jnt_dofadr[jids])
+    if min(jids) < 0 or model.nq != 7 or model.nv != 7 or np.any(qpos_adr != np.arange(7)):
+        raise RuntimeError(f"unexpected Panda model: nq = {model.nq}, nv = {model.nv}")
     robot_bodies = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODY.values()}
     group = np.zeros(model.ngeom, dtype=np.int64)
     obstacle_geoms: dict[str, list[int]] = {n: [] for n in names}

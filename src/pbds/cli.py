@@ -1,0 +1,198 @@
+"""The ``pbds`` command line: ``pbds list``, ``pbds demo NAME``, ``pbds bench [WHAT]``.
+
+Errors are one line on stderr and a non-zero exit code (2 for usage, 1 otherwise); ``--debug``
+shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["main"]
+
+DEMOS: dict[str, str] = {
+    "consistency": "Fig. 5a/5b: PBDS vs RMPflow under three chart schemes on S^2 (PNG)",
+    "sphere": "Fig. 5c: 50 trajectories among obstacles on S^2 (PNG, GIF, NPZ)",
+    "planar": "2-D distance attractor among circles and boxes from a grid of starts (PNG)",
+    "so3": "SO(3) attitude attractor: angle to goal and body-axis traces (PNG)",
+    "mug": "7-DoF Panda grasping a (moving) mug in clutter, --scenario 1..5 (NPZ, PNG, HTML)",
+    "velocity-metrics": "Sec. IV-B: velocity-barrier metric vs toggled weight on R (PNG)",
+}
+BENCHES: dict[str, str] = {
+    "perf": "per-call speed, batching and scaling against reference implementations",
+    "minima": "local-minima benchmark: PBDS vs APF vs RMPflow on random planar scenes",
+    "robustness": "stress suite: generated planar and S^2 scenes, per-class counts",
+}
+SCENES = {"mug_grasp": "scenarios 1-5 of shared/scenes/mug_grasp.md, or custom placements"}
+
+
+class CLIError(Exception):
+    """A user-facing error: printed as one line."""
+
+
+def _out_dir(path: str) -> Path:
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".pbds-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise CLIError(f"cannot write to output directory {str(out)!r}: {e.strerror or e}") from e
+    return out
+
+
+def _report(name: str, result: dict[str, Any], formatter: Callable[[dict], str], t0: float) -> None:
+    print(formatter(result))
+    files = result.get("files", [])
+    if files:
+        print(f"\n{name}: wrote {len(files)} file(s):")
+        for f in files:
+            print(f"  {f}")
+    print(f"({time.perf_counter() - t0:.1f} s)")
+
+
+def _progress(msg: str) -> None:
+    if sys.stderr.isatty():
+        print(f"... {msg}", file=sys.stderr, flush=True)
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    print("demos (pbds demo NAME [--out DIR]):")
+    for k, v in DEMOS.items():
+        print(f"  {k:17s} {v}")
+    print("benchmarks (pbds bench [WHAT]):")
+    for k, v in BENCHES.items():
+        print(f"  {k:17s} {v}")
+    print("scenes (pbds.scenes):")
+    for k, v in SCENES.items():
+        print(f"  {k:17s} {v}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    name = args.name
+    if name not in DEMOS:
+        raise CLIError(f"unknown demo {name!r}; choose from: {', '.join(DEMOS)}")
+    out = _out_dir(args.out)
+    t0 = time.perf_counter()
+    _progress(f"running demo {name} into {out}")
+    if name in ("consistency", "sphere", "planar", "so3"):
+        from pbds.demos import paper
+
+        fn = {
+            "consistency": paper.run_consistency,
+            "sphere": paper.run_sphere,
+            "planar": paper.run_planar,
+            "so3": paper.run_so3,
+        }[name]
+        _report(name, fn(out), paper.format_table, t0)
+        return 0
+    if name == "velocity-metrics":
+        from pbds.demos import velocity_metrics
+
+        _report(name, velocity_metrics.run(out), velocity_metrics.format_table, t0)
+        return 0
+    # mug
+    scenario = args.scenario
+    if scenario not in (1, 2, 3, 4, 5):
+        raise CLIError(f"--scenario must be 1..5, got {scenario}")
+    if args.sim:
+        if args.sim != "mujoco":
+            raise CLIError(f"unknown simulator {args.sim!r}; only 'mujoco' is supported")
+        from pbds.demos import sim
+
+        result = sim.run(scenario, out, video=args.video, rate=args.rate)
+        _report("mug (MuJoCo)", result, sim.format_table, t0)
+        return 0
+    from pbds.demos import mug
+
+    _report("mug", mug.run(scenario, out), mug.format_table, t0)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    what = args.what or "perf"
+    if what not in BENCHES:
+        raise CLIError(f"unknown benchmark {what!r}; choose from: {', '.join(BENCHES)}")
+    t0 = time.perf_counter()
+    if what == "minima":
+        from pbds.bench import minima
+
+        if args.scenes is not None and args.scenes < 1:
+            raise CLIError("--scenes must be >= 1")
+        out = _out_dir(args.out)
+        n = args.scenes if args.scenes is not None else (20 if args.quick else 200)
+        result = minima.run(n, args.seed, out, quick=args.quick)
+        _report("bench minima", result, minima.format_table, t0)
+        return 0
+    if what == "robustness":
+        from pbds.bench import robustness
+
+        out = _out_dir(args.out)
+        result = robustness.run(out, quick=args.quick, seed=args.seed)
+        _report("bench robustness", result, robustness.format_table, t0)
+        return 0
+    from pbds.bench import perf
+
+    result = perf.run(quick=args.quick, json_path=args.json)
+    _report("bench perf", result, perf.format_table, t0)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="pbds",
+        description="Composable geometric motion policies (Pullback Bundle Dynamical Systems).",
+    )
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    ls = sub.add_parser("list", help="list demos, benchmarks and scenes")
+    ls.set_defaults(func=cmd_list)
+
+    d = sub.add_parser("demo", help="run a demo and write its figures")
+    d.add_argument("name", metavar="NAME", help=f"one of: {', '.join(DEMOS)}")
+    d.add_argument("--out", default="outputs", help="output directory (default: outputs)")
+    d.add_argument("--scenario", type=int, default=5, help="mug scenario 1..5 (default 5)")
+    d.add_argument("--sim", default=None, metavar="ENGINE", help="run in a simulator: mujoco")
+    d.add_argument("--video", default=None, metavar="PATH", help="MP4 of the simulated run")
+    d.add_argument("--rate", type=float, default=1000.0, help="control rate in Hz (--sim)")
+    d.set_defaults(func=cmd_demo)
+
+    b = sub.add_parser("bench", help="run a benchmark (default: perf)")
+    b.add_argument("what", nargs="?", metavar="WHAT", help=f"one of: {', '.join(BENCHES)}")
+    b.add_argument("--quick", action="store_true", help="a short run (used by the tests)")
+    b.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
+    b.add_argument("--scenes", type=int, default=None, help="minima: number of random scenes")
+    b.add_argument("--seed", type=int, default=0, help="random seed")
+    b.add_argument("--out", default="outputs/bench", help="output directory for files")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("pbds: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # one clear line unless --debug
+        if args.debug or os.environ.get("PBDS_DEBUG"):
+            raise
+        kind = "" if isinstance(e, CLIError) else f"{type(e).__name__}: "
+        print(f"pbds: error: {kind}{e}".splitlines()[0], file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,438 @@
+"""Tasks of the mug-grasping policy (Appx. A-I): maps, weights and the task tree.
+
+The policy lives on M = R^7 (all Panda joints have limits). Its tree (Appx. B)::
+
+    root q in R^7
+    |- joint damping            R^7     F = -diag(25, 25, 18, 18, 16, 14, 18) qd
+    |- joint limits             R_+ x14 (family; both sides of every joint)
+    '- kinematics node          ArmKinematics: every sphere centre, hand centre, hand z, hand y
+       |- arm spheres vs boxes  R_+ family (table + 6 boxes x moving spheres, pruned exactly)
+       |- arm spheres vs mug    R_+ family (open cup surface, see MUG_SPHERES_RULE)
+       |- self-collision        R_+ family (the robot's 360 pairs)
+       |- hand-position damping R^3     F = -40 v
+       |- around-mug damping    S^2 x R (direction of the hand from the rim centre, distance)
+       |- along-rim damping     S^1 x R (angle of the hand about the mug axis, rim distance)
+       |- above-mug attractor   R^2     (distance to the circle h above the rim, rim distance)
+       |- axis alignment        R^2     (1 - cos(angle of hand z to -mug axis), rim distance)
+       |- grasp-angle alignment R^2     (sin^2(angle of hand y to the radial), rim distance)
+       '- grasp completion      R^2     (distance of the hand centre to the rim, rim distance)
+
+Distance toggles (Appx. A-III): every mug task maps to (its task variable, a distance); its
+weight is a smooth step of that distance times a *gate* set by the two-state machine (the
+above-mug attractor in mode 0, the three grasp attractors in mode 1). Mug position and gates
+are pytree leaves replaced at every call (``set_inputs``), so one compiled policy serves a
+moving mug.
+
+Attractor potentials are non-conflicting by construction: the position attractor acts on the
+hand centre's distance to a circle (a function of the hand position only), the two alignment
+attractors on the hand orientation (the grasp-angle one also sees the hand's azimuth about
+the mug, which the along-rim damping holds); all are smooth at their goals (no J-dot q-dot
+blow-up: every distance carries a small smoothing length).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import geometry, maps, tasks
+from pbds._pytree import pytree, replace, static
+from pbds.errors import DomainError
+from pbds.manifolds import Euclidean, Manifold, Product, Sphere
+from pbds.maps.base import Map
+from pbds.maps.robot import (
+    ArmKinematics,
+    KinematicsLayout,
+    SphereBoxDistances,
+    SphereCupDistances,
+    SpherePairDistances,
+)
+from pbds.policy import Node, Policy
+from pbds.tasks.components import LinearDamping, Weight
+
+__all__ = [
+    "MUG_SPHERES_RULE",
+    "GatedToggleWeight",
+    "HandMugMap",
+    "MugDesign",
+    "build_policy",
+    "flatten_policy",
+    "set_inputs",
+]
+
+Array = jax.Array
+
+MUG_SPHERES_RULE = """Every moving sphere (links 1-7, hand, both fingers) avoids the mug's
+open, zero-thickness surface (cup_distance - radius). The fingers can straddle the rim
+because the finger spheres never reach into the 4 cm gap between the pads (c_y - r >= 0 in
+the finger frames) and the palm spheres stay 8 mm above the hand centre: at the grasp the
+wall passes through the gap 2 cm from each pad's spheres, so no sphere is ever asked to
+cross the wall. The mug barrier is the narrowest of the scene (its length scale is 1 cm) so
+that this 8 mm palm clearance at the goal leaves the grasp reachable."""
+
+
+# -- design --------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class MugDesign:
+    """Gains, barriers and activation distances of the mug policy (SI units, radians).
+
+    Barriers are ``(a, b)`` of eq. 12, g = exp(a / (b x^b)); ``beta_*`` the activation
+    distances of eq. 13 (the toggle weights are on while the distance decreases below beta).
+    Attractor potentials are soft quadratics ``k delta^2 (sqrt(1 + (d / delta)^2) - 1)``
+    (quadratic within ``delta`` of the goal, linear beyond: a bounded pull).
+    """
+
+    joint_damping: tuple[float, ...] = (25.0, 25.0, 18.0, 18.0, 16.0, 14.0, 18.0)
+    hand_damping: float = 40.0
+    # constraints
+    box_barrier: tuple[float, float] = (1.8e-3, 2.0)
+    beta_box: float = 0.12
+    mug_barrier: tuple[float, float] = (2e-4, 2.0)
+    beta_mug: float = 0.06
+    self_barrier: tuple[float, float] = (2e-4, 2.0)
+    beta_self: float = 0.06
+    joint_barrier: tuple[float, float] = (0.02, 2.0)
+    beta_joint: float = 0.4
+    # distance-toggled dampings (S^2 around the rim centre, S^1 about the mug axis)
+    around_gain: float = 4.0
+    around_beta: float = 0.25
+    around_width: float = 0.1
+    along_gain: float = 6.0
+    along_beta: float = 0.12
+    along_width: float = 0.06
+    # attractors
+    above_height: float = 0.1
+    above_gain: float = 60.0
+    above_delta: float = 0.25
+    rim_gain: float = 60.0
+    rim_delta: float = 0.1
+    axis_gain: float = 40.0
+    angle_gain: float = 20.0
+    grasp_beta: float = 0.35
+    grasp_width: float = 0.1
+    smoothing: float = 0.01
+    # two-state machine
+    switch_distance: float = 0.025
+    mug_speed_threshold: float = 0.02
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = np.asarray(getattr(self, f.name), dtype=np.float64)
+            if not np.all(np.isfinite(v)) or np.any(v < 0):
+                raise DomainError(f"MugDesign.{f.name} must be finite and >= 0, got {v}")
+        if len(self.joint_damping) != 7:
+            raise DomainError("MugDesign.joint_damping needs 7 gains")
+        for name in ("box_barrier", "mug_barrier", "self_barrier", "joint_barrier"):
+            a, b = getattr(self, name)
+            if not (a > 0 and b > 1):
+                raise DomainError(f"MugDesign.{name} needs a > 0 and b > 1 (eq. 12)")
+
+
+def soft_quadratic(k: float, delta: float):
+    """Phi(d) = k delta^2 (sqrt(1 + (d / delta)^2) - 1): k d^2 / 2 near 0, k delta d far."""
+
+    def phi(y):
+        d = y[0]
+        return k * delta**2 * (jnp.sqrt(1.0 + (d / delta) ** 2) - 1.0)
+
+    return phi
+
+
+def linear_potential(k: float):
+    def phi(y):
+        return k * y[0]
+
+    return phi
+
+
+# -- weights -------------------------------------------------------------------------------
+def _step(t: Array) -> Array:
+    t = jnp.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+@pytree
+class GatedToggleWeight(Weight):
+    """w = gate * s((beta - d) / width) * (length + d)^power * diag(mask), embedding coords.
+
+    ``d = y[toggle]`` is the toggle distance of a distance-toggled task (Appx. A-III), s the
+    C1 smooth step (1 below beta - width, 0 above beta; 1 everywhere when beta is inf);
+    ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
+    mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
+    task spaces to hand-space units (power 2 on S^2/S^1, so their weight is about that of a
+    hand velocity). ``mask`` selects the operative coordinates (the toggle coordinate itself
+    carries no weight).
+    """
+
+    gate: Array
+    beta: Array
+    width: Array
+    length: Array
+    mask: Array
+    toggle: int = static()
+    power: int = static(default=0)
+    group: str = static(default="always")
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        d = y[self.toggle]
+        finite = jnp.isfinite(self.beta)
+        s = jnp.where(finite, _step((jnp.where(finite, self.beta, 0.0) - d) / self.width), 1.0)
+        w = self.gate * s
+        if self.power:
+            w = w * (self.length + d) ** self.power
+        return w * jnp.diag(self.mask)
+
+
+def _weight(n: int, toggle: int, beta: float, width: float, group: str, *, length=0.0, power=0):
+    mask = np.ones(n)
+    mask[toggle] = 0.0
+    return GatedToggleWeight(
+        gate=jnp.asarray(1.0),
+        beta=jnp.asarray(float(beta)),
+        width=jnp.asarray(float(width)),
+        length=jnp.asarray(float(length)),
+        mask=jnp.asarray(mask),
+        toggle=int(toggle),
+        power=int(power),
+        group=group,
+    )
+
+
+# -- mug maps ------------------------------------------------------------------------------
+_KINDS = ("above", "rim", "axis", "angle", "around", "along")
+
+
+@pytree
+class HandMugMap(Map):
+    """Task maps of the hand relative to the mug, from the kinematics node's vector.
+
+    With the rim centre c = base + height a (mug axis a = +z), w = hand - c, rho the smoothed
+    horizontal distance of the hand from the axis and eps = ``smoothing``:
+
+    - ``"above"``: (sqrt((rho - R)^2 + (w_z - h)^2 + eps^2), d_rim) in R^2 (h = ``offset``);
+    - ``"rim"``: (sqrt((rho - R)^2 + w_z^2 + eps^2), d_rim): distance to the rim circle;
+    - ``"axis"``: (1 + z_hand . a, d_rim): 1 - cos of the angle between the approach axis and
+      -a (straight down the mug axis);
+    - ``"angle"``: (1 - (y_hand . r)^2, d_rim), r the horizontal radial unit vector: sin^2 of
+      the angle between the finger-closing direction and the radial line;
+    - ``"around"``: (w / |w|, |w|) in S^2 x R;
+    - ``"along"``: ((w_x, w_y) / rho, d_rim) in S^1 x R;
+
+    with d_rim the (smoothed) distance of the hand centre to the rim circle.
+    """
+
+    base: Array
+    layout: KinematicsLayout = static()
+    kind: str = static()
+    cup_radius: float = static(default=0.04)
+    cup_height: float = static(default=0.105)
+    offset: float = static(default=0.0)
+    smoothing: float = static(default=0.01)
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KINDS:
+            raise DomainError(f"HandMugMap kind must be one of {_KINDS}, got {self.kind!r}")
+
+    @property
+    def codomain(self) -> Manifold:
+        if self.kind == "around":
+            return Product(Sphere(2), Euclidean(1))
+        if self.kind == "along":
+            return Product(Sphere(1), Euclidean(1))
+        return Euclidean(2)
+
+    @property
+    def domain_dim(self) -> int:
+        return self.layout.dim
+
+    def __call__(self, x: Array) -> Array:
+        L = self.layout
+        hand = x[L.position]
+        eps = self.smoothing
+        R = self.cup_radius
+        w = hand - (self.base + jnp.array([0.0, 0.0, self.cup_height]))
+        rho = geometry.smooth_norm(w[:2], 1e-3)
+        d_rim = geometry.smooth_norm(jnp.stack([rho - R, w[2]]), eps)
+        k = self.kind
+        if k == "above":
+            d = geometry.smooth_norm(jnp.stack([rho - R, w[2] - self.offset]), eps)
+            return jnp.stack([d, d_rim])
+        if k == "rim":
+            return jnp.stack([d_rim, d_rim])
+        if k == "axis":
+            return jnp.stack([1.0 + x[L.z_axis][2], d_rim])
+        if k == "angle":
+            c = (x[L.y_axis][0] * w[0] + x[L.y_axis][1] * w[1]) / rho
+            return jnp.stack([1.0 - c * c, d_rim])
+        if k == "around":
+            n = geometry.safe_norm(w)
+            u = w / jnp.where(n > 0, n, 1.0)
+            return jnp.concatenate([u, n[None]])
+        u = w[:2] / rho
+        return jnp.concatenate([u, d_rim[None]])
+
+
+# -- the tree ------------------------------------------------------------------------------
+def _link_shoulder_prune(robot: Any, boxes: list[tuple], moving: np.ndarray, beta: float):
+    """Pairs (sphere, box) that can ever come within ``beta`` (exact for links 1 and 2).
+
+    Links 1 and 2 only rotate about axes through the shoulder point S (the common origin of
+    their frames), so a sphere of centre c (link frame) on them stays on the sphere of radius
+    |c| about S; since a box distance is 1-Lipschitz, its distance to box B is at least
+    dist(S, B) - |c| - r. Pairs with that bound >= beta are never active (the toggle weight of
+    eq. 13 is zero for x >= beta) and are dropped; every other pair is kept.
+    """
+    T = np.asarray(robot.link_poses(np.zeros(robot.dof)))
+    links = robot.sphere_link
+    centres = np.asarray(robot.sphere_centres_link)
+    radii = np.asarray(robot.sphere_radii)
+    S1, S2 = T[1, :3, 3], T[2, :3, 3]
+    keep = []
+    for s in moving:
+        lk = int(links[s])
+        for b, (_, c, Rb, h) in enumerate(boxes):
+            if lk in (1, 2) and np.allclose(S1, S2):
+                d_s = float(geometry.box_distance(S1, c, Rb, h))
+                if d_s - np.linalg.norm(centres[s]) - radii[s] >= beta:
+                    continue
+            keep.append((int(s), b))
+    return np.asarray(keep, dtype=np.int64).reshape(-1, 2)
+
+
+def build_policy(
+    design: MugDesign,
+    robot: Any,
+    boxes: list[tuple[str, Any, Any, Any]],
+    mug_radius: float,
+    mug_height: float,
+    mug_base: Any = (0.5, 0.5, 0.0),
+    analytic: bool = True,
+) -> tuple[Policy, dict[str, Any]]:
+    """The mug policy as a task tree, and a dict describing it (families and sizes)."""
+    D = design
+    lo, hi = robot.joint_limits
+    n = robot.dof
+    kin = ArmKinematics(robot, None, "hand_centre", analytic=analytic)
+    L = kin.layout
+    moving = np.asarray(robot.moving_spheres)
+    radii = np.asarray(robot.sphere_radii)
+
+    pairs = _link_shoulder_prune(robot, boxes, moving, D.beta_box)
+    bc = np.stack([np.asarray(boxes[b][1], float) for b in pairs[:, 1]])
+    bR = np.stack([np.asarray(boxes[b][2], float) for b in pairs[:, 1]])
+    bh = np.stack([np.asarray(boxes[b][3], float) for b in pairs[:, 1]])
+    box_map = SphereBoxDistances(L, pairs[:, 0], radii[pairs[:, 0]], bc, bR, bh)
+    cup_map = SphereCupDistances(L, moving, radii[moving], mug_base, mug_radius, mug_height)
+    sc = robot.self_collision_pairs
+    self_map = SpherePairDistances(L, sc[:, 0], sc[:, 1], radii[sc[:, 0]] + radii[sc[:, 1]])
+
+    def mug_map(kind: str, offset: float = 0.0) -> HandMugMap:
+        return HandMugMap(
+            base=jnp.asarray(np.asarray(mug_base, float)),
+            layout=L,
+            kind=kind,
+            cup_radius=float(mug_radius),
+            cup_height=float(mug_height),
+            offset=float(offset),
+            smoothing=float(D.smoothing),
+        )
+
+    hand_idx = tuple(range(L.position.start, L.position.stop))
+    g = D.grasp_beta, D.grasp_width
+    children = [
+        tasks.Obstacle(box_map, barrier=D.box_barrier, beta=D.beta_box, name="arm_vs_boxes"),
+        tasks.Obstacle(cup_map, barrier=D.mug_barrier, beta=D.beta_mug, name="arm_vs_mug"),
+        tasks.Obstacle(self_map, barrier=D.self_barrier, beta=D.beta_self, name="self_collision"),
+        tasks.Damping(maps.Coordinate(hand_idx, L.dim), gain=D.hand_damping, name="hand_damping"),
+        tasks.Damping(
+            mug_map("around"),
+            gain=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.around_gain),
+            weight=_weight(4, 3, D.around_beta, D.around_width, "always", power=2),
+            name="around_mug_damping",
+        ),
+        tasks.Damping(
+            mug_map("along"),
+            gain=LinearDamping(np.array([1.0, 1.0, 0.0]) * D.along_gain),
+            weight=_weight(3, 2, D.along_beta, D.along_width, "always", length=mug_radius, power=2),
+            name="along_rim_damping",
+        ),
+        tasks.Attractor(
+            mug_map("above", D.above_height),
+            potential=soft_quadratic(D.above_gain, D.above_delta),
+            weight=_weight(2, 1, np.inf, 1.0, "above"),
+            name="above_mug",
+        ),
+        tasks.Attractor(
+            mug_map("axis"),
+            potential=linear_potential(D.axis_gain),
+            weight=_weight(2, 1, *g, "grasp"),
+            name="axis_alignment",
+        ),
+        tasks.Attractor(
+            mug_map("angle"),
+            potential=linear_potential(D.angle_gain),
+            weight=_weight(2, 1, *g, "grasp"),
+            name="grasp_angle_alignment",
+        ),
+        tasks.Attractor(
+            mug_map("rim"),
+            potential=soft_quadratic(D.rim_gain, D.rim_delta),
+            weight=_weight(2, 1, *g, "grasp"),
+            name="grasp_completion",
+        ),
+    ]
+    root = [
+        tasks.Damping(maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"),
+        tasks.JointLimit(lo, hi, barrier=D.joint_barrier, beta=D.beta_joint, name="joint_limits"),
+        Node(kin, children, name="kinematics"),
+    ]
+    policy = Policy(Euclidean(n), root)
+    info = {
+        "box_pairs": int(len(pairs)),
+        "box_pairs_unpruned": int(len(moving) * len(boxes)),
+        "mug_pairs": int(len(moving)),
+        "self_pairs": int(len(sc)),
+        "joint_limits": 2 * n,
+        "num_tasks": int(sum(t.batch or 1 for t in policy.tasks)),
+    }
+    return policy, info
+
+
+def set_inputs(policy: Policy, mug_base: Array, mode: Array) -> Policy:
+    """The policy with the mug at ``mug_base`` and the gates of state-machine ``mode``.
+
+    Works on traced values (no validation): mode 0 gates the "above" tasks on, mode 1 the
+    "grasp" tasks.
+    """
+    on_above = jnp.where(mode == 0, 1.0, 0.0)
+
+    def visit(x):
+        if isinstance(x, (HandMugMap, SphereCupDistances)):
+            return replace(x, base=mug_base)
+        if isinstance(x, GatedToggleWeight) and x.group != "always":
+            return replace(x, gate=on_above if x.group == "above" else 1.0 - on_above)
+        return x
+
+    return jax.tree_util.tree_map(
+        visit, policy, is_leaf=lambda x: isinstance(x, (HandMugMap, SphereCupDistances, GatedToggleWeight))
+    )
+
+
+def flatten_policy(policy: Policy) -> Policy:
+    """The same policy as a flat task list: each leaf's map composed with its node's maps."""
+    flat: list[tasks.Task] = []
+
+    def visit(children, inner):
+        for c in children:
+            if isinstance(c, Node):
+                visit(c.children, c.map if inner is None else maps.compose(c.map, inner))
+            else:
+                flat.append(c if inner is None else replace(c, map=maps.compose(c.map, inner)))
+
+    visit(policy.children, None)
+    return Policy(policy.manifold, flat, policy.rcond)

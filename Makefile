@@ -35,3 +35,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(OUT) build *.egg-info src/*.egg-info
+
+docs: $(STAMP)
+	$(PY) -m pip install -q "pdoc>=14"
+	$(PY) -m pdoc --docformat google -o site pbds pbds.policy pbds.tree pbds.geometry pbds.cli
+	@echo "API reference written to site/index.html"

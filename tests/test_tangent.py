@@ -254,14 +254,18 @@ def test_reduction_to_base_policy(name):
     base = pbds.Policy(M, ts)
     tb = TangentPolicy(M, [lift(t) for t in ts])
     rng = np.random.default_rng(11)
-    for _ in range(8):
+    done = 0
+    while done < 8:  # one forced chart (one compilation), states well inside it
         x, v = _random_state(M, rng)
-        a0 = base.acceleration(x, v)
-        a1 = tb.acceleration(x, v)
+        if float(M.chart_margin(0, jnp.asarray(x))) < 0.3:
+            continue
+        a0 = base.acceleration(x, v, chart=0)
+        a1 = tb.acceleration(x, v, chart=0)
         assert np.linalg.norm(a1 - a0) <= 1e-10 * np.linalg.norm(a0)
+        done += 1
     # the lifted tasks have no "mass" term
-    c = M.choose_chart(jnp.asarray(x))
-    q, qd = M.tangent_to_chart(c, jnp.asarray(x), jnp.asarray(v))
+    q, qd = M.tangent_to_chart(0, jnp.asarray(x), jnp.asarray(v))
+    c = 0
     for terms in tb.task_terms(c, q, qd):
         assert float(jnp.max(jnp.abs(terms["xi_v"]))) == 0.0
 
@@ -359,8 +363,9 @@ def test_chart_consistency_so3(p, w):
     R = np.asarray(so3_exp(jnp.asarray(3.0 * p)))
     x, v = R.reshape(9), (R @ hat(2.0 * w)).reshape(9)
     a = _consistent(SO3_FN, ROT, x, v)
-    # a is the second derivative of a rotation curve: R^T a + (R^T V)^2 is skew
-    A = R.T @ a.reshape(3, 3) + (R.T @ v.reshape(3, 3)) @ (R.T @ v.reshape(3, 3))
+    # a is the second derivative of a rotation curve: R^T a - (R^T v)^2 is skew
+    Om = R.T @ v.reshape(3, 3)
+    A = R.T @ a.reshape(3, 3) - Om @ Om
     assert np.linalg.norm(A + A.T) <= 1e-9 * (1 + np.linalg.norm(a))
 
 

@@ -50,6 +50,34 @@ def _scene_figures(evaluation: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def scene_at_rate(scene: Any, dt: float) -> Any:
+    """The same scene with control period ``dt`` (its rollout then runs RK4 at ``dt`` with
+    the state machine updated every ``dt``, as the simulated loop does), or None when the
+    scene cannot be rebuilt."""
+    if abs(float(scene.dt) - dt) < 1e-12:
+        return scene
+    try:
+        from pbds import scenes
+
+        if getattr(scene, "scenario", None):
+            return scenes.mug_grasp(
+                int(scene.scenario), dt=dt, q0=scene.q0, qd0=scene.qd0, design=scene.design
+            )
+        return type(scene)(
+            scene.mug_motion,
+            scene.duration,
+            q0=scene.q0,
+            qd0=scene.qd0,
+            dt=dt,
+            design=scene.design,
+            obstacles=scene.obstacle_boxes,
+            mug_radius=scene.mug_radius,
+            mug_height=scene.mug_height,
+        )
+    except (ImportError, AttributeError, TypeError):
+        return None
+
+
 def simulate_scene(
     scene: Any,
     *,
@@ -58,13 +86,27 @@ def simulate_scene(
     compensation: str = "observer",
     substeps: int = 1,
     kinematic: Any = None,
+    reference: Any = "control-rate",
+    ideal: bool = False,
 ) -> dict[str, Any]:
-    """Run ``scene`` in MuJoCo and collect every figure; ``kinematic`` is the scene's own
-    rollout (computed when None). Returns a dict with the ``record`` and the ``simulator``
-    (for rendering) besides the figures."""
+    """Run ``scene`` in MuJoCo and collect every figure.
+
+    ``kinematic``: the scene's own rollout (computed when None, used for the kinematic
+    column of the table and a tracking figure); ``reference``: the kinematic rollout of the
+    same policy at the control rate (``"control-rate"``: computed with
+    :func:`scene_at_rate`; a trajectory; or None to skip) — the reference the tracking
+    bound is stated against, since the scene's default 10 ms RK4 rollout is itself a
+    discretisation of the policy; ``ideal=True`` also runs the loop on the ideal plant
+    (friction off) and reports the realised trajectory against it (the friction residual
+    alone). Returns the figures plus ``record`` and ``simulator`` (for rendering)."""
     from pbds import sim
 
     kin = scene.rollout() if kinematic is None else kinematic
+    if isinstance(reference, str):
+        if reference != "control-rate":
+            raise ValueError(f"reference must be 'control-rate', a trajectory or None: {reference}")
+        fine = scene_at_rate(scene, 1.0 / rate)
+        reference = None if fine is None else (kin if fine is scene else fine.rollout())
     runner = sim.Simulator(
         scene, rate=rate, friction=friction, compensation=compensation, substeps=substeps
     )
@@ -80,7 +122,17 @@ def simulate_scene(
     kin_eval = _scene_figures(evaluate(kin)) if evaluate else {}
     lo, hi = (np.asarray(a) for a in robot.joint_limits)
     mj_lo, mj_hi = runner.sim.joint_range.T
-    track = sim.tracking_error(record, kin, robot)
+    track = {"scene_rollout": sim.tracking_error(record, kin, robot), "scene_dt": float(scene.dt)}
+    if reference is not None:
+        track["control_rate"] = sim.tracking_error(record, reference, robot)
+    if ideal:
+        ideal_rec = sim.Simulator(
+            scene, rate=rate, friction=False, compensation="none", substeps=substeps
+        ).run()
+        traj = sim.as_trajectory(ideal_rec)
+        track["ideal_plant"] = sim.tracking_error(record, traj, robot)
+        if reference is not None:
+            track["ideal_vs_control_rate"] = sim.tracking_error(ideal_rec, reference, robot)
     tm = record.timing()
     first = record.events[0] if record.events else None
     contacts = {
@@ -240,9 +292,6 @@ def format_table(result: dict[str, Any]) -> str:
         f"joint-limit margin {lim['margin']:.4f} rad (MuJoCo ranges "
         f"{lim['margin_mujoco_range']:.4f} rad, limit constraints active "
         f"{lim['mujoco_limit_active']})",
-        f"tracking vs kinematic rollout: max joint {tr['max_joint']:.2e} rad, "
-        f"rms {tr['rms_joint']:.2e} rad, max hand {tr.get('max_hand', np.nan) * 1e3:.2f} mm, "
-        f"final hand {tr.get('final_hand', np.nan) * 1e3:.2f} mm",
         f"policy time per step: median {tm['policy_median'] * 1e6:.0f} us, "
         f"p99 {tm['policy_p99'] * 1e6:.0f} us, worst {tm['policy_worst'] * 1e6:.0f} us",
         f"policy + step: median {tm['loop_median'] * 1e6:.0f} us "
@@ -251,6 +300,22 @@ def format_table(result: dict[str, Any]) -> str:
         f"period: {tm['overruns']}, real-time factor {tm['realtime_factor']:.2f}",
         f"simulation check: {'PASS' if result['success'] else 'FAIL'}",
     ]
+    names = {
+        "control_rate": f"kinematic rollout at the control rate ({1e3 / result['rate']:g} ms)",
+        "scene_rollout": f"scene's rollout ({tr['scene_dt'] * 1e3:g} ms RK4)",
+        "ideal_plant": "ideal plant (friction off)",
+        "ideal_vs_control_rate": "ideal plant vs control-rate rollout",
+    }
+    at = rows.index(next(r for r in rows if r.startswith("policy time")))
+    for key, label in names.items():
+        if key in tr:
+            e = tr[key]
+            rows.insert(
+                at,
+                f"tracking vs {label}: max joint {e['max_joint']:.2e} rad, max hand "
+                f"{e['max_hand'] * 1e3:.2f} mm, final hand {e['final_hand'] * 1e3:.2f} mm",
+            )
+            at += 1
     if c["first"]:
         e = c["first"]
         rows.insert(

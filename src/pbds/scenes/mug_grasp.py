@@ -121,9 +121,12 @@ SCENARIOS = (1, 2, 3, 4, 5)
 
 
 class MugState(NamedTuple):
-    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp)."""
+    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp), and
+    the grasp ``azimuth`` (unit (2,) vector about the mug axis, from the mug axis towards the
+    hand, fixed at the switch to mode 1 and followed in mode 0)."""
 
     mode: Any
+    azimuth: Any
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,7 +200,7 @@ class _Core:
         self.figures = jax.jit(self._figures)
 
     # hand centre and the above-goal distance (state machine)
-    def _mode_update(self, mug: Any, q: Array, t: Array, mode: Array) -> Array:
+    def _mode_update(self, mug: Any, q: Array, t: Array, mode: Array, azimuth: Array):
         D = self.design
         p = mug.position(t)
         speed = jnp.linalg.norm(mug.velocity(t))
@@ -208,50 +211,54 @@ class _Core:
         slow = speed <= D.mug_speed_threshold
         go = slow & (d_above < D.switch_distance)
         mode = jnp.asarray(mode, jnp.int32)
-        return jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
+        new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
+        radial = w[:2] / jnp.maximum(rho, 1e-9)
+        radial = jnp.where(rho > 1e-9, radial, jnp.asarray(azimuth))
+        azimuth = jnp.where(new == 1, jnp.where(mode == 1, azimuth, radial), radial)
+        return new, azimuth
 
-    def policy_accel(self, p: Array, mode: Array, q: Array, qd: Array, policy: Any = None):
-        pol = set_inputs(self.policy if policy is None else policy, p, mode)
+    def policy_accel(self, p, mode, azimuth, q, qd, policy: Any = None):
+        pol = set_inputs(self.policy if policy is None else policy, p, mode, azimuth)
         P, r = pol.chart_terms(0, q, qd)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
         L = jnp.linalg.cholesky(P)
         return jax.scipy.linalg.cho_solve((L, True), r)
 
-    def _accel(self, mug: Any, q: Array, qd: Array, t: Array, mode: Array):
+    def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
         trace_counts["acceleration"] += 1
-        mode = self._mode_update(mug, q, t, mode)
-        return self.policy_accel(mug.position(t), mode, q, qd), mode
+        mode, az = self._mode_update(mug, q, t, *state)
+        return self.policy_accel(mug.position(t), mode, az, q, qd), MugState(mode, az)
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
             self._rollouts[n] = jax.jit(functools.partial(self._rollout, n=n))
         return self._rollouts[n]
 
-    def _rollout(self, mug: Any, q0: Array, qd0: Array, mode0: Array, dt: Array, *, n: int):
+    def _rollout(self, mug: Any, q0: Array, qd0: Array, state0: MugState, dt: Array, *, n: int):
         trace_counts["rollout"] += 1
         c = jnp.array([0.0, 0.5, 0.5, 1.0])
         wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
         def step(carry, k):
-            q, qd, mode = carry
+            q, qd, mode, az = carry
             t = k * dt
-            mode = self._mode_update(mug, q, t, mode)
+            mode, az = self._mode_update(mug, q, t, mode, az)
 
             def stage(sc, cw):
                 kq, kv, sq, sv = sc
                 ci, wi = cw
                 qs = q + ci * dt * kq
                 qds = qd + ci * dt * kv
-                a = self.policy_accel(mug.position(t + ci * dt), mode, qs, qds)
+                a = self.policy_accel(mug.position(t + ci * dt), mode, az, qs, qds)
                 return (qds, a, sq + wi * qds, sv + wi * a), a
 
             z = jnp.zeros_like(q)
             (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
             q1 = q + dt * sq
             qd1 = qd + dt * sv
-            return (q1, qd1, mode), (q, qd, acc[0], mode, mug.position(t))
+            return (q1, qd1, mode, az), (q, qd, acc[0], mode, mug.position(t))
 
-        init = (q0, qd0, jnp.asarray(mode0, jnp.int32))
+        init = (q0, qd0, jnp.asarray(state0[0], jnp.int32), jnp.asarray(state0[1]))
         _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
         return outs
 
@@ -387,8 +394,13 @@ class MugGraspScene:
 
     @property
     def policy(self):
-        """The task tree with the mug at its t = 0 position and mode 0."""
-        return set_inputs(self._core.policy, jnp.asarray(self.mug_position(0.0)), jnp.asarray(0))
+        """The task tree with the mug at its t = 0 position, mode 0 (azimuth +x)."""
+        return set_inputs(
+            self._core.policy,
+            jnp.asarray(self.mug_position(0.0)),
+            jnp.asarray(0),
+            jnp.asarray([1.0, 0.0]),
+        )
 
     def flat_policy(self):
         """:attr:`policy` as a flat task list (maps composed down to the root)."""
@@ -396,7 +408,7 @@ class MugGraspScene:
 
     @property
     def initial_state(self) -> MugState:
-        return MugState(mode=jnp.asarray(0, jnp.int32))
+        return MugState(mode=jnp.asarray(0, jnp.int32), azimuth=jnp.asarray([1.0, 0.0]))
 
     def _check_start(self) -> None:
         f = self.evaluate_states(self.q0[None], np.array([0.0]))
@@ -417,28 +429,35 @@ class MugGraspScene:
             raise ShapeError(f"q and qd must have shape (7,), got {q.shape} and {qd.shape}")
         if not ((q >= self._lo) & (q <= self._hi)).all():
             self.robot.validate_configuration(q)  # raises the detailed error
-        qdd, mode = self._core.accel(self._mug, q, qd, t, state.mode)
-        return qdd, MugState(mode)
+        return self._core.accel(self._mug, q, qd, t, state)
 
     def acceleration_fn(self) -> Callable:
-        """The pure jitted ``(mug, q, qd, t, mode) -> (qdd, mode)`` (no validation; vmap-able:
+        """The pure jitted ``(mug, q, qd, t, state) -> (qdd, state)`` (no validation; vmap-able:
         ``jax.vmap(fn, in_axes=(None, 0, 0, None, 0))``), and ``scene.mug_motion`` its mug."""
         return self._core.accel
 
     # -- rollout -----------------------------------------------------------------------------
     def rollout(
-        self, q0: Any = None, qd0: Any = None, duration: float | None = None
+        self,
+        q0: Any = None,
+        qd0: Any = None,
+        duration: float | None = None,
+        on_error: str = "raise",
     ) -> MugTrajectory:
-        """The closed loop from (q0, qd0) (default: the scene's) over ``duration``."""
+        """The closed loop from (q0, qd0) (default: the scene's) over ``duration``.
+
+        ``on_error="raise"`` raises NonFiniteError if the state becomes non-finite;
+        ``"return"`` returns the trajectory as it is.
+        """
         q0 = self.q0 if q0 is None else self.robot.validate_configuration(q0)
         qd0 = self.qd0 if qd0 is None else np.asarray(qd0, dtype=np.float64).reshape(7)
         T = self.duration if duration is None else float(duration)
         n = max(1, round(T / self.dt))
         fn = self._core.rollout_fn(n)
-        outs = fn(self._mug, jnp.asarray(q0), jnp.asarray(qd0), jnp.asarray(0), self.dt)
+        outs = fn(self._mug, jnp.asarray(q0), jnp.asarray(qd0), self.initial_state, self.dt)
         q, qd, a, mode, mug = (np.asarray(o) for o in outs)
         traj = MugTrajectory(np.arange(n) * self.dt, q, qd, a, mode.astype(np.int64), mug)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        if on_error == "raise" and not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             k = int(np.argmax(~np.all(np.isfinite(q) & np.isfinite(qd), axis=1)))
             raise NonFiniteError(f"the rollout became non-finite at step {k} (t = {k * self.dt:g})")
         return traj
@@ -455,7 +474,7 @@ class MugGraspScene:
         n = max(1, round(T / self.dt))
         fn = self._core.rollout_fn(n)
         batched = jax.jit(jax.vmap(fn, in_axes=(None, 0, 0, None, None)))
-        outs = batched(self._mug, jnp.asarray(q0s), jnp.asarray(qd0s), jnp.asarray(0), self.dt)
+        outs = batched(self._mug, jnp.asarray(q0s), jnp.asarray(qd0s), self.initial_state, self.dt)
         q, qd, a, mode, mug = (np.asarray(o) for o in outs)
         t = np.broadcast_to(np.arange(n) * self.dt, q.shape[:2]).copy()
         return MugTrajectory(t, q, qd, a, mode.astype(np.int64), mug)

@@ -215,11 +215,14 @@ class HandMugMap(Map):
     horizontal distance of the hand from the axis and eps = ``smoothing``:
 
     - ``"above"``: (sqrt((rho - R)^2 + (w_z - h)^2 + eps^2), d_rim) in R^2 (h = ``offset``);
-    - ``"rim"``: (sqrt((rho - R)^2 + w_z^2 + eps^2), d_rim): distance to the rim circle;
+    - ``"rim"``: (sqrt(|hand - g|^2 + eps^2), d_rim): distance to the grasp point
+      g = c + R (cos phi, sin phi, 0) on the rim, phi the grasp azimuth (``azimuth`` leaf,
+      the unit vector (cos phi, sin phi), chosen by the state machine);
     - ``"axis"``: (1 + z_hand . a, d_rim): 1 - cos of the angle between the approach axis and
       -a (straight down the mug axis);
-    - ``"angle"``: (1 - (y_hand . r)^2, d_rim), r the horizontal radial unit vector: sin^2 of
-      the angle between the finger-closing direction and the radial line;
+    - ``"angle"``: (1 - (y_hand . r)^2, d_rim), r = (cos phi, sin phi, 0) the radial unit
+      vector at the grasp azimuth: sin^2 of the angle between the finger-closing direction
+      and the radial line there;
     - ``"around"``: (w / |w|, |w|) in S^2 x R;
     - ``"along"``: ((w_x, w_y) / rho, d_rim) in S^1 x R;
 
@@ -227,6 +230,7 @@ class HandMugMap(Map):
     """
 
     base: Array
+    azimuth: Array
     layout: KinematicsLayout = static()
     kind: str = static()
     cup_radius: float = static(default=0.04)
@@ -263,11 +267,12 @@ class HandMugMap(Map):
             d = geometry.smooth_norm(jnp.stack([rho - R, w[2] - self.offset]), eps)
             return jnp.stack([d, d_rim])
         if k == "rim":
-            return jnp.stack([d_rim, d_rim])
+            g = jnp.concatenate([R * self.azimuth, jnp.zeros(1)])
+            return jnp.stack([geometry.smooth_norm(w - g, eps), d_rim])
         if k == "axis":
             return jnp.stack([1.0 + x[L.z_axis][2], d_rim])
         if k == "angle":
-            c = (x[L.y_axis][0] * w[0] + x[L.y_axis][1] * w[1]) / rho
+            c = x[L.y_axis][:2] @ self.azimuth
             return jnp.stack([1.0 - c * c, d_rim])
         if k == "around":
             n = geometry.safe_norm(w)
@@ -334,6 +339,7 @@ def build_policy(
     def mug_map(kind: str, offset: float = 0.0) -> HandMugMap:
         return HandMugMap(
             base=jnp.asarray(np.asarray(mug_base, float)),
+            azimuth=jnp.asarray([1.0, 0.0]),
             layout=L,
             kind=kind,
             cup_radius=float(mug_radius),
@@ -403,8 +409,9 @@ def build_policy(
     return policy, info
 
 
-def set_inputs(policy: Policy, mug_base: Array, mode: Array) -> Policy:
-    """The policy with the mug at ``mug_base`` and the gates of state-machine ``mode``.
+def set_inputs(policy: Policy, mug_base: Array, mode: Array, azimuth: Array) -> Policy:
+    """The policy with the mug at ``mug_base``, the gates of state-machine ``mode`` and the
+    grasp ``azimuth`` (unit (2,) vector).
 
     Works on traced values (no validation): mode 0 gates the "above" tasks on, mode 1 the
     "grasp" tasks.
@@ -412,7 +419,9 @@ def set_inputs(policy: Policy, mug_base: Array, mode: Array) -> Policy:
     on_above = jnp.where(mode == 0, 1.0, 0.0)
 
     def visit(x):
-        if isinstance(x, (HandMugMap, SphereCupDistances)):
+        if isinstance(x, HandMugMap):
+            return replace(x, base=mug_base, azimuth=azimuth)
+        if isinstance(x, SphereCupDistances):
             return replace(x, base=mug_base)
         if isinstance(x, GatedToggleWeight) and x.group != "always":
             return replace(x, gate=on_above if x.group == "above" else 1.0 - on_above)

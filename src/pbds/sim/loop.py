@@ -54,8 +54,9 @@ class SimRecord:
     ``contacts_self`` (n+1,) active robot-robot contacts, ``clearance`` (n+1,) smallest
     robot-obstacle mesh distance MuJoCo reported (capped at the model's clearance margin),
     ``limit_active`` (n+1,) active joint-limit constraints; ``mode`` (n,) the policy state's
-    ``mode`` after each call (the mode that call used; -1 when the state has none); ``events`` every active
-    robot-obstacle contact; ``state`` the policy state after the last call.
+    ``mode`` after each call (the mode that call used; -1 when the state has none);
+    ``events`` every active robot-obstacle contact; ``state`` the policy state after the
+    last call.
     """
 
     rate: float

@@ -97,9 +97,22 @@ class TangentMetric:
         return christoffel(lambda z: self._checked(z[:d], z[d:]), jnp.concatenate([x, xdot]))
 
     def connection(self, x: Array, xdot: Array) -> tuple[Array, Array]:
-        """(L_x, L_v), each (d, d): L[k, i] = Gamma^k_ij V^j for k < d, V = (xdot, 0)."""
+        """(L_x, L_v), each (d, d): L[k, i] = Gamma^k_ij V^j for k < d, V = (xdot, 0).
+
+        Without the full tensor: with K[h, i] = d_i (G V)_h and D = d_V G,
+        Gamma_hij V^j = 1/2 (K[h, i] + D[i, h] - K[i, h]) (G symmetric), then L = G^-1 (.).
+        """
         d = x.shape[-1]
-        L = self.christoffel(x, xdot)[:d, :, :d] @ xdot
+        z = jnp.concatenate([x, xdot])
+        V = jnp.concatenate([xdot, jnp.zeros_like(xdot)])
+
+        def metric(z_):
+            return self._checked(z_[:d], z_[d:])
+
+        G, D = jax.jvp(metric, (z,), (V,))
+        K = jax.jacfwd(lambda z_: metric(z_) @ V)(z)
+        first = 0.5 * (K + D.T - K.T)
+        L = jnp.linalg.solve(G, first)[:d]
         return L[:, :d], L[:, d:]
 
     def solve_force(self, x: Array, xdot: Array, force: Array) -> Array:

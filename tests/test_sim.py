@@ -200,6 +200,30 @@ def test_substeps(standin, standin_rollout) -> None:
     assert tr["max_joint"] < 3e-3
 
 
+def test_run_stops_when_the_policy_refuses_a_state(standin) -> None:
+    from pbds import sim
+
+    class Refusing:
+        def __init__(self, base):
+            skip = ("acceleration", "rollout")
+            for k in dir(base):
+                if not k.startswith("_") and k not in skip:
+                    setattr(self, k, getattr(base, k))
+            self._base = base
+
+        def acceleration(self, q, qd, t, state):
+            if t >= 0.1:
+                raise DomainError("q outside the joint limits")
+            return self._base.acceleration(q, qd, t, state)
+
+    scene = Refusing(standin)
+    rec = sim.simulate(scene)
+    assert rec.aborted is not None and "DomainError" in rec.aborted and "t = 0.100" in rec.aborted
+    assert rec.n_steps == 100 and rec.q.shape == (101, 7) and rec.policy_time.shape == (100,)
+    with pytest.raises(sim.SimulationAborted):
+        sim.simulate(scene, abort_on_error=False)
+
+
 # --------------------------------------------------------------------------- video
 def test_video(tmp_path, standin) -> None:
     from pbds.sim import render
@@ -232,19 +256,41 @@ SCENARIOS = [
 ]
 
 
+def _simulate(scenario: int, ideal: bool = False):
+    """The scenario at 1 kHz with the model's friction (observer compensation), against the
+    scene's kinematic rollout at the same control period (RK4 at 1 ms, mode every 1 ms)."""
+    from pbds.demos.sim import scene_at_rate, simulate_scene
+
+    scene = scene_at_rate(_mug_grasp()(scenario), 0.001)
+    assert scene is not None and scene.dt == 0.001
+    ref = scene.rollout()
+    return simulate_scene(scene, kinematic=ref, reference=ref, ideal=ideal)
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_mug_scenario_in_simulation(scenario: int) -> None:
-    """Issue 8 acceptance in MuJoCo with the model's friction (observer compensation)."""
-    from pbds.demos.sim import simulate_scene
+    """Issue 8 acceptance in MuJoCo: grasp within 1 cm / 15 deg, no MuJoCo contact between
+    the robot and the table, boxes or mug, joint limits never reached, the realised joints
+    on the kinematic rollout."""
+    from pbds.demos.sim import format_table
 
-    scene = _mug_grasp()(scenario)
-    r = simulate_scene(scene)
+    r = _simulate(scenario, ideal=scenario == 1)
+    r["scenario"] = scenario
+    print(format_table(r))
     f = r["final"]
     assert f["rim_distance"] < 0.01
     assert f["approach_deg"] < 15.0 and f["closing_deg"] < 15.0
     assert r["contacts"]["robot_obstacle"] == 0, r["contacts"]["first"]
     assert r["joint_limits"]["margin"] > 0 and r["joint_limits"]["mujoco_limit_active"] == 0
-    assert r["tracking"]["max_hand"] < 0.02
     assert r["success"]
+    tr = r["tracking"]["control_rate"]
+    assert tr["max_hand"] < 2e-3 and tr["final_hand"] < 1e-3
+    if scenario == 1:
+        # Friction off (ideal plant: qacc = qdd to round-off) against the RK4 rollout, and
+        # the friction residual alone (model friction vs ideal plant).
+        assert r["tracking"]["ideal_vs_control_rate"]["max_hand"] < 1e-3
+        assert r["tracking"]["ideal_plant"]["max_hand"] < 1e-3
     # Timing is recorded, not asserted (machine load); see the report for the figures.
-    assert r["timing"]["loop_median"] > 0
+    assert (
+        r["timing"]["loop_median"] > 0 and r["timing"]["loop_worst"] >= r["timing"]["loop_median"]
+    )

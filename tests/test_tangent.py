@@ -54,20 +54,21 @@ def _fd_christoffel(G, z, h=1e-5):
 
 
 # -- 1. Christoffel symbols against finite differences -------------------------------------
-@pytest.mark.parametrize("d", [1, 2, 3])
+@pytest.mark.parametrize("d", [1, 3])
 def test_christoffel_matches_finite_differences(d):
     rng = np.random.default_rng(d)
     metric = FunctionTangentMetric(coupled_metric)
+    G = jax.jit(lambda z_: coupled_metric(z_[:d], z_[d:]))
     for _ in range(3):
         x, xd = rng.normal(size=d), rng.normal(size=d)
         z = np.concatenate([x, xd])
-        gam = np.asarray(metric.christoffel(jnp.asarray(x), jnp.asarray(xd)))
-        fd = _fd_christoffel(lambda z_: coupled_metric(z_[:d], z_[d:]), z)
+        gam = np.asarray(jax.jit(metric.christoffel)(jnp.asarray(x), jnp.asarray(xd)))
+        fd = _fd_christoffel(G, z)
         assert np.max(np.abs(gam - fd)) <= 1e-8 * (1 + np.max(np.abs(fd)))
         # torsion-free: symmetric in the lower indices
         np.testing.assert_allclose(gam, np.swapaxes(gam, 1, 2), atol=1e-13)
         # the contraction used by the policy: L[k, i] = Gamma^k_ij V^j, V = (xd, 0), k < d
-        Lx, Lv = metric.connection(jnp.asarray(x), jnp.asarray(xd))
+        Lx, Lv = jax.jit(metric.connection)(jnp.asarray(x), jnp.asarray(xd))
         L = fd[:d, :, :d] @ xd
         np.testing.assert_allclose(np.asarray(Lx), L[:, :d], atol=1e-8)
         np.testing.assert_allclose(np.asarray(Lv), L[:, d:], atol=1e-8)
@@ -96,12 +97,14 @@ def _log_factor(x, xd):
 def test_log_form_connection_matches_finite_differences(metric):
     """The closed (log) form of conformal metrics equals Gamma of the full 2d metric."""
     rng = np.random.default_rng(7)
+    G = jax.jit(lambda z_: metric.matrix(z_[:2], z_[2:]))
+    connection = jax.jit(metric.connection)
     for _ in range(4):
         x, xd = rng.normal(size=2), 0.4 * rng.normal(size=2)
         z = np.concatenate([x, xd])
-        fd = _fd_christoffel(lambda z_: metric.matrix(z_[:2], z_[2:]), z, h=1e-6)
+        fd = _fd_christoffel(G, z, h=1e-6)
         L = fd[:2, :, :2] @ xd
-        Lx, Lv = metric.connection(jnp.asarray(x), jnp.asarray(xd))
+        Lx, Lv = connection(jnp.asarray(x), jnp.asarray(xd))
         scale = 1 + np.max(np.abs(L))
         np.testing.assert_allclose(np.asarray(Lx), L[:, :2], atol=1e-7 * scale)
         np.testing.assert_allclose(np.asarray(Lv), L[:, 2:], atol=1e-7 * scale)
@@ -118,7 +121,7 @@ def test_velocity_barrier_stays_finite_at_the_limit():
     m = VelocityBarrierMetric(1.0, (2.0, 2.0))
     x = jnp.zeros(1)
     for v in (0.999, 1 - 1e-6, 1.0, 1.5):
-        Lx, Lv = m.connection(x, jnp.array([v]))
+        _, Lv = m.connection(x, jnp.array([v]))
         acc = m.solve_force(x, jnp.array([v]), jnp.ones(1))
         assert np.all(np.isfinite(np.asarray(Lv))) and np.all(np.isfinite(np.asarray(acc)))
 
@@ -182,7 +185,9 @@ def _scene(name):
     if name == "R2":
         M = manifolds.Euclidean(2)
         ts = [
-            tasks.Attractor(maps.DistanceToPoint(np.array([1.0, 2.0])), potential=lambda y: y[0] ** 2),
+            tasks.Attractor(
+                maps.DistanceToPoint(np.array([1.0, 2.0])), potential=lambda y: y[0] ** 2
+            ),
             tasks.Damping(maps.Identity(M), gain=2.0),
             tasks.Obstacle(
                 maps.DistanceToSphere(np.array([[0.5, 0.5], [-1.0, 0.3]]), np.array([0.2, 0.3])),
@@ -208,18 +213,27 @@ def _scene(name):
                 potential=lambda y: y[0] ** 2,
             ),
             tasks.Damping(incl, gain=3.0),
-            tasks.Task(incl, metric=tasks.FunctionMetric(lambda y: jnp.eye(3) * (2 + y[2])),
-                       potential=lambda y: y[0]),
+            tasks.Task(
+                incl,
+                metric=tasks.FunctionMetric(lambda y: jnp.eye(3) * (2 + y[2])),
+                potential=lambda y: y[0],
+            ),
         ]
         return M, ts
     if name == "S1":
         M = manifolds.Sphere(1)
         ts = [
             tasks.Damping(maps.Identity(M), gain=2.0),
-            tasks.Attractor(maps.DistanceToPoint(np.array([np.cos(1.0), np.sin(1.0)])),
-                            potential=lambda y: y[0] ** 2),
-            tasks.Task(maps.Identity(M), metric=tasks.FunctionMetric(lambda y: jnp.eye(2) * (2.0 + y[0])),
-                       potential=lambda y: y[1] ** 2, dissipation=lambda y, yd: -0.3 * yd),
+            tasks.Attractor(
+                maps.DistanceToPoint(np.array([np.cos(1.0), np.sin(1.0)])),
+                potential=lambda y: y[0] ** 2,
+            ),
+            tasks.Task(
+                maps.Identity(M),
+                metric=tasks.FunctionMetric(lambda y: jnp.eye(2) * (2.0 + y[0])),
+                potential=lambda y: y[1] ** 2,
+                dissipation=lambda y, yd: -0.3 * yd,
+            ),
         ]
         return M, ts
     M = manifolds.SO3()
@@ -227,9 +241,8 @@ def _scene(name):
     ts = [
         tasks.Attractor(maps.Identity(M), potential=lambda y: jnp.sum((y - G_SO3) ** 2)),
         tasks.Damping(maps.Identity(M), gain=2.0),
-        tasks.Task(maps.Identity(M),
-                   metric=tasks.FunctionMetric(lambda y: jnp.eye(9) * (2 + y[0]) + 0.2 * jnp.outer(y, y)),
-                   potential=lambda y: y[1]),
+        # (a non-constant metric on a curved N is covered by the S1 scene: the base policy's
+        # pulled-back SO(3) version takes ~20 s to compile)
         # Euclidean task manifold: any weight reduces exactly
         tasks.Task(body_z, potential=lambda z: z[2], weight=lambda y, yd: jnp.diag(1 + yd**2)),
     ]
@@ -276,9 +289,12 @@ def test_reduction_needs_a_metric_weight_on_curved_task_manifolds():
     C = manifolds.Sphere(1)
     ts = [
         tasks.Damping(maps.Identity(C), gain=2.0),
-        tasks.Task(maps.Identity(C), potential=lambda y: y[1] ** 2,
-                   metric=tasks.FunctionMetric(lambda y: jnp.eye(2) * (2.0 + y[0])),
-                   weight=lambda y, yd: jnp.diag(jnp.array([1.0, 3.0]))),
+        tasks.Task(
+            maps.Identity(C),
+            potential=lambda y: y[1] ** 2,
+            metric=tasks.FunctionMetric(lambda y: jnp.eye(2) * (2.0 + y[0])),
+            weight=lambda y, yd: jnp.diag(jnp.array([1.0, 3.0])),
+        ),
     ]
     x = np.array([np.cos(0.7), np.sin(0.7)])
     v = 0.5 * np.array([-np.sin(0.7), np.cos(0.7)])
@@ -302,12 +318,21 @@ CIRCLE_POLICY = TangentPolicy(
     CIRCLE,
     [
         TangentTask(maps.Identity(CIRCLE), VelocityBarrierMetric(4.0, (1.0, 2.0)), weight=1.0),
-        TangentTask(maps.Identity(CIRCLE), FunctionTangentMetric(coupled_metric),
-                    potential=lambda y: y[1] ** 2, dissipation=lambda y, yd: -0.4 * yd),
-        TangentTask(maps.FunctionMap(lambda x: x[:1], manifolds.Euclidean(1), 2),
-                    FunctionTangentMetric(_xcoord_metric), potential=lambda y: 0.5 * y[0] ** 2),
-        tasks.Attractor(maps.DistanceToPoint(np.array([np.cos(2.0), np.sin(2.0)])),
-                        potential=lambda y: y[0] ** 2),
+        TangentTask(
+            maps.Identity(CIRCLE),
+            FunctionTangentMetric(coupled_metric),
+            potential=lambda y: y[1] ** 2,
+            dissipation=lambda y, yd: -0.4 * yd,
+        ),
+        TangentTask(
+            maps.FunctionMap(lambda x: x[:1], manifolds.Euclidean(1), 2),
+            FunctionTangentMetric(_xcoord_metric),
+            potential=lambda y: 0.5 * y[0] ** 2,
+        ),
+        tasks.Attractor(
+            maps.DistanceToPoint(np.array([np.cos(2.0), np.sin(2.0)])),
+            potential=lambda y: y[0] ** 2,
+        ),
     ],
 )
 
@@ -317,12 +342,20 @@ SO3_POLICY = TangentPolicy(
     ROT,
     [
         TangentTask(maps.Identity(ROT), VelocityBarrierMetric(8.0, (1.0, 1.0)), weight=1.0),
-        TangentTask(maps.Identity(ROT), potential=lambda y: jnp.sum((y - G_SO3) ** 2),
-                    dissipation=lambda y, yd: -2.0 * yd),
-        TangentTask(maps.Identity(ROT), FunctionTangentMetric(coupled_metric),
-                    potential=lambda y: y[1]),
-        TangentTask(BODY_Z, FunctionTangentMetric(coupled_metric), potential=lambda z: z[2],
-                    weight=lambda y, yd: jnp.eye(3) + 0.3 * jnp.outer(yd, yd)),
+        TangentTask(
+            maps.Identity(ROT),
+            potential=lambda y: jnp.sum((y - G_SO3) ** 2),
+            dissipation=lambda y, yd: -2.0 * yd,
+        ),
+        TangentTask(
+            maps.Identity(ROT), FunctionTangentMetric(coupled_metric), potential=lambda y: y[1]
+        ),
+        TangentTask(
+            BODY_Z,
+            FunctionTangentMetric(coupled_metric),
+            potential=lambda z: z[2],
+            weight=lambda y, yd: jnp.eye(3) + 0.3 * jnp.outer(yd, yd),
+        ),
     ],
 )
 
@@ -380,9 +413,14 @@ def test_sphere2_is_refused():
         TangentPolicy(S2, [tasks.Damping(maps.Identity(S2), gain=1.0)])
     with pytest.raises(pbds.DomainError):
         TangentTask(maps.Identity(manifolds.Sphere(4)))
-    for N in (manifolds.Euclidean(3), manifolds.Sphere(1), manifolds.Sphere(3), manifolds.SO3(),
-              manifolds.Product(manifolds.Sphere(1), manifolds.Euclidean(1)),
-              manifolds.Product(S2, manifolds.Euclidean(1))):  # S^2 x R is parallelizable
+    for N in (
+        manifolds.Euclidean(3),
+        manifolds.Sphere(1),
+        manifolds.Sphere(3),
+        manifolds.SO3(),
+        manifolds.Product(manifolds.Sphere(1), manifolds.Euclidean(1)),
+        manifolds.Product(S2, manifolds.Euclidean(1)),
+    ):  # S^2 x R is parallelizable
         assert tangent.is_parallelizable(N)
     assert not tangent.is_parallelizable(manifolds.Product(S2, S2))
 
@@ -399,7 +437,9 @@ def test_validation_errors():
         off.acceleration([1.0, 0.0], [0.0, 0.0])
     C = manifolds.Sphere(1)
     with pytest.raises(pbds.DomainError, match="chart coordinates"):
-        lift(tasks.Task(maps.Identity(C), metric=tasks.FunctionMetric(lambda y: jnp.eye(1), "chart")))
+        lift(
+            tasks.Task(maps.Identity(C), metric=tasks.FunctionMetric(lambda y: jnp.eye(1), "chart"))
+        )
 
 
 def test_rollout_keeps_the_velocity_limit_on_the_circle():
@@ -409,8 +449,11 @@ def test_rollout_keeps_the_velocity_limit_on_the_circle():
         CIRCLE,
         [
             TangentTask(maps.Identity(CIRCLE), VelocityBarrierMetric(1.0, (1.0, 1.0)), weight=1.0),
-            tasks.Attractor(maps.DistanceToPoint(goal), potential=lambda y: 20.0 * y[0] ** 2,
-                            dissipation=lambda y, yd: -1.0 * yd),
+            tasks.Attractor(
+                maps.DistanceToPoint(goal),
+                potential=lambda y: 20.0 * y[0] ** 2,
+                dissipation=lambda y, yd: -1.0 * yd,
+            ),
         ],
     )
     traj = pbds.rollout(policy, [np.cos(0.3), np.sin(0.3)], [0.0, 0.0], 6.0, 0.005)

@@ -64,16 +64,31 @@ def push_jet(f: Any, jet: Jet) -> Jet:
 
 
 def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
-    """P^+ r for symmetric PSD P (eq. 7), and the reciprocal condition lambda_min/lambda_max."""
-    lam, V = jnp.linalg.eigh(P)
-    lam_max = jnp.maximum(lam[-1], 0.0)
-    keep = lam > rcond * lam_max
-    inv = jnp.where(keep, 1.0 / jnp.where(keep, lam, 1.0), 0.0)
-    qdd = V @ (inv * (V.T @ r))
-    cond = jnp.where(
-        lam_max > 0, jnp.maximum(lam[0], 0.0) / jnp.where(lam_max > 0, lam_max, 1.0), 0.0
-    )
-    return qdd, cond
+    """P^+ r for symmetric PSD P (eq. 7), and an estimate of lambda_min / lambda_max.
+
+    The common, well-posed case is a Cholesky solve (3x cheaper than an eigendecomposition
+    here); rcond is then estimated as (min diag L / max diag L)^2. When P is singular or
+    nearly so, the eigendecomposition gives the pseudo-inverse and the exact rcond.
+    """
+    L = jnp.linalg.cholesky(P)
+    d = jnp.diagonal(L)
+    dmax = jnp.max(d)
+    ok = jnp.all(jnp.isfinite(L)) & (jnp.min(d) > 1e-6 * dmax)
+
+    def cholesky_branch(_):
+        qdd = jax.scipy.linalg.cho_solve((L, True), r)
+        return qdd, (jnp.min(d) / dmax) ** 2
+
+    def eigen_branch(_):
+        lam, V = jnp.linalg.eigh(P)
+        lam_max = jnp.maximum(lam[-1], 0.0)
+        keep = lam > rcond * lam_max
+        inv = jnp.where(keep, 1.0 / jnp.where(keep, lam, 1.0), 0.0)
+        pos = lam_max > 0
+        cond = jnp.where(pos, jnp.maximum(lam[0], 0.0) / jnp.where(pos, lam_max, 1.0), 0.0)
+        return V @ (inv * (V.T @ r)), cond
+
+    return jax.lax.cond(ok, cholesky_branch, eigen_branch, None)
 
 
 @pytree
@@ -131,6 +146,12 @@ def _leaf_contribution(task: Task, jet: Jet, chart: Any) -> tuple[Array, Array, 
     """(J^T W J, J^T W A, kinetic, potential) summed over a task (family)."""
 
     def one(jet_):
+        if task.extrinsic and chart is None:
+            x, xd, k, J = jet_
+            P, r = task.extrinsic_terms(x, xd, k, J)
+            kin = task.metric.kinetic(x, xd)
+            pot = jnp.zeros(()) if task.potential is None else task.potential(x)
+            return P, r, kin, pot
         c, (y, u, k, J) = _leaf_chart_jet(task, jet_, chart)
         W, a = task.terms(c, y, u)
         WJ = W @ J

@@ -122,7 +122,9 @@ def simulate_scene(
     kin_eval = _scene_figures(evaluate(kin)) if evaluate else {}
     lo, hi = (np.asarray(a) for a in robot.joint_limits)
     mj_lo, mj_hi = runner.sim.joint_range.T
-    track = {"scene_rollout": sim.tracking_error(record, kin, robot), "scene_dt": float(scene.dt)}
+    track: dict[str, Any] = {"scene_dt": float(scene.dt)}
+    if reference is not kin:
+        track["scene_rollout"] = sim.tracking_error(record, kin, robot)
     if reference is not None:
         track["control_rate"] = sim.tracking_error(record, reference, robot)
     if ideal:
@@ -157,7 +159,8 @@ def simulate_scene(
         "mujoco_limit_active": int(record.limit_active.sum()),
     }
     success = (
-        own["rim_distance"] < SIM_RIM_TOL
+        record.aborted is None
+        and own["rim_distance"] < SIM_RIM_TOL
         and own["approach_deg"] < SIM_ANGLE_TOL
         and own["closing_deg"] < SIM_ANGLE_TOL
         and contacts["robot_obstacle"] == 0
@@ -171,6 +174,7 @@ def simulate_scene(
         "compensation": compensation,
         "duration": float(record.n_steps / record.rate),
         "steps": record.n_steps,
+        "aborted": record.aborted,
         "final": own,
         "scene_evaluate_sim": sim_eval,
         "scene_evaluate_kinematic": kin_eval,
@@ -178,7 +182,7 @@ def simulate_scene(
         "timing": tm,
         "contacts": contacts,
         "joint_limits": limits,
-        "torque_max": np.abs(record.tau).max(axis=0),
+        "hardware": sim.hardware_usage(record),
         "success": bool(success),
         "record": record,
         "simulator": runner,
@@ -226,6 +230,7 @@ def run(
             qdd_real=rec.qdd_real,
             tau=rec.tau,
             tau_compensation=rec.tau_compensation,
+            tau_motor=rec.tau_motor,
             policy_time=rec.policy_time,
             step_time=rec.step_time,
             mug=rec.mug,
@@ -300,19 +305,30 @@ def format_table(result: dict[str, Any]) -> str:
         f"period: {tm['overruns']}, real-time factor {tm['realtime_factor']:.2f}",
         f"simulation check: {'PASS' if result['success'] else 'FAIL'}",
     ]
+    hw = result.get("hardware") or {}
+    if hw:
+        parts = [
+            f"{k.replace('_', ' ')} {v['max_ratio'] * 100:.0f}% (j{v['joint']}, t={v['t']:.2f})"
+            for k, v in hw.items()
+        ]
+        at = rows.index(next(r for r in rows if r.startswith("policy time")))
+        rows.insert(at, "Panda limits used (max): " + ", ".join(parts))
+    if result.get("aborted"):
+        rows.insert(-1, f"run stopped early at {result['aborted']}")
     names = {
         "control_rate": f"kinematic rollout at the control rate ({1e3 / result['rate']:g} ms)",
         "scene_rollout": f"scene's rollout ({tr['scene_dt'] * 1e3:g} ms RK4)",
         "ideal_plant": "ideal plant (friction off)",
-        "ideal_vs_control_rate": "ideal plant vs control-rate rollout",
+        "ideal_vs_control_rate": "",
     }
     at = rows.index(next(r for r in rows if r.startswith("policy time")))
     for key, label in names.items():
         if key in tr:
             e = tr[key]
+            what = f"tracking vs {label}" if label else "ideal plant vs control-rate rollout"
             rows.insert(
                 at,
-                f"tracking vs {label}: max joint {e['max_joint']:.2e} rad, max hand "
+                f"{what}: max joint {e['max_joint']:.2e} rad, max hand "
                 f"{e['max_hand'] * 1e3:.2f} mm, final hand {e['final_hand'] * 1e3:.2f} mm",
             )
             at += 1

@@ -1,22 +1,27 @@
 r"""Sec. IV-B: a velocity limit by a velocity-barrier metric vs. by a toggled weight.
 
 A point on the line (M = R, every task map Id_R, uniform weights as in the paper's Id_R
-example) is driven by a spring attractor towards a goal 5 m ahead; a speed limit of 1 m/s
-must hold. At t = 3 s the goal jumps to 5 m behind, and the robot has to stop and reverse.
+example) is driven by a spring attractor towards x = 5 m under a speed limit of 1 m/s. At
+t = 3 s the goal jumps behind the robot to x = -3 m: it has to stop, reverse and settle.
 
 - **Tangent-bundle design** (``pbds.tangent``): attractor + a velocity-barrier task with the
   metric g(v) = exp(a / (b s^b) - a / b), s = 1 - v^2 / vmax^2, weight 1. The policy is
-  qdd = sum (1 + Xi^v)(...) / sum (1 + Xi^v)^2 with Xi^v = 1/2 g^-1 g'(v) v, so the limit holds
-  however hard the attractor pushes, but the denominator (the total "mass") grows like
-  s^(-2b-2): near the limit *every* acceleration is suppressed, braking included.
+  qdd = sum (1 + Xi^v)(...) / sum (1 + Xi^v)^2 with Xi^v = 1/2 g^-1 g'(v) v, so in continuous
+  time the limit holds however hard the attractor pushes (a fixed-step integrator needs
+  dt |qdd| small against the remaining margin), but the denominator (the total "mass") grows
+  like s^(-2b-2): near the limit *every* acceleration is suppressed, braking included, and
+  even at rest the barrier task halves the attractor's acceleration (mass 2 instead of 1).
 - **Base PBDS design** (``pbds.Policy``): the same attractor + a limiter task Id_R with the
   identity metric, dissipation F = -c v and a speed-toggled weight pseudometric (0 below
   ``v_on``, ``kappa`` above ``v_full``, C1 in between). Velocity dependence sits in the weight
   (observation O2), which prioritises without changing any task's dynamics: when the goal
-  flips, the limiter's braking and the attractor agree and the robot turns quickly.
+  flips, the limiter's braking and the attractor agree and the robot turns quickly. Its limit
+  is soft: it holds while kappa c v beats the other tasks' accelerations (the stress row).
 
-``run(out_dir)`` writes ``velocity_metrics.png`` and returns the measured numbers;
-``format_table(result)`` renders them. Units: m, s, m/s, m/s^2.
+Measured (``run``): peak speed, speed and total mass at the switch, time to stop and to reach
+-0.5 vmax after the switch, overshoot past the new goal, settling time, the peak speed with a
+30x stiffer attractor. ``run(out_dir)`` writes ``velocity_metrics.png``; ``format_table``
+renders the numbers. Units: m, s, m/s, m/s^2.
 """
 
 from __future__ import annotations
@@ -120,9 +125,7 @@ def policies(p: Params, goal: float, stiffness: float | None = None) -> dict[str
     limiter = tasks.Task(
         maps.Identity(R),
         dissipation=LinearDamping(p.limiter_gain),
-        weight=SpeedToggleWeight(
-            jnp.asarray(p.v_on), jnp.asarray(p.v_full), jnp.asarray(p.kappa)
-        ),
+        weight=SpeedToggleWeight(jnp.asarray(p.v_on), jnp.asarray(p.v_full), jnp.asarray(p.kappa)),
         name="speed_limiter",
     )
     return {
@@ -187,20 +190,22 @@ def _curves(policy: Any, x: float, speeds: np.ndarray) -> tuple[np.ndarray, np.n
 def _measure(p: Params, design: str) -> dict[str, Any]:
     t, x, v = _switched_rollout(p, design)
     k_sw = round(p.t_switch / p.dt)
-    t_stop = _crossing(t, v, 0.0, p.t_switch) - p.t_switch
-    t_rev = _crossing(t, v, -p.reverse_speed * p.vmax, p.t_switch) - p.t_switch
+    back = np.sign(x[k_sw] - p.goal_b) or 1.0  # +1: the new goal lies in the -x direction
+    ahead = back * v  # velocity along the direction of travel before the switch
+    t_stop = _crossing(t, ahead, 0.0, p.t_switch) - p.t_switch
+    t_rev = _crossing(t, ahead, -p.reverse_speed * p.vmax, p.t_switch) - p.t_switch
     t_goal = _settle_time(p, t, x, v) - p.t_switch
     after = policies(p, p.goal_b)[design]
-    _, xs, vs = _switched_rollout(p, design, p.stiffness * p.stress_factor)
+    _, _, vs = _switched_rollout(p, design, p.stiffness * p.stress_factor)
     mass, brake = _curves(after, 0.0, _SPEEDS * p.vmax)
     m_sw, _ = _curves(after, float(x[k_sw]), np.array([v[k_sw]]))
-    past = (x - p.goal_b) * np.sign(p.goal_b - x[k_sw])
+    past = -back * (x - p.goal_b)
     return {
         "t": t,
         "x": x,
         "v": v,
         "peak_speed": float(np.max(np.abs(v))),
-        "speed_at_switch": float(v[k_sw]),
+        "speed_at_switch": float(abs(v[k_sw])),
         "time_to_stop": t_stop,
         "time_to_reverse": t_rev,
         "time_to_goal": t_goal,
@@ -216,8 +221,9 @@ def _measure(p: Params, design: str) -> dict[str, Any]:
 _SPEEDS = np.linspace(0.0, 0.995, 200)
 
 
-def run(out_dir: str | Path | None = None, params: Params | None = None,
-        figure: bool = True) -> dict[str, Any]:
+def run(
+    out_dir: str | Path | None = None, params: Params | None = None, figure: bool = True
+) -> dict[str, Any]:
     """Run both designs, write ``velocity_metrics.png`` into ``out_dir`` and return the numbers.
 
     The result has ``rows`` (label, value) for the table, ``files``, and per design
@@ -234,7 +240,7 @@ def run(out_dir: str | Path | None = None, params: Params | None = None,
     fmt = [
         ("peak_speed", "peak speed [m/s]", "{:.4f}"),
         ("speed_at_switch", "speed at goal switch [m/s]", "{:.4f}"),
-        ("mass_at_switch", "total mass sum C^T w C at switch [-]", "{:.3g}"),
+        ("mass_at_switch", "total mass sum C^T w C (base: J) at switch [-]", "{:.3g}"),
         ("time_to_stop", "time to stop after switch [s]", "{:.3f}"),
         ("time_to_reverse", f"time to reach -{p.reverse_speed:g} vmax [s]", "{:.3f}"),
         ("overshoot", "overshoot past the new goal [m]", "{:.3f}"),
@@ -268,8 +274,10 @@ def _figure(p: Params, res: dict[str, Any], out: Path) -> Path:
 
     out.mkdir(parents=True, exist_ok=True)
     colors = {"tangent": "#d62728", "base": "#1f77b4"}
-    names = {"tangent": "velocity-barrier metric (tangent bundle)",
-             "base": "toggled weight (base PBDS)"}
+    names = {
+        "tangent": "velocity-barrier metric (tangent bundle)",
+        "base": "toggled weight (base PBDS)",
+    }
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     ax_v, ax_x, ax_m, ax_b = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
     for d in ("tangent", "base"):
@@ -282,7 +290,8 @@ def _figure(p: Params, res: dict[str, Any], out: Path) -> Path:
             tt = r[key]
             if np.isfinite(tt):
                 level = 0.0 if key == "time_to_stop" else -p.reverse_speed * p.vmax
-                ax_v.plot(p.t_switch + tt, level, mk, color=colors[d], ms=6)
+                sign = np.sign(r["v"][round(p.t_switch / p.dt)]) or 1.0
+                ax_v.plot(p.t_switch + tt, sign * level, mk, color=colors[d], ms=6)
     for ax in (ax_v, ax_x):
         ax.axvline(p.t_switch, color="k", ls=":", lw=1)
         ax.set_xlabel("time t [s]")
@@ -290,7 +299,9 @@ def _figure(p: Params, res: dict[str, Any], out: Path) -> Path:
         ax_v.axhline(s, color="k", ls="--", lw=1)
     ax_v.text(0.2, p.vmax * 1.03, "speed limit", fontsize=8)
     ax_v.set_ylabel("velocity v [m/s]")
-    ax_v.set_title("velocity (goal flips behind the robot at the dotted line)")
+    ax_v.set_title(
+        "velocity (goal flips at the dotted line; o stopped, s at -0.5 vmax)", fontsize=10
+    )
     ax_x.axhline(p.goal_a, color="g", ls="--", lw=1)
     ax_x.axhline(p.goal_b, color="g", ls="--", lw=1)
     ax_x.set_ylabel("position x [m]")

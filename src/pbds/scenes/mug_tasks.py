@@ -106,17 +106,21 @@ class MugDesign:
     along_width: float = 0.06
     # attractors
     above_height: float = 0.1
-    above_gain: float = 60.0
-    above_delta: float = 0.25
-    rim_gain: float = 60.0
+    above_gain: float = 400.0
+    above_delta: float = 0.15
+    rim_gain: float = 400.0
     rim_delta: float = 0.1
-    axis_gain: float = 40.0
-    angle_gain: float = 20.0
+    rim_weight: float = 20.0
+    rim_damping: float = 40.0
+    above_weight: float = 10.0
+    above_damping: float = 40.0
+    axis_gain: float = 80.0
+    angle_gain: float = 40.0
     grasp_beta: float = 0.35
     grasp_width: float = 0.1
     smoothing: float = 0.01
     # two-state machine
-    switch_distance: float = 0.025
+    switch_distance: float = 0.02
     mug_speed_threshold: float = 0.02
 
     def __post_init__(self) -> None:
@@ -142,6 +146,16 @@ def soft_quadratic(k: float, delta: float):
     return phi
 
 
+def soft_quadratic_norm(k: float, delta: float, eps: float):
+    """soft_quadratic of the smoothed norm sqrt(|y[:-1]|^2 + eps^2) (toggle coordinate last)."""
+    phi = soft_quadratic(k, delta)
+
+    def fn(y):
+        return phi(geometry.smooth_norm(y[:-1], eps)[None])
+
+    return fn
+
+
 def linear_potential(k: float):
     def phi(y):
         return k * y[0]
@@ -164,8 +178,8 @@ class GatedToggleWeight(Weight):
     ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
     mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
     task spaces to hand-space units (power 2 on S^2/S^1, so their weight is about that of a
-    hand velocity). ``mask`` selects the operative coordinates (the toggle coordinate itself
-    carries no weight).
+    hand velocity). ``mask`` holds the weight of each coordinate (the toggle coordinate
+    itself carries none; a scale > 1 gives a task priority in the least-squares fusion).
     """
 
     gate: Array
@@ -188,8 +202,10 @@ class GatedToggleWeight(Weight):
         return w * jnp.diag(self.mask)
 
 
-def _weight(n: int, toggle: int, beta: float, width: float, group: str, *, length=0.0, power=0):
-    mask = np.ones(n)
+def _weight(
+    n: int, toggle: int, beta: float, width: float, group: str, *, length=0.0, power=0, scale=1.0
+):
+    mask = np.full(n, float(scale))
     mask[toggle] = 0.0
     return GatedToggleWeight(
         gate=jnp.asarray(1.0),
@@ -215,9 +231,12 @@ class HandMugMap(Map):
     horizontal distance of the hand from the axis and eps = ``smoothing``:
 
     - ``"above"``: (sqrt((rho - R)^2 + (w_z - h)^2 + eps^2), d_rim) in R^2 (h = ``offset``);
-    - ``"rim"``: (sqrt(|hand - g|^2 + eps^2), d_rim): distance to the grasp point
+    - ``"rim"``: (hand - g, d_rim) in R^3 x R: the hand's offset from the grasp point
       g = c + R (cos phi, sin phi, 0) on the rim, phi the grasp azimuth (``azimuth`` leaf,
-      the unit vector (cos phi, sin phi), chosen by the state machine);
+      the unit vector (cos phi, sin phi), chosen by the state machine). A 3-D task (not its
+      distance) so that the least-squares combination holds the hand on the line to the
+      goal while the alignment tasks turn the wrist (a 1-D distance task leaves the
+      perpendicular directions to the dampers alone);
     - ``"axis"``: (1 + z_hand . a, d_rim): 1 - cos of the angle between the approach axis and
       -a (straight down the mug axis);
     - ``"angle"``: (1 - (y_hand . r)^2, d_rim), r = (cos phi, sin phi, 0) the radial unit
@@ -248,6 +267,8 @@ class HandMugMap(Map):
             return Product(Sphere(2), Euclidean(1))
         if self.kind == "along":
             return Product(Sphere(1), Euclidean(1))
+        if self.kind == "rim":
+            return Euclidean(4)
         return Euclidean(2)
 
     @property
@@ -268,7 +289,7 @@ class HandMugMap(Map):
             return jnp.stack([d, d_rim])
         if k == "rim":
             g = jnp.concatenate([R * self.azimuth, jnp.zeros(1)])
-            return jnp.stack([geometry.smooth_norm(w - g, eps), d_rim])
+            return jnp.concatenate([w - g, d_rim[None]])
         if k == "axis":
             return jnp.stack([1.0 + x[L.z_axis][2], d_rim])
         if k == "angle":
@@ -370,7 +391,8 @@ def build_policy(
         tasks.Attractor(
             mug_map("above", D.above_height),
             potential=soft_quadratic(D.above_gain, D.above_delta),
-            weight=_weight(2, 1, np.inf, 1.0, "above"),
+            weight=_weight(2, 1, np.inf, 1.0, "above", scale=D.above_weight),
+            dissipation=LinearDamping(np.array([1.0, 0.0]) * D.above_damping),
             name="above_mug",
         ),
         tasks.Attractor(
@@ -387,8 +409,9 @@ def build_policy(
         ),
         tasks.Attractor(
             mug_map("rim"),
-            potential=soft_quadratic(D.rim_gain, D.rim_delta),
-            weight=_weight(2, 1, *g, "grasp"),
+            potential=soft_quadratic_norm(D.rim_gain, D.rim_delta, D.smoothing),
+            weight=_weight(4, 3, *g, "grasp", scale=D.rim_weight),
+            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.rim_damping),
             name="grasp_completion",
         ),
     ]

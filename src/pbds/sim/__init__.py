@@ -13,11 +13,20 @@ Importing this package does not import ``mujoco``.
 
 from __future__ import annotations
 
-from pbds.sim.loop import COMPENSATION, ContactEvent, SimRecord, Simulator, simulate
+from pbds.sim.loop import (
+    COMPENSATION,
+    ContactEvent,
+    SimRecord,
+    SimulationAborted,
+    Simulator,
+    simulate,
+)
 from pbds.sim.metrics import (
+    PANDA_LIMITS,
     SimTrajectory,
     as_trajectory,
     grasp_figures,
+    hardware_usage,
     joint_limit_margin,
     tracking_error,
 )
@@ -35,10 +44,12 @@ from pbds.sim.render import ffmpeg_executable, gl_backend, gl_backend_problem, r
 __all__ = [
     "COMPENSATION",
     "MJ_BODY",
+    "PANDA_LIMITS",
     "ContactEvent",
     "SimModel",
     "SimRecord",
     "SimTrajectory",
+    "SimulationAborted",
     "Simulator",
     "as_trajectory",
     "build_model",
@@ -47,6 +58,7 @@ __all__ = [
     "gl_backend",
     "gl_backend_problem",
     "grasp_figures",
+    "hardware_usage",
     "joint_limit_margin",
     "mujoco_available",
     "panda_assets_dir",

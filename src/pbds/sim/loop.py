@@ -24,8 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from pbds.errors import DomainError, NonFiniteError
+from pbds.errors import DomainError, NonFiniteError, PBDSError
 from pbds.sim.model import SimModel, build_scene_model
+
+
+class SimulationAborted(PBDSError):
+    """The policy refused a measured state (or returned a non-finite acceleration)."""
 
 
 @dataclasses.dataclass
@@ -47,14 +51,17 @@ class SimRecord:
     ``q``, ``qd`` (n+1, 7) measured at t_k; ``qdd_cmd`` (n, 7) the policy's acceleration;
     ``qdd_real`` (n, 7) the realised mean acceleration over the period
     ``(qd[k+1] - qd[k]) * rate``; ``tau`` (n, 7) applied torque (friction compensation
-    included), ``tau_compensation`` (n, 7) the friction-compensation part of it; ``policy_time`` and
-    ``step_time`` (n,) wall seconds of the policy call (to a NumPy array) and of the rest of
+    included), ``tau_compensation`` (n, 7) the friction-compensation part of it,
+    ``tau_motor`` (n, 7) the joint torque the motors produce (``tau`` plus the gravity
+    torque the model's gravcomp supplies); ``policy_time`` and ``step_time`` (n,) wall
+    seconds of the policy call (to a NumPy array) and of the rest of
     the period (torque, physics, recording); ``mug`` (n+1, 3) mug bottom centre;
     ``contacts_obstacle`` (n+1,) active robot-obstacle contacts seen at each state,
     ``contacts_self`` (n+1,) active robot-robot contacts, ``clearance`` (n+1,) smallest
     robot-obstacle mesh distance MuJoCo reported (capped at the model's clearance margin),
     ``limit_active`` (n+1,) active joint-limit constraints; ``mode`` (n,) the policy state's
     ``mode`` after each call (the mode that call used; -1 when the state has none);
+    ``aborted`` None, or why the run stopped early (then n is the step it stopped at);
     ``events`` every active robot-obstacle contact; ``state`` the policy state after the
     last call.
     """
@@ -68,6 +75,7 @@ class SimRecord:
     qdd_real: np.ndarray
     tau: np.ndarray
     tau_compensation: np.ndarray
+    tau_motor: np.ndarray
     policy_time: np.ndarray
     step_time: np.ndarray
     mug: np.ndarray
@@ -76,6 +84,7 @@ class SimRecord:
     clearance: np.ndarray
     limit_active: np.ndarray
     mode: np.ndarray
+    aborted: str | None
     events: list[ContactEvent]
     state: Any
     friction: bool
@@ -204,8 +213,14 @@ class Simulator:
         qd0: Any = None,
         state: Any = None,
         warmup: bool = True,
+        abort_on_error: bool = True,
     ) -> SimRecord:
-        """Simulate ``duration`` (default ``scene.duration``) seconds; see :class:`SimRecord`."""
+        """Simulate ``duration`` (default ``scene.duration``) seconds; see :class:`SimRecord`.
+
+        When the policy raises a :class:`pbds.PBDSError` (e.g. the measured state left the
+        joint limits) or returns a non-finite acceleration, the run stops there: the record
+        is cut at that step and ``aborted`` says why (``abort_on_error=False`` raises
+        :class:`SimulationAborted` instead)."""
         import mujoco
 
         scene, sim = self.scene, self.sim
@@ -229,12 +244,14 @@ class Simulator:
         if mug_all.shape != (n * S + 1, 3) or not np.all(np.isfinite(mug_all)):
             raise NonFiniteError("mug_position(t) must return a finite (3,) point")
         mug = mug_all[::S]
+        aborted: str | None = None
 
         rec_q = np.empty((n + 1, 7))
         rec_qd = np.empty((n + 1, 7))
         qdd_cmd = np.empty((n, 7))
         tau_rec = np.empty((n, 7))
         tauc_rec = np.zeros((n, 7))
+        taum_rec = np.zeros((n, 7))
         t_pol = np.empty(n)
         t_step = np.empty(n)
         c_obs = np.zeros(n + 1, dtype=np.int64)
@@ -266,13 +283,22 @@ class Simulator:
             q = d.qpos.copy()
             qd = d.qvel.copy()
             t1 = perf()
-            qdd_j, state = policy(q, qd, tk, state)
-            qdd = np.asarray(qdd_j, dtype=np.float64)
-            if has_mode:
-                modes[k] = int(np.asarray(state.mode))
+            try:
+                qdd_j, state = policy(q, qd, tk, state)
+                qdd = np.asarray(qdd_j, dtype=np.float64)
+                if has_mode:
+                    modes[k] = int(np.asarray(state.mode))
+            except PBDSError as e:  # e.g. the measured state left the joint limits
+                aborted = f"t = {tk:.3f} s: {type(e).__name__}: {e}"
+            else:
+                if not np.all(np.isfinite(qdd)):
+                    aborted = f"t = {tk:.3f} s: the policy returned a non-finite acceleration"
             t2 = perf()
-            if not np.all(np.isfinite(qdd)):
-                raise NonFiniteError(f"policy returned a non-finite acceleration at t = {tk}")
+            if aborted is not None:
+                if not abort_on_error:
+                    raise SimulationAborted(aborted)
+                n = k
+                break
             mulM(m, d, Mv, qdd)
             tau = Mv + d.qfrc_bias - d.qfrc_passive
             if use_obs and k > 0:
@@ -299,33 +325,39 @@ class Simulator:
                 lim[k] += d.nl
             rec_q[k], rec_qd[k] = q, qd
             qdd_cmd[k], tau_rec[k], tauc_rec[k] = qdd, tau, u
+            taum_rec[k] = tau + d.qfrc_gravcomp
             t3 = perf()
             t_pol[k] = t2 - t1
             t_step[k] = (t1 - t0) + (t3 - t2)
         wall = perf() - wall0
-        d.mocap_pos[mocap] = mug_all[-1]
-        mujoco.mj_forward(m, d)
+        if aborted is None:
+            d.mocap_pos[mocap] = mug_all[-1]
+            mujoco.mj_forward(m, d)
+        # else: d is at the state the policy refused (step1 already ran there).
         rec_q[n], rec_qd[n] = d.qpos, d.qvel
         c_obs[n], c_self[n], clear[n] = scan(d, n, n / rate, events)
         lim[n] = d.nl
+        rec_qd = rec_qd[: n + 1]
         return SimRecord(
             rate=rate,
             substeps=S,
             t=np.arange(n) / rate,
-            q=rec_q,
+            q=rec_q[: n + 1],
             qd=rec_qd,
-            qdd_cmd=qdd_cmd,
+            qdd_cmd=qdd_cmd[:n],
             qdd_real=np.diff(rec_qd, axis=0) * rate,
-            tau=tau_rec,
-            tau_compensation=tauc_rec,
-            policy_time=t_pol,
-            step_time=t_step,
-            mug=np.concatenate([mug[:n], mug_all[-1:]]),
-            contacts_obstacle=c_obs,
-            contacts_self=c_self,
-            clearance=np.minimum(clear, sim.clearance_margin),
-            limit_active=lim,
-            mode=modes,
+            tau=tau_rec[:n],
+            tau_compensation=tauc_rec[:n],
+            tau_motor=taum_rec[:n],
+            policy_time=t_pol[:n],
+            step_time=t_step[:n],
+            mug=mug[: n + 1],
+            contacts_obstacle=c_obs[: n + 1],
+            contacts_self=c_self[: n + 1],
+            clearance=np.minimum(clear[: n + 1], sim.clearance_margin),
+            limit_active=lim[: n + 1],
+            mode=modes[:n],
+            aborted=aborted,
             events=events,
             state=state,
             friction=sim.friction,
@@ -336,6 +368,6 @@ class Simulator:
 
 def simulate(scene: Any, **kwargs: Any) -> SimRecord:
     """One closed-loop run: ``Simulator(scene, **options).run()`` (see :class:`Simulator`)."""
-    run_keys = {"duration", "q0", "qd0", "state", "warmup"}
+    run_keys = {"duration", "q0", "qd0", "state", "warmup", "abort_on_error"}
     run_kw = {k: kwargs.pop(k) for k in list(kwargs) if k in run_keys}
     return Simulator(scene, **kwargs).run(**run_kw)

@@ -112,3 +112,37 @@ def tracking_error(record: SimRecord, kin: Any, robot: Any | None = None) -> dic
 def joint_limit_margin(record: SimRecord, lower: np.ndarray, upper: np.ndarray) -> float:
     """Smallest distance (rad) of any recorded joint to its limit (negative: beyond)."""
     return float(np.minimum(record.q - lower, upper - record.q).min())
+
+
+# Franka Emika Panda joint-space limits (Franka Control Interface documentation, "Robot and
+# interface specifications"): the values a torque controller on the real arm must respect.
+PANDA_LIMITS = {
+    "velocity": np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),  # rad/s
+    "acceleration": np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]),  # rad/s^2
+    "jerk": np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]),  # rad/s^3
+    "torque": np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),  # Nm
+    "torque_rate": np.full(7, 1000.0),  # Nm/s
+}
+
+
+def hardware_usage(record: SimRecord, limits: dict[str, np.ndarray] | None = None) -> dict:
+    """Largest fraction of each Panda limit used over the run (1 = at the limit): measured
+    joint velocity, commanded acceleration, its jerk (first difference), motor torque
+    (gravity included) and its rate. Per limit ``{"max_ratio", "joint", "t"}``."""
+    lim = PANDA_LIMITS if limits is None else limits
+    rate = record.rate
+    series = {
+        "velocity": record.qd,
+        "acceleration": record.qdd_cmd,
+        "jerk": np.diff(record.qdd_cmd, axis=0) * rate,
+        "torque": record.tau_motor,
+        "torque_rate": np.diff(record.tau_motor, axis=0) * rate,
+    }
+    out: dict[str, dict[str, float]] = {}
+    for name, X in series.items():
+        if len(X) == 0:
+            continue
+        R = np.abs(X) / lim[name]
+        k, j = np.unravel_index(int(np.argmax(R)), R.shape)
+        out[name] = {"max_ratio": float(R[k, j]), "joint": int(j) + 1, "t": float(k / rate)}
+    return out

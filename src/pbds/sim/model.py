@@ -236,6 +236,15 @@ def build_model(
         height=256,
     )
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[6, 6])
+    spec.add_texture(
+        name="sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.55, 0.65, 0.78],
+        rgb2=[0.12, 0.14, 0.18],
+        width=256,
+        height=256,
+    )
     wb.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,
@@ -247,9 +256,12 @@ def build_model(
     )
     wb.add_light(pos=[0.6, 0.4, 2.5], dir=[0, 0, -1], diffuse=[0.7, 0.7, 0.7], castshadow=True)
     wb.add_light(pos=[-1.0, -1.0, 2.0], dir=[0.5, 0.5, -1], diffuse=[0.35, 0.35, 0.35])
-    wb.add_camera(
-        name="overview", pos=[1.75, 1.55, 1.05], xyaxes=[-0.67, 0.74, 0, -0.3, -0.27, 0.91]
-    )
+    # Looking from beyond the boxes back at the robot base, over the workspace.
+    eye, target = np.array([1.75, 1.55, 1.3]), np.array([0.3, 0.3, 0.3])
+    fwd = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    wb.add_camera(name="overview", pos=eye, xyaxes=[*right, *np.cross(right, fwd)])
 
     detect = _detection(clearance_margin)
     names: list[str] = []
@@ -301,17 +313,6 @@ def build_model(
         margin=clearance_margin,
         gap=clearance_margin,
     )
-    # Rim marker (visual only).
-    mug.add_geom(
-        name="mug_rim_marker",
-        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[mug_radius + mug_wall / 2, 0.0008, 0],
-        pos=[0.0, 0.0, mug_height],
-        rgba=[1.0, 0.9, 0.2, 0.6],
-        contype=0,
-        conaffinity=0,
-    )
-
     model = spec.compile()
     return _index(model, names, friction, clearance_margin)
 

@@ -118,7 +118,7 @@ class OffscreenRenderer:
 
         if name == "mug":
             self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-            self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.75, 200.0, -28.0
+            self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.9, 200.0, -50.0
             return
         if name is None:
             self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE

@@ -50,7 +50,9 @@ acceleration does not depend on the chart of M (property tests on S^1 and SO(3))
 
 Why N must be parallelizable: Appx. D's permutation sigma_TN swaps position and velocity as
 points of a trivialised TN = N x R^n; on S^2 no such global trivialisation exists, and a task
-on it is refused with ``DomainError``.
+on it is refused with ``DomainError`` (``is_parallelizable``: R^n, S^1, S^3, S^7, SO(3) and
+products with a parallelizable factor, e.g. S^2 x R). The arithmetic above only uses the
+embedding R^{2d}; the restriction is the paper's, for the construction to be intrinsic.
 """
 
 from pbds.tangent.metrics import (

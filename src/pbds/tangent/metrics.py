@@ -304,7 +304,10 @@ class VelocityBarrierMetric(_ConformalBase):
     s_min: float = static(default=1e-12)
 
     def __init__(
-        self, vmax: float, barrier: tuple[float, float] = (1.0, 1.0), G0: Any = None,
+        self,
+        vmax: float,
+        barrier: tuple[float, float] = (1.0, 1.0),
+        G0: Any = None,
         s_min: float = 1e-12,
     ) -> None:
         a, b = barrier
@@ -351,7 +354,7 @@ class PositionBarrierMetric(_ConformalBase):
 
 
 def lift_metric(metric: Metric) -> TangentMetric:
-    """The velocity-independent, block-diagonal lift of a ``pbds.tasks`` metric (see LiftedMetric)."""
+    """The velocity-independent block-diagonal lift of a ``pbds.tasks`` metric (LiftedMetric)."""
     if isinstance(metric, TangentMetric):
         return metric
     if isinstance(metric, BarrierMetric):

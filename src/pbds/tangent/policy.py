@@ -118,9 +118,7 @@ class TangentPolicy:
                 out.append(jax.vmap(task.terms)(x, u, k, J))
         return out
 
-    def embedding_acceleration(
-        self, x: Array, v: Array, chart: Any = None
-    ) -> tuple[Array, Array]:
+    def embedding_acceleration(self, x: Array, v: Array, chart: Any = None) -> tuple[Array, Array]:
         """(a, rcond): the acceleration in embedding coordinates of M at (x, v)."""
         M = self.manifold
         c = M.choose_chart(x) if chart is None else chart

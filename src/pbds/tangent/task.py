@@ -73,8 +73,12 @@ def is_parallelizable(N: Manifold) -> bool:
     S^2 x R, S^2 x S^1) suffices. A custom manifold may declare ``is_parallelizable = True``.
     """
     if isinstance(N, Product):
-        kinds = [_factor_kind(f) if not isinstance(f, Product) else
-                 ("p" if is_parallelizable(f) else "?") for f in N.factors]
+        kinds = [
+            _factor_kind(f)
+            if not isinstance(f, Product)
+            else ("p" if is_parallelizable(f) else "?")
+            for f in N.factors
+        ]
         return "?" not in kinds and "p" in kinds
     return _factor_kind(N) == "p"
 
@@ -186,11 +190,20 @@ class TangentTask:
                 "a barrier metric cannot be its own weight (it overflows); pass weight=1.0 "
                 "(uniform, as in Sec. IV-B) or a toggle weight"
             )
-        for comp, label in ((potential, "potential"), (dissipation, "dissipation"),
-                            (weight, "weight")):
+        for comp, label in (
+            (potential, "potential"),
+            (dissipation, "dissipation"),
+            (weight, "weight"),
+        ):
             _check_embedding(comp, label, N, f"TangentTask {name!r}")
-        for k, v in (("map", map), ("metric", metric), ("potential", potential),
-                     ("dissipation", dissipation), ("weight", weight), ("name", str(name))):
+        for k, v in (
+            ("map", map),
+            ("metric", metric),
+            ("potential", potential),
+            ("dissipation", dissipation),
+            ("weight", weight),
+            ("name", str(name)),
+        ):
             object.__setattr__(self, k, v)
 
     @property
@@ -234,7 +247,9 @@ class TangentTask:
         acc = jnp.zeros(d) if F is None else self.metric.solve_force(x, xdot, F)
         W = self.weight_matrix(x, xdot)
         if W.shape != (d, d):
-            raise ShapeError(f"weight of task {self.name!r} has shape {W.shape}, expected ({d}, {d})")
+            raise ShapeError(
+                f"weight of task {self.name!r} has shape {W.shape}, expected ({d}, {d})"
+            )
         return {
             "C": J + xi_v,
             "A": acc - jdot_qd - xi_a_qd,

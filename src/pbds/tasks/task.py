@@ -169,6 +169,36 @@ class Task:
         J = jax.jacfwd(lambda z: N.chart_to_embedding(chart, z))(y)
         return N.chart_to_embedding(chart, y), J @ ydot, J
 
+    @property
+    def extrinsic(self) -> bool:
+        """True when the task can be evaluated in embedding coordinates without any chart.
+
+        For a constant metric G given in embedding coordinates with weight = metric (the
+        round-metric damping of S^2, Frobenius attractors on SO(3), ...), the chart terms
+        pulled back through the embedding reduce exactly to ambient ones: with the ambient jet
+        (xbar, xbardot, kbar, Jbar) of the task point (Jbar's columns are tangent to N),
+        J^T W J = Jbar^T G Jbar and J^T W (a - Jdot qd) = Jbar^T (Fbar - grad Phibar - G kbar),
+        since Jpsi g^-1 Jpsi^T G is the G-orthogonal projection onto T N and
+        Jpsi (Gamma(ydot, ydot) + Jdot qd) is the projection of kbar (eq. 15 with eq. 20).
+        """
+        if self.manifold.is_euclidean or not isinstance(self.weight, MetricWeight):
+            return False
+        m = self.metric
+        if not (m.is_constant and m.coords == "embedding"):
+            return False
+        return all(c is None or c.coords == "embedding" for c in (self.potential, self.dissipation))
+
+    def extrinsic_terms(self, x: Array, xdot: Array, k: Array, J: Array) -> tuple[Array, Array]:
+        """(J^T W J, J^T W A) from the ambient jet; see ``extrinsic``."""
+        G = self.metric.matrix(x)
+        force = jnp.zeros_like(x)
+        if self.dissipation is not None:
+            force = force + self.dissipation(x, xdot)
+        if self.potential is not None:
+            force = force - jax.grad(self.potential)(x)
+        GJ = G @ J
+        return J.T @ GJ, J.T @ force - GJ.T @ k
+
     def terms(self, chart: Any, y: Array, ydot: Array) -> tuple[Array, Array]:
         """(W, a) in chart coordinates of N for one task (not a family).
 

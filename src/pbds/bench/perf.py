@@ -1,0 +1,398 @@
+"""``pbds bench perf``: per-call speed, batching and scaling, each figure beside a reference
+measured in the same run (ratios survive a noisy shared machine).
+
+Every timing is the median (and 10th/90th percentiles) of many calls after warm-up, with the
+result blocked on, in one process, float64.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import pbds
+from pbds import manifolds, maps, tasks
+from pbds.bench.reference import NumpyPlanarPBDS, NumpyPlanarRMPflow, NumpySphereAttractor
+
+__all__ = ["format_table", "run", "time_calls"]
+
+GOAL_5A = np.array([1.0, -1.0, -1.0]) / np.sqrt(3)
+PLANAR_GOAL = np.array([4.0, 1.0])
+PLANAR_CIRCLES = (np.array([[1.0, 0.5], [2.0, -1.0], [2.5, 1.5]]), np.array([0.4, 0.5, 0.3]))
+
+
+def _square(y):
+    return y[0] ** 2
+
+
+def time_calls(fn: Callable[[], Any], n: int, warmup: int = 20) -> dict[str, float]:
+    """Median, p10, p90 of ``fn()`` in microseconds (results blocked on)."""
+    for _ in range(warmup):
+        jax.block_until_ready(fn())
+    ts = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter_ns()
+        jax.block_until_ready(fn())
+        ts[i] = (time.perf_counter_ns() - t0) / 1e3
+    return {
+        "median_us": float(np.median(ts)),
+        "p10_us": float(np.percentile(ts, 10)),
+        "p90_us": float(np.percentile(ts, 90)),
+        "calls": int(n),
+    }
+
+
+def _sphere_policy() -> pbds.Policy:
+    S2 = manifolds.Sphere(2)
+    return pbds.Policy(
+        S2,
+        [
+            tasks.Attractor(maps.DistanceToPoint(GOAL_5A), potential=_square),
+            tasks.Damping(maps.Identity(S2), gain=4.0),
+        ],
+    )
+
+
+def _planar_policy() -> pbds.Policy:
+    R2 = manifolds.Euclidean(2)
+    c, r = PLANAR_CIRCLES
+    return pbds.Policy(
+        R2,
+        [
+            tasks.Attractor(maps.DistanceToPoint(PLANAR_GOAL), potential=_square),
+            tasks.Damping(maps.Identity(R2), gain=3.0),
+            tasks.Obstacle(maps.DistanceToSphere(c, r), barrier=(20.0, 2.0), beta=5.0),
+        ],
+    )
+
+
+def bench_sphere(n: int) -> list[dict[str, Any]]:
+    x = -GOAL_5A
+    v = np.array([2.0, 1.0, 1.0])
+    v -= (v @ x) * x
+    fast = _sphere_policy().jit()
+    xj, vj = jnp.asarray(x), jnp.asarray(v)
+    ref = NumpySphereAttractor(GOAL_5A)
+    ours = time_calls(lambda: fast(xj, vj), n)
+    numpy_ref = time_calls(lambda: ref.acceleration(x, v), n)
+    return [
+        _row("S^2 attractor + damping (Fig. 5a), one call", ours, 20.0, "plain NumPy", numpy_ref)
+    ]
+
+
+def _fabrics_reference(n: int) -> dict[str, float] | None:
+    """The same planar scene in Optimization Fabrics, timed in its own venv (if present)."""
+    py = os.environ.get("PBDS_FABRICS_PYTHON", "/tmp/fabrics_venv/bin/python")
+    script = Path(__file__).with_name("fabrics_point.py")
+    if not (Path(py).exists() and script.exists()):
+        return None
+    try:
+        res = subprocess.run([py, str(script), str(n)], capture_output=True, text=True, timeout=900)
+        return json.loads(res.stdout.strip().splitlines()[-1])
+    except (subprocess.SubprocessError, ValueError, IndexError):
+        return None
+
+
+def bench_planar(n: int, with_fabrics: bool) -> list[dict[str, Any]]:
+    x, v = np.array([0.0, 0.0]), np.array([0.5, 0.1])
+    fast = _planar_policy().jit()
+    xj, vj = jnp.asarray(x), jnp.asarray(v)
+    c, r = PLANAR_CIRCLES
+    ours = time_calls(lambda: fast(xj, vj), n)
+    rows = [
+        _row(
+            "2-D point, goal + 3 circles, one call",
+            ours,
+            20.0,
+            "NumPy RMPflow",
+            time_calls(lambda: NumpyPlanarRMPflow(PLANAR_GOAL, c, r).acceleration(x, v), n),
+        )
+    ]
+    rows.append(
+        _row(
+            "  (same call)",
+            ours,
+            20.0,
+            "NumPy PBDS",
+            time_calls(lambda: NumpyPlanarPBDS(PLANAR_GOAL, c, r).acceleration(x, v), n),
+        )
+    )
+    fab = _fabrics_reference(n) if with_fabrics else None
+    if fab is not None:
+        rows.append(_row("  (same call)", ours, 20.0, "Optimization Fabrics", fab))
+    return rows
+
+
+def bench_fig5c_batch(quick: bool) -> list[dict[str, Any]]:
+    from pbds.demos.paper import START, obstacles_5c, sphere_policy
+
+    policy = sphere_policy()
+    v0 = np.array([2.0, 1.0, 1.0])
+    v0 -= (v0 @ START) * START
+    axis = START / np.linalg.norm(START)
+    V0 = np.array(
+        [v0 * np.cos(a) + np.cross(axis, v0) * np.sin(a) for a in np.arange(50) * np.pi / 25]
+    )
+    X0 = np.tile(START, (50, 1))
+    _ = obstacles_5c
+    pbds.rollout_batch(policy, X0, V0, 18.0, 0.05)  # compile
+    reps = 1 if quick else 5
+    batch = [_wall(lambda: pbds.rollout_batch(policy, X0, V0, 18.0, 0.05)) for _ in range(reps)]
+    pbds.rollout(policy, X0[0], V0[0], 18.0, 0.05)
+    single = _wall(lambda: [pbds.rollout(policy, X0[k], V0[k], 18.0, 0.05) for k in range(50)])
+    return [
+        {
+            "figure": "Fig. 5c: 50 trajectories x 360 samples, one call",
+            "value": f"{np.median(batch):.3f} s",
+            "target": "<= 1 s",
+            "reference": f"50 separate rollouts: {single:.3f} s",
+            "ratio": f"{single / np.median(batch):.1f}x faster",
+            "ok": bool(np.median(batch) <= 1.0),
+        }
+    ]
+
+
+def _wall(fn: Callable[[], Any]) -> float:
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    return time.perf_counter() - t0
+
+
+def _row(figure, ours, target_us, ref_name, ref) -> dict[str, Any]:
+    return {
+        "figure": figure,
+        "value": _fmt(ours),
+        "target": f"<= {target_us:g} us",
+        "reference": f"{ref_name}: {_fmt(ref)}",
+        "ratio": f"{ref['median_us'] / ours['median_us']:.1f}x faster",
+        "ok": bool(ours["median_us"] <= target_us),
+        "ours": ours,
+        "ref": ref,
+    }
+
+
+def _fmt(t: dict[str, float]) -> str:
+    return f"{t['median_us']:.1f} us [{t['p10_us']:.1f}, {t['p90_us']:.1f}]"
+
+
+# -- the Panda: mug scene and scaling ------------------------------------------------------
+def bench_mug(n: int) -> list[dict[str, Any]]:
+    try:
+        from pbds import scenes
+    except ImportError:
+        return []
+    if not hasattr(scenes, "mug_grasp"):
+        return []
+    t0 = time.perf_counter()
+    scene = scenes.mug_grasp(5)
+    state = scene.initial_state
+    q, qd = jnp.asarray(scene.q0), jnp.asarray(scene.qd0)
+    jax.block_until_ready(scene.acceleration(q, qd, 0.0, state))
+    first = time.perf_counter() - t0
+    rng = np.random.default_rng(0)
+    qs = jnp.asarray(q + 0.05 * rng.normal(size=7))
+    one = time_calls(lambda: scene.acceleration(qs, qd, 1.0, state)[0], n)
+    rows = [
+        {
+            "figure": "mug scene (scenario 5, all tasks): one scene.acceleration call",
+            "value": _fmt(one),
+            "target": "<= 250 us (stretch 100 us)",
+            "reference": "PBDS.jl (paper): 2000-3300 us",
+            "ratio": f"{2000.0 / one['median_us']:.0f}-{3300.0 / one['median_us']:.0f}x faster",
+            "ok": bool(one["median_us"] <= 250.0),
+            "ours": one,
+        },
+        {
+            "figure": "mug scene: build to first acceleration (trace + compile)",
+            "value": f"{first:.2f} s",
+            "target": "<= 10 s",
+            "reference": "",
+            "ratio": "",
+            "ok": bool(first <= 10.0),
+        },
+    ]
+    batched = getattr(scene, "batched_acceleration", None)
+    if batched is not None:
+        B = 1024
+        Q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=(B, 7)))
+        QD = jnp.zeros((B, 7))
+        jax.block_until_ready(batched(Q, QD, 1.0, state))
+        tb = time_calls(lambda: batched(Q, QD, 1.0, state), max(5, n // 100), warmup=2)
+        rate = B / (tb["median_us"] * 1e-6)
+        single_rate = 1.0 / (one["median_us"] * 1e-6)
+        rows.append(
+            {
+                "figure": "mug scene: 1024 states in one vmapped call",
+                "value": f"{rate:,.0f} evals/s",
+                "target": ">= 20,000 evals/s",
+                "reference": f"1024 single calls: {single_rate:,.0f} evals/s",
+                "ratio": f"{rate / single_rate:.1f}x",
+                "ok": bool(rate >= 20_000),
+            }
+        )
+    return rows
+
+
+def panda_obstacle_policy(k: int, seed: int = 0) -> pbds.Policy:
+    """The Panda with k sphere-obstacle tasks (one family) under one kinematics node, plus
+    joint damping and joint limits."""
+    panda = pbds.robots.Panda()
+    S = panda.num_spheres
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, S, size=k)
+    pts = rng.uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 1.0], size=(k, 3))
+    pts[:, 0] += 1.5  # obstacles well away from the arm: every task active, none violated
+    centres = maps.FunctionMap(
+        lambda q, p=panda: p.collision_spheres(q)[0].reshape(-1), 3 * S, domain_dim=7
+    )
+    radii = np.asarray(panda.collision_spheres(np.asarray(panda.q0))[1])
+    dists = maps.SphereDistances(
+        jnp.asarray(idx, jnp.int32),
+        -jnp.ones(k, jnp.int32),
+        jnp.asarray(pts),
+        jnp.asarray(radii[idx] + 0.05),
+        S,
+    )
+    R7 = manifolds.Euclidean(7)
+    lo, hi = panda.joint_limits
+    return pbds.TaskTree(
+        R7,
+        [
+            tasks.Damping(maps.Identity(R7), gain=np.array([25, 25, 18, 18, 16, 14, 18.0])),
+            tasks.JointLimit(lo, hi),
+            pbds.Node(centres, [tasks.Obstacle(dists, barrier=(0.1, 2.0), weight="smooth")]),
+        ],
+    )
+
+
+def bench_scaling(quick: bool, out_dir: Path | None) -> dict[str, Any]:
+    counts = [1, 10, 100] if quick else [1, 10, 100, 1000]
+    sizes = [1, 16, 256] if quick else [1, 4, 16, 64, 256, 1024, 4096]
+    q = np.asarray(pbds.robots.Panda().q0)
+    qd = 0.1 * np.ones(7)
+    per_task = []
+    for k in counts:
+        pol = panda_obstacle_policy(k)
+        f = jax.jit(lambda q_, qd_, p=pol: p.chart_acceleration(0, q_, qd_)[0])
+        per_task.append(time_calls(lambda f=f: f(q, qd), 100 if quick else 500))
+    pol = panda_obstacle_policy(100)
+    fb = jax.jit(jax.vmap(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0]))
+    per_batch = []
+    rng = np.random.default_rng(1)
+    for B in sizes:
+        Q = jnp.asarray(q + 0.05 * rng.normal(size=(B, 7)))
+        QD = jnp.asarray(np.tile(qd, (B, 1)))
+        per_batch.append(time_calls(lambda Q=Q, QD=QD: fb(Q, QD), 20 if quick else 50, 3))
+    res = {
+        "tasks": counts,
+        "per_call_us_vs_tasks": [t["median_us"] for t in per_task],
+        "batch": sizes,
+        "per_call_us_vs_batch": [t["median_us"] for t in per_batch],
+    }
+    if out_dir is not None:
+        res["plot"] = str(_scaling_plot(res, out_dir / "scaling.png"))
+    return res
+
+
+def _scaling_plot(res: dict[str, Any], path: Path) -> Path:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    a1, a2 = fig.subplots(1, 2)
+    a1.loglog(res["tasks"], res["per_call_us_vs_tasks"], "o-")
+    a1.set_xlabel("sphere-obstacle tasks on the Panda")
+    a1.set_ylabel("time per policy call [us]")
+    a1.grid(True, which="both", alpha=0.3)
+    b = np.asarray(res["batch"])
+    a2.loglog(b, np.asarray(res["per_call_us_vs_batch"]) / b, "o-", label="per state")
+    a2.loglog(b, res["per_call_us_vs_batch"], "s--", label="per batched call")
+    a2.set_xlabel("batch size (states per vmapped call)")
+    a2.set_ylabel("time [us]")
+    a2.legend()
+    a2.grid(True, which="both", alpha=0.3)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def machine() -> dict[str, Any]:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+        "x64": bool(jax.config.jax_enable_x64),
+    }
+
+
+def run(
+    quick: bool = False, json_path: str | None = None, out_dir: str | None = None
+) -> dict[str, Any]:
+    """All figures; ``quick`` uses fewer calls and skips the slow ones."""
+    n = 300 if quick else 3000
+    rows = bench_sphere(n) + bench_planar(n, with_fabrics=not quick)
+    rows += bench_mug(n if not quick else 200)
+    if not quick:
+        rows += bench_fig5c_batch(quick)
+    out = Path(out_dir) if out_dir else None
+    scaling = bench_scaling(quick, out)
+    result = {
+        "machine": machine(),
+        "rows": rows,
+        "scaling": scaling,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "quick": quick,
+    }
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(result, indent=2, default=float))
+    return result
+
+
+def format_table(result: dict[str, Any]) -> str:
+    m = result["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, JAX {m['jax']}, "
+        f"float64={m['x64']}",
+        "",
+        "| figure | pbds | target | reference (same run) | ratio |",
+        "|---|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        mark = "" if r["ok"] else " (misses)"
+        lines.append(
+            f"| {r['figure']} | {r['value']}{mark} | {r['target']} | {r['reference']} | "
+            f"{r['ratio']} |"
+        )
+    s = result["scaling"]
+    lines += ["", "| sphere-obstacle tasks | per call [us] |", "|---|---|"]
+    lines += [
+        f"| {k} | {t:.1f} |" for k, t in zip(s["tasks"], s["per_call_us_vs_tasks"], strict=True)
+    ]
+    lines += ["", "| batch size (100 tasks) | per call [us] | per state [us] |", "|---|---|---|"]
+    lines += [
+        f"| {b} | {t:.1f} | {t / b:.2f} |"
+        for b, t in zip(s["batch"], s["per_call_us_vs_batch"], strict=True)
+    ]
+    return "\n".join(lines)

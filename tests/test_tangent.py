@@ -59,16 +59,17 @@ def test_christoffel_matches_finite_differences(d):
     rng = np.random.default_rng(d)
     metric = FunctionTangentMetric(coupled_metric)
     G = jax.jit(lambda z_: coupled_metric(z_[:d], z_[d:]))
+    gamma_fn, connection = jax.jit(metric.christoffel), jax.jit(metric.connection)
     for _ in range(3):
         x, xd = rng.normal(size=d), rng.normal(size=d)
         z = np.concatenate([x, xd])
-        gam = np.asarray(jax.jit(metric.christoffel)(jnp.asarray(x), jnp.asarray(xd)))
+        gam = np.asarray(gamma_fn(jnp.asarray(x), jnp.asarray(xd)))
         fd = _fd_christoffel(G, z)
         assert np.max(np.abs(gam - fd)) <= 1e-8 * (1 + np.max(np.abs(fd)))
         # torsion-free: symmetric in the lower indices
         np.testing.assert_allclose(gam, np.swapaxes(gam, 1, 2), atol=1e-13)
         # the contraction used by the policy: L[k, i] = Gamma^k_ij V^j, V = (xd, 0), k < d
-        Lx, Lv = jax.jit(metric.connection)(jnp.asarray(x), jnp.asarray(xd))
+        Lx, Lv = connection(jnp.asarray(x), jnp.asarray(xd))
         L = fd[:d, :, :d] @ xd
         np.testing.assert_allclose(np.asarray(Lx), L[:, :d], atol=1e-8)
         np.testing.assert_allclose(np.asarray(Lv), L[:, d:], atol=1e-8)

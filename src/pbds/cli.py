@@ -141,7 +141,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return 0
     from pbds.bench import perf
 
-    result = perf.run(quick=args.quick, json_path=args.json)
+    out = _out_dir(args.out)
+    result = perf.run(quick=args.quick, json_path=args.json, out_dir=str(out))
     _report("bench perf", result, perf.format_table, t0)
     return 0
 

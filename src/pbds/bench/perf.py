@@ -92,10 +92,10 @@ def bench_sphere(n: int) -> list[dict[str, Any]]:
     ]
 
 
-def _fabrics_reference(n: int) -> dict[str, float] | None:
+def _fabrics_reference(n: int, script: str = "fabrics_point.py") -> dict[str, float] | None:
     """The same planar scene in Optimization Fabrics, timed in its own venv (if present)."""
     py = os.environ.get("PBDS_FABRICS_PYTHON", "/tmp/fabrics_venv/bin/python")
-    script = Path(__file__).with_name("fabrics_point.py")
+    script = Path(__file__).with_name(script)
     if not (Path(py).exists() and script.exists()):
         return None
     try:
@@ -277,6 +277,62 @@ def panda_obstacle_policy(k: int, seed: int = 0) -> pbds.Policy:
     )
 
 
+def panda_small_policy() -> pbds.Policy:
+    """The scene of ``fabrics_panda.py`` in PBDS: hand goal, 3 spheres vs every moving
+    collision sphere, joint limits, joint damping (kinematics once, families)."""
+    panda = pbds.robots.Panda()
+    S = panda.num_spheres
+    spheres = np.array([[0.5, 0.3, 0.4], [0.3, -0.5, 0.8], [0.7, 0.0, 0.1]])
+    sr = np.array([0.1, 0.12, 0.08])
+    radii = np.asarray(panda.collision_spheres(np.asarray(panda.q0))[1])
+    moving = np.asarray(getattr(panda, "moving_spheres", np.arange(S)))
+    idx = np.repeat(moving, 3)
+    obs = np.tile(np.arange(3), len(moving))
+    dists = maps.SphereDistances(
+        jnp.asarray(idx, jnp.int32),
+        -jnp.ones(len(idx), jnp.int32),
+        jnp.asarray(spheres[obs]),
+        jnp.asarray(radii[idx] + sr[obs]),
+        S,
+    )
+    centres = maps.FunctionMap(
+        lambda q, p=panda: p.collision_spheres(q)[0].reshape(-1), 3 * S, domain_dim=7
+    )
+    hand = maps.FunctionMap(lambda q, p=panda: p.hand_pose(q)[:3, 3], 3, domain_dim=7)
+    goal = jnp.array([0.5, -0.3, 0.4])
+    R7 = manifolds.Euclidean(7)
+    lo, hi = panda.joint_limits
+    return pbds.TaskTree(
+        R7,
+        [
+            tasks.Damping(maps.Identity(R7), gain=np.array([25, 25, 18, 18, 16, 14, 18.0])),
+            tasks.JointLimit(lo, hi),
+            tasks.Attractor(hand, potential=lambda y: 10.0 * jnp.sum((y - goal) ** 2)),
+            pbds.Node(centres, [tasks.Obstacle(dists, barrier=(0.1, 2.0), weight="smooth")]),
+        ],
+    )
+
+
+def bench_panda_small(n: int, with_fabrics: bool) -> list[dict[str, Any]]:
+    pol = panda_small_policy()
+    q = jnp.asarray(pbds.robots.Panda().q0)
+    qd = 0.1 * jnp.ones(7)
+    f = jax.jit(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0])
+    ours = time_calls(lambda: f(q, qd), n)
+    fab = _fabrics_reference(n, "fabrics_panda.py") if with_fabrics else None
+    if fab is None:
+        return []
+    return [
+        _row(
+            "Panda, goal + 3 spheres + joint limits, one call",
+            ours,
+            100.0,
+            "Optimization Fabrics",
+            fab,
+        )
+    ]
+
+
 def bench_scaling(quick: bool, out_dir: Path | None) -> dict[str, Any]:
     counts = [1, 10, 100] if quick else [1, 10, 100, 1000]
     sizes = [1, 16, 256] if quick else [1, 4, 16, 64, 256, 1024, 4096]
@@ -352,6 +408,7 @@ def run(
     """All figures; ``quick`` uses fewer calls and skips the slow ones."""
     n = 300 if quick else 3000
     rows = bench_sphere(n) + bench_planar(n, with_fabrics=not quick)
+    rows += bench_panda_small(n if not quick else 200, with_fabrics=not quick)
     rows += bench_mug(n if not quick else 200)
     if not quick:
         rows += bench_fig5c_batch(quick)

@@ -100,13 +100,29 @@ def simulate_scene(
     (friction off) and reports the realised trajectory against it (the friction residual
     alone). Returns the figures plus ``record`` and ``simulator`` (for rendering)."""
     from pbds import sim
+    from pbds.errors import PBDSError
 
-    kin = scene.rollout() if kinematic is None else kinematic
+    problems: dict[str, str] = {}
+    kin = kinematic
+    if kin is None:
+        try:
+            kin = scene.rollout()
+        except PBDSError as e:  # report it, the simulation still runs
+            problems["kinematic"] = f"{type(e).__name__}: {e}"
     if isinstance(reference, str):
         if reference != "control-rate":
             raise ValueError(f"reference must be 'control-rate', a trajectory or None: {reference}")
         fine = scene_at_rate(scene, 1.0 / rate)
-        reference = None if fine is None else (kin if fine is scene else fine.rollout())
+        if fine is None:
+            reference = None
+        elif fine is scene:
+            reference = kin
+        else:
+            try:
+                reference = fine.rollout()
+            except PBDSError as e:
+                problems["control_rate"] = f"{type(e).__name__}: {e}"
+                reference = None
     runner = sim.Simulator(
         scene, rate=rate, friction=friction, compensation=compensation, substeps=substeps
     )
@@ -119,11 +135,11 @@ def simulate_scene(
     traj = sim.as_trajectory(record, dt=float(scene.dt))
     evaluate = getattr(scene, "evaluate", None)
     sim_eval = _scene_figures(evaluate(traj)) if evaluate else {}
-    kin_eval = _scene_figures(evaluate(kin)) if evaluate else {}
+    kin_eval = _scene_figures(evaluate(kin)) if evaluate and kin is not None else {}
     lo, hi = (np.asarray(a) for a in robot.joint_limits)
     mj_lo, mj_hi = runner.sim.joint_range.T
     track: dict[str, Any] = {"scene_dt": float(scene.dt)}
-    if reference is not kin:
+    if kin is not None and reference is not kin:
         track["scene_rollout"] = sim.tracking_error(record, kin, robot)
     if reference is not None:
         track["control_rate"] = sim.tracking_error(record, reference, robot)
@@ -175,6 +191,7 @@ def simulate_scene(
         "duration": float(record.n_steps / record.rate),
         "steps": record.n_steps,
         "aborted": record.aborted,
+        "rollout_problems": problems,
         "final": own,
         "scene_evaluate_sim": sim_eval,
         "scene_evaluate_kinematic": kin_eval,
@@ -233,6 +250,8 @@ def run(
             tau_motor=rec.tau_motor,
             policy_time=rec.policy_time,
             step_time=rec.step_time,
+            policy_cpu=rec.policy_cpu,
+            step_cpu=rec.step_cpu,
             mug=rec.mug,
             contacts_obstacle=rec.contacts_obstacle,
             contacts_self=rec.contacts_self,
@@ -303,6 +322,9 @@ def format_table(result: dict[str, Any]) -> str:
         f"({tm['rate_median_hz']:.0f} Hz achievable), p99 {tm['loop_p99'] * 1e6:.0f} us, "
         f"worst {tm['loop_worst'] * 1e6:.0f} us, overruns of the {1e6 / result['rate']:.0f} us "
         f"period: {tm['overruns']}, real-time factor {tm['realtime_factor']:.2f}",
+        f"CPU time per step (process, all threads): policy median "
+        f"{tm['policy_cpu_median'] * 1e6:.0f} us, policy + step median "
+        f"{tm['loop_cpu_median'] * 1e6:.0f} us, p99 {tm['loop_cpu_p99'] * 1e6:.0f} us",
         f"simulation check: {'PASS' if result['success'] else 'FAIL'}",
     ]
     hw = result.get("hardware") or {}
@@ -313,6 +335,8 @@ def format_table(result: dict[str, Any]) -> str:
         ]
         at = rows.index(next(r for r in rows if r.startswith("policy time")))
         rows.insert(at, "Panda limits used (max): " + ", ".join(parts))
+    for what, msg in (result.get("rollout_problems") or {}).items():
+        rows.insert(-1, f"{what} rollout failed: {msg}")
     if result.get("aborted"):
         rows.insert(-1, f"run stopped early at {result['aborted']}")
     names = {

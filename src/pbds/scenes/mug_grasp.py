@@ -37,7 +37,13 @@ import numpy as np
 from pbds import geometry
 from pbds.errors import ConstraintViolationError, DomainError, NonFiniteError, ShapeError
 from pbds.scenes.mug_motion import SplineMug, as_mug_motion
-from pbds.scenes.mug_tasks import MugDesign, build_policy, flatten_policy, set_inputs
+from pbds.scenes.mug_tasks import (
+    MugDesign,
+    build_policy,
+    flatten_policy,
+    grasp_azimuth,
+    set_inputs,
+)
 
 __all__ = [
     "MUG_HEIGHT",
@@ -121,12 +127,9 @@ SCENARIOS = (1, 2, 3, 4, 5)
 
 
 class MugState(NamedTuple):
-    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp), and
-    the grasp ``azimuth`` (unit (2,) vector about the mug axis, from the mug axis towards the
-    hand, fixed at the switch to mode 1 and followed in mode 0)."""
+    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp)."""
 
     mode: Any
-    azimuth: Any
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,30 +198,31 @@ class _Core:
         self.policy, self.info = build_policy(
             design, self.robot, self.boxes, mug_radius, mug_height
         )
+        self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
         self.accel = jax.jit(self._accel)
         self._rollouts: dict[int, Callable] = {}
         self.figures = jax.jit(self._figures)
 
-    # hand centre and the above-goal distance (state machine)
-    def _mode_update(self, mug: Any, q: Array, t: Array, mode: Array, azimuth: Array):
+    # the state machine (Appx. A-I)
+    def _mode_update(self, mug: Any, q: Array, t: Array, mode: Array) -> Array:
         D = self.design
         p = mug.position(t)
         speed = jnp.linalg.norm(mug.velocity(t))
-        hand = self.robot.hand_pose(q)[:3, 3]
-        w = hand - (p + jnp.array([0.0, 0.0, self.mug_height]))
-        rho = jnp.sqrt(w[0] ** 2 + w[1] ** 2)
-        d_above = jnp.sqrt((rho - self.mug_radius) ** 2 + (w[2] - D.above_height) ** 2)
+        T = self.robot.hand_pose(q)
+        hand, y_ax, z_ax = T[:3, 3], T[:3, 1], T[:3, 2]
+        az = grasp_azimuth(p, self.robot_base)
+        goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
+        goal = goal + self.mug_radius * jnp.concatenate([az, jnp.zeros(1)])
+        near = jnp.linalg.norm(hand - goal) < D.switch_distance
+        cos_max = np.cos(np.radians(D.switch_angle))
+        aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ az) >= cos_max)
         slow = speed <= D.mug_speed_threshold
-        go = slow & (d_above < D.switch_distance)
+        go = slow & near & aligned
         mode = jnp.asarray(mode, jnp.int32)
-        new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
-        radial = w[:2] / jnp.maximum(rho, 1e-9)
-        radial = jnp.where(rho > 1e-9, radial, jnp.asarray(azimuth))
-        azimuth = jnp.where(new == 1, jnp.where(mode == 1, azimuth, radial), radial)
-        return new, azimuth
+        return jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
 
-    def policy_accel(self, p, mode, azimuth, q, qd, policy: Any = None):
-        pol = set_inputs(self.policy if policy is None else policy, p, mode, azimuth)
+    def policy_accel(self, p: Array, mode: Array, q: Array, qd: Array, policy: Any = None):
+        pol = set_inputs(self.policy if policy is None else policy, p, mode)
         P, r = pol.chart_terms(0, q, qd)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
         L = jnp.linalg.cholesky(P)
@@ -226,8 +230,8 @@ class _Core:
 
     def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
         trace_counts["acceleration"] += 1
-        mode, az = self._mode_update(mug, q, t, *state)
-        return self.policy_accel(mug.position(t), mode, az, q, qd), MugState(mode, az)
+        mode = self._mode_update(mug, q, t, state.mode)
+        return self.policy_accel(mug.position(t), mode, q, qd), MugState(mode)
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
@@ -240,25 +244,25 @@ class _Core:
         wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
         def step(carry, k):
-            q, qd, mode, az = carry
+            q, qd, mode = carry
             t = k * dt
-            mode, az = self._mode_update(mug, q, t, mode, az)
+            mode = self._mode_update(mug, q, t, mode)
 
             def stage(sc, cw):
                 kq, kv, sq, sv = sc
                 ci, wi = cw
                 qs = q + ci * dt * kq
                 qds = qd + ci * dt * kv
-                a = self.policy_accel(mug.position(t + ci * dt), mode, az, qs, qds)
+                a = self.policy_accel(mug.position(t + ci * dt), mode, qs, qds)
                 return (qds, a, sq + wi * qds, sv + wi * a), a
 
             z = jnp.zeros_like(q)
             (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
             q1 = q + dt * sq
             qd1 = qd + dt * sv
-            return (q1, qd1, mode, az), (q, qd, acc[0], mode, mug.position(t))
+            return (q1, qd1, mode), (q, qd, acc[0], mode, mug.position(t))
 
-        init = (q0, qd0, jnp.asarray(state0[0], jnp.int32), jnp.asarray(state0[1]))
+        init = (q0, qd0, jnp.asarray(state0.mode, jnp.int32))
         _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
         return outs
 
@@ -395,12 +399,7 @@ class MugGraspScene:
     @property
     def policy(self):
         """The task tree with the mug at its t = 0 position, mode 0 (azimuth +x)."""
-        return set_inputs(
-            self._core.policy,
-            jnp.asarray(self.mug_position(0.0)),
-            jnp.asarray(0),
-            jnp.asarray([1.0, 0.0]),
-        )
+        return set_inputs(self._core.policy, jnp.asarray(self.mug_position(0.0)), jnp.asarray(0))
 
     def flat_policy(self):
         """:attr:`policy` as a flat task list (maps composed down to the root)."""
@@ -408,7 +407,7 @@ class MugGraspScene:
 
     @property
     def initial_state(self) -> MugState:
-        return MugState(mode=jnp.asarray(0, jnp.int32), azimuth=jnp.asarray([1.0, 0.0]))
+        return MugState(mode=jnp.asarray(0, jnp.int32))
 
     def _check_start(self) -> None:
         f = self.evaluate_states(self.q0[None], np.array([0.0]))

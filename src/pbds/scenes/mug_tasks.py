@@ -61,6 +61,7 @@ __all__ = [
     "MugDesign",
     "build_policy",
     "flatten_policy",
+    "grasp_azimuth",
     "set_inputs",
 ]
 
@@ -121,6 +122,7 @@ class MugDesign:
     smoothing: float = 0.01
     # two-state machine
     switch_distance: float = 0.02
+    switch_angle: float = 10.0
     mug_speed_threshold: float = 0.02
 
     def __post_init__(self) -> None:
@@ -171,9 +173,9 @@ def _step(t: Array) -> Array:
 
 @pytree
 class GatedToggleWeight(Weight):
-    """w = gate * s((beta - d) / width) * (length + d)^power * diag(mask), embedding coords.
+    """w = gate * s((beta - d) / width) * (length + l)^power * diag(mask), embedding coords.
 
-    ``d = y[toggle]`` is the toggle distance of a distance-toggled task (Appx. A-III), s the
+    ``d = y[toggle]`` is the toggle distance, ``l = y[scaled]`` (default: the toggle) a length of a distance-toggled task (Appx. A-III), s the
     C1 smooth step (1 below beta - width, 0 above beta; 1 everywhere when beta is inf);
     ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
     mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
@@ -188,6 +190,7 @@ class GatedToggleWeight(Weight):
     length: Array
     mask: Array
     toggle: int = static()
+    scaled: int = static(default=-1)
     power: int = static(default=0)
     group: str = static(default="always")
     coords: str = static(default="embedding")
@@ -198,15 +201,27 @@ class GatedToggleWeight(Weight):
         s = jnp.where(finite, _step((jnp.where(finite, self.beta, 0.0) - d) / self.width), 1.0)
         w = self.gate * s
         if self.power:
-            w = w * (self.length + d) ** self.power
+            ell = d if self.scaled < 0 else y[self.scaled]
+            w = w * (self.length + ell) ** self.power
         return w * jnp.diag(self.mask)
 
 
 def _weight(
-    n: int, toggle: int, beta: float, width: float, group: str, *, length=0.0, power=0, scale=1.0
+    n: int,
+    toggle: int,
+    beta: float,
+    width: float,
+    group: str,
+    *,
+    length=0.0,
+    power=0,
+    scale=1.0,
+    scaled=-1,
 ):
     mask = np.full(n, float(scale))
     mask[toggle] = 0.0
+    if scaled >= 0:
+        mask[scaled] = 0.0
     return GatedToggleWeight(
         gate=jnp.asarray(1.0),
         beta=jnp.asarray(float(beta)),
@@ -214,6 +229,7 @@ def _weight(
         length=jnp.asarray(float(length)),
         mask=jnp.asarray(mask),
         toggle=int(toggle),
+        scaled=int(scaled),
         power=int(power),
         group=group,
     )
@@ -230,20 +246,22 @@ class HandMugMap(Map):
     With the rim centre c = base + height a (mug axis a = +z), w = hand - c, rho the smoothed
     horizontal distance of the hand from the axis and eps = ``smoothing``:
 
-    - ``"above"``: (sqrt((rho - R)^2 + (w_z - h)^2 + eps^2), d_rim) in R^2 (h = ``offset``);
+    - ``"above"``: (hand - g - h a, d_rim) in R^3 x R: offset from the point h = ``offset``
+      above the grasp point g (below);
     - ``"rim"``: (hand - g, d_rim) in R^3 x R: the hand's offset from the grasp point
       g = c + R (cos phi, sin phi, 0) on the rim, phi the grasp azimuth (``azimuth`` leaf,
-      the unit vector (cos phi, sin phi), chosen by the state machine). A 3-D task (not its
-      distance) so that the least-squares combination holds the hand on the line to the
-      goal while the alignment tasks turn the wrist (a 1-D distance task leaves the
-      perpendicular directions to the dampers alone);
+      the unit vector (cos phi, sin phi); see ``grasp_azimuth``). 3-D tasks (not their
+      distances) so that the least-squares fusion holds the hand on the line to the goal
+      while the alignment tasks turn the wrist (a 1-D distance task leaves the perpendicular
+      directions to the dampers alone);
     - ``"axis"``: (1 + z_hand . a, d_rim): 1 - cos of the angle between the approach axis and
       -a (straight down the mug axis);
     - ``"angle"``: (1 - (y_hand . r)^2, d_rim), r = (cos phi, sin phi, 0) the radial unit
       vector at the grasp azimuth: sin^2 of the angle between the finger-closing direction
       and the radial line there;
     - ``"around"``: (w / |w|, |w|) in S^2 x R;
-    - ``"along"``: ((w_x, w_y) / rho, d_rim) in S^1 x R;
+    - ``"along"``: ((w_x, w_y) / rho, d_rim, rho) in S^1 x R^2 (rho scales the weight, so the
+      damping stays bounded where the hand passes over the mug axis);
 
     with d_rim the (smoothed) distance of the hand centre to the rim circle.
     """
@@ -266,8 +284,8 @@ class HandMugMap(Map):
         if self.kind == "around":
             return Product(Sphere(2), Euclidean(1))
         if self.kind == "along":
-            return Product(Sphere(1), Euclidean(1))
-        if self.kind == "rim":
+            return Product(Sphere(1), Euclidean(2))
+        if self.kind in ("rim", "above"):
             return Euclidean(4)
         return Euclidean(2)
 
@@ -284,11 +302,8 @@ class HandMugMap(Map):
         rho = geometry.smooth_norm(w[:2], 1e-3)
         d_rim = geometry.smooth_norm(jnp.stack([rho - R, w[2]]), eps)
         k = self.kind
-        if k == "above":
-            d = geometry.smooth_norm(jnp.stack([rho - R, w[2] - self.offset]), eps)
-            return jnp.stack([d, d_rim])
-        if k == "rim":
-            g = jnp.concatenate([R * self.azimuth, jnp.zeros(1)])
+        if k in ("rim", "above"):
+            g = jnp.concatenate([R * self.azimuth, jnp.zeros(1) + (k == "above") * self.offset])
             return jnp.concatenate([w - g, d_rim[None]])
         if k == "axis":
             return jnp.stack([1.0 + x[L.z_axis][2], d_rim])
@@ -300,7 +315,7 @@ class HandMugMap(Map):
             u = w / jnp.where(n > 0, n, 1.0)
             return jnp.concatenate([u, n[None]])
         u = w[:2] / rho
-        return jnp.concatenate([u, d_rim[None]])
+        return jnp.concatenate([u, d_rim[None], rho[None]])
 
 
 # -- the tree ------------------------------------------------------------------------------
@@ -384,27 +399,27 @@ def build_policy(
         ),
         tasks.Damping(
             mug_map("along"),
-            gain=LinearDamping(np.array([1.0, 1.0, 0.0]) * D.along_gain),
-            weight=_weight(3, 2, D.along_beta, D.along_width, "always", length=mug_radius, power=2),
+            gain=LinearDamping(np.array([1.0, 1.0, 0.0, 0.0]) * D.along_gain),
+            weight=_weight(4, 2, D.along_beta, D.along_width, "always", power=2, scaled=3),
             name="along_rim_damping",
         ),
         tasks.Attractor(
             mug_map("above", D.above_height),
-            potential=soft_quadratic(D.above_gain, D.above_delta),
-            weight=_weight(2, 1, np.inf, 1.0, "above", scale=D.above_weight),
-            dissipation=LinearDamping(np.array([1.0, 0.0]) * D.above_damping),
+            potential=soft_quadratic_norm(D.above_gain, D.above_delta, D.smoothing),
+            weight=_weight(4, 3, np.inf, 1.0, "above", scale=D.above_weight),
+            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.above_damping),
             name="above_mug",
         ),
         tasks.Attractor(
             mug_map("axis"),
             potential=linear_potential(D.axis_gain),
-            weight=_weight(2, 1, *g, "grasp"),
+            weight=_weight(2, 1, np.inf, 1.0, "always"),
             name="axis_alignment",
         ),
         tasks.Attractor(
             mug_map("angle"),
             potential=linear_potential(D.angle_gain),
-            weight=_weight(2, 1, *g, "grasp"),
+            weight=_weight(2, 1, *g, "always"),
             name="grasp_angle_alignment",
         ),
         tasks.Attractor(
@@ -432,14 +447,26 @@ def build_policy(
     return policy, info
 
 
-def set_inputs(policy: Policy, mug_base: Array, mode: Array, azimuth: Array) -> Policy:
+def grasp_azimuth(mug_base: Array, robot_base: Any = (0.0, 0.0)) -> Array:
+    """Unit (2,) horizontal direction from the robot base to the mug: the grasp point is the
+    rim point on the far side of the mug (a top grasp reached over the mug, the widest reach;
+    the rim point nearest the base needs the elbow folded to its limit for mugs close to the
+    base)."""
+    d = mug_base[:2] - jnp.asarray(robot_base)[:2]
+    n = jnp.sqrt(d @ d)
+    return jnp.where(n > 1e-9, d / jnp.where(n > 1e-9, n, 1.0), jnp.array([1.0, 0.0]))
+
+
+def set_inputs(policy: Policy, mug_base: Array, mode: Array, azimuth: Array | None = None):
     """The policy with the mug at ``mug_base``, the gates of state-machine ``mode`` and the
-    grasp ``azimuth`` (unit (2,) vector).
+    grasp ``azimuth`` (unit (2,) vector; default ``grasp_azimuth(mug_base)``).
 
     Works on traced values (no validation): mode 0 gates the "above" tasks on, mode 1 the
     "grasp" tasks.
     """
     on_above = jnp.where(mode == 0, 1.0, 0.0)
+    if azimuth is None:
+        azimuth = grasp_azimuth(mug_base)
 
     def visit(x):
         if isinstance(x, HandMugMap):

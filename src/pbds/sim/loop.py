@@ -55,7 +55,9 @@ class SimRecord:
     ``tau_motor`` (n, 7) the joint torque the motors produce (``tau`` plus the gravity
     torque the model's gravcomp supplies); ``policy_time`` and ``step_time`` (n,) wall
     seconds of the policy call (to a NumPy array) and of the rest of
-    the period (torque, physics, recording); ``mug`` (n+1, 3) mug bottom centre;
+    the period (torque, physics, recording), ``policy_cpu``/``step_cpu`` the same in process
+    CPU time (all threads; less sensitive to other load on the machine); ``mug`` (n+1, 3)
+    mug bottom centre;
     ``contacts_obstacle`` (n+1,) active robot-obstacle contacts seen at each state,
     ``contacts_self`` (n+1,) active robot-robot contacts, ``clearance`` (n+1,) smallest
     robot-obstacle mesh distance MuJoCo reported (capped at the model's clearance margin),
@@ -78,6 +80,8 @@ class SimRecord:
     tau_motor: np.ndarray
     policy_time: np.ndarray
     step_time: np.ndarray
+    policy_cpu: np.ndarray
+    step_cpu: np.ndarray
     mug: np.ndarray
     contacts_obstacle: np.ndarray
     contacts_self: np.ndarray
@@ -101,14 +105,19 @@ class SimRecord:
         return np.arange(self.n_steps + 1) / self.rate
 
     def timing(self) -> dict[str, float]:
-        """Median / 99th percentile / worst policy, step and loop (policy + step) times (s),
-        and the real-time factor (simulated time / wall time of the loop)."""
+        """Median / 99th percentile / worst policy, step and loop (policy + step) wall times
+        (s), medians of the CPU times, the periods overrun, and the real-time factor
+        (simulated time / wall time of the loop)."""
         out: dict[str, float] = {}
         loop = self.policy_time + self.step_time
         for name, x in (("policy", self.policy_time), ("step", self.step_time), ("loop", loop)):
             out[f"{name}_median"] = float(np.median(x))
             out[f"{name}_p99"] = float(np.quantile(x, 0.99))
             out[f"{name}_worst"] = float(np.max(x))
+        loop_cpu = self.policy_cpu + self.step_cpu
+        out["policy_cpu_median"] = float(np.median(self.policy_cpu))
+        out["loop_cpu_median"] = float(np.median(loop_cpu))
+        out["loop_cpu_p99"] = float(np.quantile(loop_cpu, 0.99))
         out["rate_median_hz"] = 1.0 / out["loop_median"]
         out["overruns"] = int(np.sum(loop > 1.0 / self.rate))
         out["realtime_factor"] = float(self.n_steps / self.rate / np.sum(loop))
@@ -254,6 +263,8 @@ class Simulator:
         taum_rec = np.zeros((n, 7))
         t_pol = np.empty(n)
         t_step = np.empty(n)
+        c_pol = np.empty(n)
+        c_step = np.empty(n)
         c_obs = np.zeros(n + 1, dtype=np.int64)
         c_self = np.zeros(n + 1, dtype=np.int64)
         clear = np.full(n + 1, np.inf)
@@ -272,17 +283,26 @@ class Simulator:
         mocap = sim.mug_mocap
         scan = self._scan_contacts
         step1, step2, mulM = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_mulM
-        perf = time.perf_counter
+        perf, cpu = time.perf_counter, time.process_time
+        # Views into MjData (its buffers never move): no attribute look-ups in the loop.
+        qpos, qvel, mocap_pos = d.qpos, d.qvel, d.mocap_pos
+        bias, passive, applied, gravcomp = (
+            d.qfrc_bias,
+            d.qfrc_passive,
+            d.qfrc_applied,
+            d.qfrc_gravcomp,
+        )
+        zeros = np.zeros(7)
         wall0 = perf()
 
         for k in range(n):
-            t0 = perf()
+            t0, u0 = perf(), cpu()
             tk = k / rate
-            d.mocap_pos[mocap] = mug[k]
+            mocap_pos[mocap] = mug[k]
             step1(m, d)
-            q = d.qpos.copy()
-            qd = d.qvel.copy()
-            t1 = perf()
+            q = qpos.copy()
+            qd = qvel.copy()
+            t1, u1 = perf(), cpu()
             try:
                 qdd_j, state = policy(q, qd, tk, state)
                 qdd = np.asarray(qdd_j, dtype=np.float64)
@@ -293,30 +313,30 @@ class Simulator:
             else:
                 if not np.all(np.isfinite(qdd)):
                     aborted = f"t = {tk:.3f} s: the policy returned a non-finite acceleration"
-            t2 = perf()
+            t2, u2 = perf(), cpu()
             if aborted is not None:
                 if not abort_on_error:
                     raise SimulationAborted(aborted)
                 n = k
                 break
             mulM(m, d, Mv, qdd)
-            tau = Mv + d.qfrc_bias - d.qfrc_passive
+            tau = Mv + bias - passive
             if use_obs and k > 0:
                 mulM(m, d, Mv, (qd - rec_qd[k - 1]) * rate - qdd_cmd[k - 1])
                 u_obs = np.clip(u_obs - gain * Mv, -u_max, u_max)
-            u = u_obs.copy() if use_obs else np.zeros(7)
+            u = u_obs if use_obs else zeros
             if use_ff:
-                u += fl * np.tanh((qd + qdd / rate) / v_eps)
+                u = u + fl * np.tanh((qd + qdd / rate) / v_eps)
             tau += u
-            d.qfrc_applied[:] = tau
+            applied[:] = tau
             step2(m, d)
             # Contacts and limits found in step1 belong to the state at t_k.
             c_obs[k], c_self[k], clear[k] = scan(d, k, tk, events)
             lim[k] = d.nl
             for s in range(1, S):
-                d.mocap_pos[mocap] = mug_all[k * S + s]
+                mocap_pos[mocap] = mug_all[k * S + s]
                 step1(m, d)
-                d.qfrc_applied[:] = tau
+                applied[:] = tau
                 step2(m, d)
                 a, b, c = scan(d, k, (k * S + s) * h, events)
                 c_obs[k] += a
@@ -325,10 +345,12 @@ class Simulator:
                 lim[k] += d.nl
             rec_q[k], rec_qd[k] = q, qd
             qdd_cmd[k], tau_rec[k], tauc_rec[k] = qdd, tau, u
-            taum_rec[k] = tau + d.qfrc_gravcomp
-            t3 = perf()
+            taum_rec[k] = tau + gravcomp
+            t3, u3 = perf(), cpu()
             t_pol[k] = t2 - t1
             t_step[k] = (t1 - t0) + (t3 - t2)
+            c_pol[k] = u2 - u1
+            c_step[k] = (u1 - u0) + (u3 - u2)
         wall = perf() - wall0
         if aborted is None:
             d.mocap_pos[mocap] = mug_all[-1]
@@ -351,6 +373,8 @@ class Simulator:
             tau_motor=taum_rec[:n],
             policy_time=t_pol[:n],
             step_time=t_step[:n],
+            policy_cpu=c_pol[:n],
+            step_cpu=c_step[:n],
             mug=mug[: n + 1],
             contacts_obstacle=c_obs[: n + 1],
             contacts_self=c_self[: n + 1],

@@ -1,0 +1,28 @@
+"""The benchmark harness runs and produces well-formed output (no timed assertions)."""
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_perf_quick(tmp_path):
+    out = tmp_path / "perf.json"
+    res = subprocess.run(
+        [sys.executable, "-m", "pbds.cli", "bench", "perf", "--quick", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "| figure | pbds | target |" in res.stdout
+    data = json.loads(out.read_text())
+    assert data["quick"] is True and data["machine"]["x64"] is True
+    figures = [r["figure"] for r in data["rows"]]
+    assert any("S^2" in f for f in figures) and any("2-D point" in f for f in figures)
+    for r in data["rows"]:
+        if "ours" in r:
+            t = r["ours"]
+            assert 0 < t["p10_us"] <= t["median_us"] <= t["p90_us"]
+    s = data["scaling"]
+    assert len(s["tasks"]) == len(s["per_call_us_vs_tasks"]) >= 3
+    assert all(t > 0 for t in s["per_call_us_vs_batch"])

@@ -19,7 +19,14 @@ import numpy as np
 from pbds.errors import ConstraintViolationError, DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.policy import Node, validate_state
 
-__all__ = ["Trajectory", "barrier_distances", "rollout", "rollout_batch", "rollout_policies"]
+__all__ = [
+    "Trajectory",
+    "barrier_distances",
+    "rollout",
+    "rollout_batch",
+    "rollout_policies",
+    "task_values",
+]
 
 Array = jax.Array
 
@@ -42,6 +49,7 @@ class Trajectory:
     V: np.ndarray
     log_barrier_energy: np.ndarray
     rcond: np.ndarray
+    task_values: tuple[np.ndarray, ...] | None = None
 
     @property
     def charts(self) -> np.ndarray:
@@ -65,8 +73,10 @@ def _energy(policy: Any, c, q, qd):
     return fn(c, q, qd)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 5))
-def _rollout_core(policy: Any, x0: Array, v0: Array, n: int, dt: float, fixed: int | None):
+@functools.partial(jax.jit, static_argnums=(3, 5, 6))
+def _rollout_core(
+    policy: Any, x0: Array, v0: Array, n: int, dt: float, fixed: int | None, log: bool = False
+):
     M = policy.manifold
 
     def accel(c, q, qd):
@@ -95,6 +105,8 @@ def _rollout_core(policy: Any, x0: Array, v0: Array, n: int, dt: float, fixed: i
         q1 = q + dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
         qd1 = qd + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
         out = (x, v, jnp.asarray(c, jnp.int32), V, lb, cond)
+        if log:
+            out = (*out, task_values(policy, x))
         return (jnp.asarray(c, jnp.int32), q1, qd1), out
 
     _, outs = jax.lax.scan(step, (jnp.asarray(c0, jnp.int32), q0, qd0), None, length=n)
@@ -122,8 +134,24 @@ def barrier_distances(policy: Any, x: Any) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def task_values(policy: Any, x: Array) -> tuple[Array, ...]:
+    """The embedding coordinates of every leaf task's point at x, depth first (jit-able)."""
+    out: list[Array] = []
+
+    def visit(children, y):
+        for child in children:
+            if isinstance(child, Node):
+                visit(child.children, child.map(y))
+            else:
+                out.append(child.map(y))
+
+    visit(getattr(policy, "children", ()), x)
+    return tuple(out)
+
+
 def _finish(policy: Any, outs: Any, n: int, dt: float, on_error: str) -> Trajectory:
-    x, v, c, V, lb, cond = (np.asarray(o) for o in outs)
+    x, v, c, V, lb, cond = (np.asarray(o) for o in outs[:6])
+    logs = tuple(np.asarray(o) for o in outs[6]) if len(outs) > 6 else None
     if on_error == "raise":
         bad = ~(np.all(np.isfinite(x), axis=-1) & np.all(np.isfinite(v), axis=-1))
         if np.any(bad):
@@ -138,7 +166,7 @@ def _finish(policy: Any, outs: Any, n: int, dt: float, on_error: str) -> Traject
     t = np.arange(n) * dt
     if x.ndim == 3:
         t = np.broadcast_to(t, x.shape[:2]).copy()
-    return Trajectory(t, x, v, c, policy.manifold.chart_names, V, lb, cond)
+    return Trajectory(t, x, v, c, policy.manifold.chart_names, V, lb, cond, logs)
 
 
 def _check_start(policy: Any, x0: Any) -> None:
@@ -157,18 +185,20 @@ def rollout(
     dt: float,
     charts: int | str | None = "switch",
     on_error: str = "raise",
+    log_tasks: bool = False,
 ) -> Trajectory:
     """Integrate qdd = policy(q, qd) with RK4 at fixed dt (see module docstring).
 
     ``charts``: ``"switch"`` (the manifold's automatic choice before every step) or a chart
     name/index kept fixed. ``on_error="raise"`` raises NonFiniteError / IllPosedPolicyError
     when the trajectory becomes non-finite or (A2) fails; ``"return"`` returns it as is.
+    ``log_tasks=True`` records every task's task-space point (``Trajectory.task_values``).
     """
     M = policy.manifold
     x0, v0 = validate_state(M, x0, v0)
     _check_start(policy, x0)
     n = _steps(duration, dt)
-    outs = _rollout_core(policy, x0, v0, n, float(dt), _scheme(M, charts))
+    outs = _rollout_core(policy, x0, v0, n, float(dt), _scheme(M, charts), bool(log_tasks))
     return _finish(policy, outs, n, float(dt), on_error)
 
 

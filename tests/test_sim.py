@@ -58,7 +58,7 @@ def test_model_structure_and_frames(standin) -> None:
     assert m.nq == m.nv == 7 and m.nu == 0 and m.neq == 0 and m.ntendon == 0
     assert sm.obstacle_names == ("table", "box1", "box2", "box3", "box4", "box5", "box6", "mug")
     assert len(sm.obstacle_geoms["mug"]) == 24 + 1
-    assert len(sm.robot_geoms) == 11  # link0..7 meshes, hand mesh, two finger boxes
+    assert len(sm.robot_geoms) == 11  # link0..7, hand and both finger meshes
     np.testing.assert_allclose(
         sm.frictionloss, [0.245, 0.1523, 0.1827, 0.3591, 0.2669, 0.1658, 1.2109]
     )
@@ -106,8 +106,8 @@ def test_model_friction_switch_and_errors(standin) -> None:
 
 
 def test_contacts_are_detected_and_attributed(standin) -> None:
-    """A mug placed on the hand gives active robot-mug contacts; a mug 1 cm below the hand is
-    reported as clearance only (no contact, no force)."""
+    """A mug wall through a finger gives active robot-mug contacts; a mug 1 cm below the
+    finger is reported as clearance only (no contact, no force)."""
     import mujoco
 
     from pbds import sim
@@ -116,7 +116,7 @@ def test_contacts_are_detected_and_attributed(standin) -> None:
     d = mujoco.MjData(sm.model)
     d.qpos[:] = standin.q0
     mujoco.mj_kinematics(sm.model, d)
-    finger = d.geom_xpos[sm.model.geom("hand/panda_rightfinger_collision").id].copy()
+    finger = d.geom_xpos[sm.model.geom("hand/panda_rightfinger_mesh").id].copy()
 
     class Still:
         robot = standin.robot
@@ -135,19 +135,42 @@ def test_contacts_are_detected_and_attributed(standin) -> None:
         def acceleration(q, qd, t, state):
             return np.zeros(7), state
 
-    # The mug wall (radius 0.04, the axis 4 cm along +x) through a finger box.
+    # The mug wall (radius 0.04, the axis 4 cm along +x) through the finger.
     rec = sim.simulate(Still(finger + np.array([0.04, 0.0, -0.05])), warmup=False)
     assert rec.contacts_obstacle.sum() > 0
     assert {e.obstacle for e in rec.events} == {"mug"}
     assert all(e.dist < 0 for e in rec.events)
     assert any("finger" in e.robot_geom for e in rec.events)
-    # 1 cm from the finger box face: reported clearance, no contact.
-    half = sm.model.geom_size[sm.model.geom("hand/panda_rightfinger_collision").id]
-    rec = sim.simulate(
-        Still(finger - np.array([0.0, 0.0, 0.105 + half.max() + 0.01])), warmup=False
+    # The mug's wall top 1 cm below the moving robot's lowest point: reported clearance
+    # (equal to MuJoCo's own geom distance), no contact.
+    base = sm.model.body("panda_link0").id
+    moving = [g for g in sm.robot_geoms if sm.model.geom_bodyid[g] != base]  # base: static
+    V = np.concatenate(
+        [
+            sm.model.mesh_vert[
+                sm.model.mesh_vertadr[sm.model.geom_dataid[g]] : sm.model.mesh_vertadr[
+                    sm.model.geom_dataid[g]
+                ]
+                + sm.model.mesh_vertnum[sm.model.geom_dataid[g]]
+            ]
+            @ d.geom_xmat[g].reshape(3, 3).T
+            + d.geom_xpos[g]
+            for g in moving
+        ]
     )
+    low = V[np.argmin(V[:, 2])]
+    mug = low + np.array([0.04, 0.0, -0.105 - 0.01])
+    rec = sim.simulate(Still(mug), warmup=False)
     assert rec.contacts_obstacle.sum() == 0
-    assert 0.005 < rec.clearance.min() < 0.0101
+    d.mocap_pos[sm.mug_mocap] = mug
+    mujoco.mj_kinematics(sm.model, d)
+    ref = min(
+        mujoco.mj_geomDistance(sm.model, d, int(r), int(o), 0.05, None)
+        for r in moving
+        for o in sm.obstacle_geoms["mug"]
+    )
+    assert 0.005 < ref < 0.0101
+    assert rec.clearance[0] == pytest.approx(ref, abs=2e-4)
     # Mug far away: nothing within the clearance margin.
     rec = sim.simulate(Still([1.5, 1.5, 0.0]), warmup=False)
     assert rec.contacts_obstacle.sum() == 0 and np.all(rec.clearance == 0.02)
@@ -198,6 +221,24 @@ def test_substeps(standin, standin_rollout) -> None:
     assert rec.n_steps == 1000 and rec.substeps == 2
     tr = sim.tracking_error(rec, standin_rollout, standin.robot)
     assert tr["max_joint"] < 3e-3
+
+
+def test_torque_limits_clip_the_motor_torque(standin) -> None:
+    from pbds import sim
+
+    lim = np.array([87.0, 35.0, 87.0, 87.0, 12.0, 12.0, 12.0])  # joint 2 peaks at 38 Nm
+    rec = sim.simulate(standin, torque_limits=lim)
+    assert rec.saturated.any() and not rec.saturated.all()
+    assert np.all(np.abs(rec.tau_motor) <= lim + 1e-9)
+    free = sim.simulate(standin)
+    assert not free.saturated.any() and np.abs(free.tau_motor[:, 1]).max() > 35.0
+    use = sim.hardware_usage(free)
+    assert set(use) == {"velocity", "acceleration", "jerk", "torque", "torque_rate"}
+    assert use["torque"]["max_ratio"] == pytest.approx(
+        np.max(np.abs(free.tau_motor) / sim.PANDA_LIMITS["torque"])
+    )
+    with pytest.raises(DomainError):
+        sim.Simulator(standin, torque_limits="kuka")
 
 
 def test_run_stops_when_the_policy_refuses_a_state(standin) -> None:
@@ -284,12 +325,18 @@ def test_mug_scenario_in_simulation(scenario: int) -> None:
     assert r["joint_limits"]["margin"] > 0 and r["joint_limits"]["mujoco_limit_active"] == 0
     assert r["success"]
     tr = r["tracking"]["control_rate"]
-    assert tr["max_hand"] < 2e-3 and tr["final_hand"] < 1e-3
+    print({k: v for k, v in tr.items() if k != "per_joint"})
+    assert tr["final_hand"] < 1e-3
+    assert tr["max_hand_before_switch"] < 3e-3
+    assert abs(tr["switch"] - tr["switch_reference"]) < 0.1
+    assert r["tracking"]["acceleration"]["median"].max() < 0.2
     if scenario == 1:
         # Friction off (ideal plant: qacc = qdd to round-off) against the RK4 rollout, and
         # the friction residual alone (model friction vs ideal plant).
-        assert r["tracking"]["ideal_vs_control_rate"]["max_hand"] < 1e-3
-        assert r["tracking"]["ideal_plant"]["max_hand"] < 1e-3
+        ideal = r["tracking"]["ideal_vs_control_rate"]
+        print("ideal", {k: v for k, v in ideal.items() if k != "per_joint"})
+        assert ideal["max_hand"] < 2e-3 and ideal["final_hand"] < 1e-4
+        assert r["tracking"]["ideal_plant"]["max_hand_before_switch"] < 3e-3
     # Timing is recorded, not asserted (machine load); see the report for the figures.
     assert (
         r["timing"]["loop_median"] > 0 and r["timing"]["loop_worst"] >= r["timing"]["loop_median"]

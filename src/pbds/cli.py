@@ -51,6 +51,8 @@ def _out_dir(path: str) -> Path:
 def _report(name: str, result: dict[str, Any], formatter: Callable[[dict], str], t0: float) -> None:
     print(formatter(result))
     files = result.get("files", [])
+    if isinstance(files, dict):
+        files = list(files.values())
     if files:
         print(f"\n{name}: wrote {len(files)} file(s):")
         for f in files:

@@ -38,7 +38,7 @@ from pbds.manifolds import Manifold
 from pbds.maps.base import Map
 from pbds.tasks.task import Task
 
-__all__ = ["Jet", "Node", "Policy", "TaskTree", "pinv_solve", "push_jet"]
+__all__ = ["Jet", "Node", "Policy", "PolicyBase", "TaskTree", "pinv_solve", "push_jet"]
 
 Array = jax.Array
 Jet = tuple[Array, Array, Array, Array]
@@ -169,8 +169,79 @@ def _leaf_contribution(task: Task, jet: Jet, chart: Any) -> tuple[Array, Array, 
     return jnp.sum(P, 0), jnp.sum(r, 0), kin, jnp.sum(pot)
 
 
+class PolicyBase:
+    """The interface shared by PBDS policies and the baselines: subclasses provide
+    ``manifold``, ``rcond`` and ``chart_acceleration(chart, q, qd[, task_charts])``; this
+    gives the root jet, the embedding-coordinate acceleration, the validated public call
+    and a compiled closure.
+    """
+
+    manifold: Manifold
+    rcond: float
+    ill_posed_hint = "add a damping task on the whole manifold to regularise the policy"
+
+    def root_jet(self, chart: Any, q: Array, qd: Array) -> Jet:
+        """The jet of the robot's embedding coordinates along (q, qd) in chart ``chart``."""
+        m = self.manifold.dim
+        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
+        if self.manifold.is_euclidean:
+            return jet
+        return push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
+
+    def chart_acceleration(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
+        raise NotImplementedError
+
+    def embedding_acceleration(
+        self, x: Array, v: Array, chart: Any = None, task_charts: Any = None
+    ) -> tuple[Array, Array]:
+        """(a, rcond): the acceleration in embedding coordinates of M at (x, v)."""
+        M = self.manifold
+        c = M.choose_chart(x) if chart is None else chart
+        q, qd = M.tangent_to_chart(c, x, v)
+        if task_charts is None:
+            qdd, cond = self.chart_acceleration(c, q, qd)
+        else:
+            qdd, cond = self.chart_acceleration(c, q, qd, task_charts)
+        if M.is_euclidean:
+            return qdd, cond
+        return M.tangent_to_embedding(c, q, qd, qdd)[2], cond
+
+    def acceleration(
+        self, x: Any, v: Any, chart: int | str | None = None, task_charts: Any = None
+    ) -> np.ndarray:
+        """The acceleration at (x, v), embedding coordinates in and out.
+
+        ``chart`` forces the robot's chart (default: the manifold's choice at x);
+        ``task_charts`` forces task charts (one entry per leaf task, None for automatic).
+        Raises ShapeError / OffManifoldError / NonFiniteError on bad input,
+        IllPosedPolicyError when (A2) fails (the summed metric is singular).
+        """
+        x, v = validate_state(self.manifold, x, v)
+        c = None if chart is None else self.manifold.chart_index(chart)
+        tc = (
+            task_charts
+            if task_charts is None or isinstance(task_charts, (str, int))
+            else tuple(task_charts)
+        )
+        a, cond = _jit_embedding_acceleration(self, x, v, c, tc)
+        a, cond = np.asarray(a), float(cond)
+        if not cond > self.rcond:
+            raise IllPosedPolicyError(
+                f"(A2) fails at x={np.asarray(x)}: the summed metric is singular "
+                f"(rcond={cond:.2e}); {self.ill_posed_hint}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError(f"non-finite acceleration at x={np.asarray(x)}")
+        return a
+
+    def jit(self, chart: int | str | None = None):
+        """A compiled ``(x, v) -> a`` closure for control loops (no validation)."""
+        c = None if chart is None else self.manifold.chart_index(chart)
+        return jax.jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
+
+
 @pytree
-class Policy:
+class Policy(PolicyBase):
     """A multi-task PBDS policy on ``manifold`` (eq. 7-8).
 
     ``tasks`` is a list of ``Task`` (a flat policy) and/or ``Node`` (a computational tree,
@@ -199,13 +270,6 @@ class Policy:
         return _leaves(self.children)
 
     # -- pure, jit-able core (chart coordinates) -------------------------------------------
-    def root_jet(self, chart: Any, q: Array, qd: Array) -> Jet:
-        m = self.manifold.dim
-        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
-        if self.manifold.is_euclidean:
-            return jet
-        return push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
-
     def _accumulate(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
         leaves = self.tasks
         if task_charts is None:
@@ -256,41 +320,7 @@ class Policy:
         _, _, V, log_barrier = self._accumulate(chart, q, qd)
         return V, log_barrier
 
-    def embedding_acceleration(
-        self, x: Array, v: Array, chart: Any = None, task_charts: Any = None
-    ) -> tuple[Array, Array]:
-        """(a, rcond): the acceleration in embedding coordinates of M at (x, v)."""
-        M = self.manifold
-        c = M.choose_chart(x) if chart is None else chart
-        q, qd = M.tangent_to_chart(c, x, v)
-        qdd, cond = self.chart_acceleration(c, q, qd, task_charts)
-        if M.is_euclidean:
-            return qdd, cond
-        return M.tangent_to_embedding(c, q, qd, qdd)[2], cond
-
     # -- validated public API --------------------------------------------------------------
-    def acceleration(
-        self, x: Any, v: Any, chart: int | str | None = None, task_charts: Any = None
-    ) -> np.ndarray:
-        """The policy's acceleration at (x, v), embedding coordinates in and out.
-
-        Raises ShapeError / OffManifoldError / NonFiniteError on bad input,
-        IllPosedPolicyError when (A2) fails (sum J^T W J singular).
-        """
-        x, v = validate_state(self.manifold, x, v)
-        c = None if chart is None else self.manifold.chart_index(chart)
-        tc = None if task_charts is None else tuple(task_charts)
-        a, cond = _jit_embedding_acceleration(self, x, v, c, tc)
-        a, cond = np.asarray(a), float(cond)
-        if not cond > self.rcond:
-            raise IllPosedPolicyError(
-                f"(A2) fails at x={np.asarray(x)}: sum J^T W J is singular (rcond={cond:.2e}); "
-                "add a damping task on the whole manifold to regularise the policy"
-            )
-        if not np.all(np.isfinite(a)):
-            raise NonFiniteError(f"the policy produced a non-finite acceleration at x={x}")
-        return a
-
     def lyapunov(self, x: Any, v: Any, chart: int | str | None = None) -> tuple[float, float]:
         """(V, log_barrier) of eq. 9 at (x, v); see ``chart_lyapunov``."""
         x, v = validate_state(self.manifold, x, v)
@@ -300,11 +330,6 @@ class Policy:
         V, lb = _jit_lyapunov(self, c, q, qd)
         return float(V), float(lb)
 
-    def jit(self, chart: int | str | None = None):
-        """A compiled ``(x, v) -> a`` closure for control loops (no validation, ~5 us dispatch)."""
-        c = None if chart is None else self.manifold.chart_index(chart)
-        return jax.jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
-
 
 def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) -> Policy:
     """A policy whose children include intermediate ``Node``s (Appx. B computational tree)."""
@@ -312,7 +337,7 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
 
 
 @functools.partial(jax.jit, static_argnums=(3, 4))
-def _jit_embedding_acceleration(policy: Policy, x, v, chart, task_charts):
+def _jit_embedding_acceleration(policy: PolicyBase, x, v, chart, task_charts):
     return policy.embedding_acceleration(x, v, chart, task_charts)
 
 

@@ -52,7 +52,6 @@ not exist in float64; the heavy tasks then act as the constraints they tend to.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -61,9 +60,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
-from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
+from pbds.errors import DomainError
 from pbds.manifolds import Manifold
-from pbds.policy import Node, push_jet, validate_state
+from pbds.policy import Node, PolicyBase, push_jet
 from pbds.tasks.components import ConstantWeight, Metric, MetricWeight
 from pbds.tasks.task import Task
 
@@ -253,7 +252,7 @@ def _barrier_item(task, jet):
 
 
 @pytree
-class RMPflow:
+class RMPflow(PolicyBase):
     """The GDS/RMP policy (RMPflow, Cheng et al.) built from ``pbds.tasks.Task`` objects.
 
     Same interface as ``pbds.Policy``: ``chart_acceleration`` (pure, jit-able, used by
@@ -313,13 +312,6 @@ class RMPflow:
         return out
 
     # -- pure core -------------------------------------------------------------------------
-    def _root_jet(self, chart, q, qd):
-        m = self.manifold.dim
-        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
-        if self.manifold.is_euclidean:
-            return jet
-        return push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
-
     def _accumulate(self, chart, q, qd, task_charts=None):
         """Regular RMP sums (B, r_B), stacked barrier RMPs, and the GDS energy."""
         M = self.manifold
@@ -362,7 +354,7 @@ class RMPflow:
                     dP, dr, e = dP.sum(0), dr.sum(0), e.sum()
                 B, rB, energy = B + dP, rB + dr, energy + e
 
-        visit(self.children, self._root_jet(chart, q, qd))
+        visit(self.children, self.root_jet(chart, q, qd))
         if heavy:
             stacked = tuple(jnp.concatenate(parts) for parts in zip(*heavy, strict=True))
         else:
@@ -407,52 +399,3 @@ class RMPflow:
         _, _, heavy, energy = self._accumulate(chart, q, qd)
         lb = -jnp.inf if heavy is None else jax.scipy.special.logsumexp(heavy[4])
         return energy, jnp.asarray(lb)
-
-    def embedding_acceleration(
-        self, x: Array, v: Array, chart: Any = None, task_charts: Any = None
-    ) -> tuple[Array, Array]:
-        """(a, rcond): the acceleration in embedding coordinates of M at (x, v)."""
-        M = self.manifold
-        c = M.choose_chart(x) if chart is None else chart
-        q, qd = M.tangent_to_chart(c, x, v)
-        qdd, cond = self.chart_acceleration(c, q, qd, task_charts)
-        if M.is_euclidean:
-            return qdd, cond
-        return M.tangent_to_embedding(c, q, qd, qdd)[2], cond
-
-    # -- validated public API --------------------------------------------------------------
-    def acceleration(
-        self, x: Any, v: Any, chart: int | str | None = None, task_charts: Any = None
-    ) -> np.ndarray:
-        """The RMPflow acceleration at (x, v), embedding coordinates in and out.
-
-        ``chart`` forces the robot's chart (default: the manifold's choice at x);
-        ``task_charts`` overrides the task-chart scheme. Raises like ``Policy.acceleration``.
-        """
-        x, v = validate_state(self.manifold, x, v)
-        c = None if chart is None else self.manifold.chart_index(chart)
-        tc = (
-            task_charts
-            if task_charts is None or isinstance(task_charts, (str, int))
-            else tuple(task_charts)
-        )
-        a, cond = _jit_embedding_acceleration(self, x, v, c, tc)
-        a, cond = np.asarray(a), float(cond)
-        if not cond > self.rcond:
-            raise IllPosedPolicyError(
-                f"RMPflow at x={np.asarray(x)}: the summed RMP metric is singular "
-                f"(rcond={cond:.2e}); add a damping task on the whole manifold"
-            )
-        if not np.all(np.isfinite(a)):
-            raise NonFiniteError(f"RMPflow produced a non-finite acceleration at x={x}")
-        return a
-
-    def jit(self, chart: int | str | None = None):
-        """A compiled ``(x, v) -> a`` closure (no validation)."""
-        c = None if chart is None else self.manifold.chart_index(chart)
-        return jax.jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
-
-
-@functools.partial(jax.jit, static_argnums=(3, 4))
-def _jit_embedding_acceleration(policy: RMPflow, x, v, chart, task_charts):
-    return policy.embedding_acceleration(x, v, chart, task_charts)

@@ -62,6 +62,26 @@ def _broadcast(arr: np.ndarray, batch: int | None, single_shape: tuple[int, ...]
     return arr
 
 
+class _DistanceFamily(Map):
+    """A scalar distance map (codomain R) whose family size and ambient dimension are read
+    off one parameter array (``_anchor``): shape (d,) for one map, (K, d) for a family."""
+
+    _anchor = "center"
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(getattr(self, self._anchor).shape[-1])
+
+    @property
+    def batch(self) -> int | None:
+        a = getattr(self, self._anchor)
+        return None if a.ndim == 1 else int(a.shape[0])
+
+
 @pytree
 class Identity(Map):
     """Id_M: the task manifold is M itself (e.g. damping on S^2)."""
@@ -114,7 +134,7 @@ class Coordinate(Map):
 
 
 @pytree
-class DistanceToPoint(Map):
+class DistanceToPoint(_DistanceFamily):
     """y = sqrt(|x - c|^2 + eps^2) (eps = ``smoothing``; exact |x - c| when 0).
 
     See ``DEFAULT_POINT_SMOOTHING`` for why the default is not 0.
@@ -130,18 +150,6 @@ class DistanceToPoint(Map):
         object.__setattr__(self, "center", jnp.asarray(c))
         object.__setattr__(self, "smoothing", float(smoothing))
 
-    @property
-    def codomain(self) -> Manifold:
-        return Euclidean(1)
-
-    @property
-    def domain_dim(self) -> int:
-        return int(self.center.shape[-1])
-
-    @property
-    def batch(self) -> int | None:
-        return None if self.center.ndim == 1 else int(self.center.shape[0])
-
     def __call__(self, x: Array) -> Array:
         eps = self.smoothing
 
@@ -154,7 +162,7 @@ class DistanceToPoint(Map):
 
 
 @pytree
-class DistanceToSphere(Map):
+class DistanceToSphere(_DistanceFamily):
     """y = |x - c| - r (ambient Euclidean distance to a ball's surface; < 0 inside)."""
 
     center: Array
@@ -169,18 +177,6 @@ class DistanceToSphere(Map):
         object.__setattr__(self, "center", jnp.asarray(c))
         object.__setattr__(self, "radius", jnp.asarray(r))
 
-    @property
-    def codomain(self) -> Manifold:
-        return Euclidean(1)
-
-    @property
-    def domain_dim(self) -> int:
-        return int(self.center.shape[-1])
-
-    @property
-    def batch(self) -> int | None:
-        return None if self.center.ndim == 1 else int(self.center.shape[0])
-
     def __call__(self, x: Array) -> Array:
         def one(x, c, r):
             return geometry.sphere_distance(x, c, r)[None]
@@ -189,7 +185,7 @@ class DistanceToSphere(Map):
 
 
 @pytree
-class DistanceToBox(Map):
+class DistanceToBox(_DistanceFamily):
     """Signed distance to an oriented box (rectangle in 2-D): exact outside, C1 across the
     Voronoi regions of faces/edges/corners; with ``rounding > 0`` the distance to a box with
     rounded edges of that radius (same outer size), which is smooth outside."""
@@ -225,18 +221,6 @@ class DistanceToBox(Map):
         object.__setattr__(self, "rotation", jnp.asarray(R))
         object.__setattr__(self, "rounding", float(rounding))
 
-    @property
-    def codomain(self) -> Manifold:
-        return Euclidean(1)
-
-    @property
-    def domain_dim(self) -> int:
-        return int(self.center.shape[-1])
-
-    @property
-    def batch(self) -> int | None:
-        return None if self.center.ndim == 1 else int(self.center.shape[0])
-
     def __call__(self, x: Array) -> Array:
         rounding = self.rounding
 
@@ -249,9 +233,10 @@ class DistanceToBox(Map):
 
 
 @pytree
-class DistanceToCylinder(Map):
+class DistanceToCylinder(_DistanceFamily):
     """Signed distance to a solid capped cylinder (base centre, unit axis, radius, height)."""
 
+    _anchor = "base"
     base: Array
     axis: Array
     radius: Array
@@ -269,18 +254,6 @@ class DistanceToCylinder(Map):
         for k, v in (("base", b), ("axis", a), ("radius", r), ("height", h)):
             object.__setattr__(self, k, jnp.asarray(v))
 
-    @property
-    def codomain(self) -> Manifold:
-        return Euclidean(1)
-
-    @property
-    def domain_dim(self) -> int:
-        return 3
-
-    @property
-    def batch(self) -> int | None:
-        return None if self.base.ndim == 1 else int(self.base.shape[0])
-
     def __call__(self, x: Array) -> Array:
         def one(x, b, a, r, h):
             return geometry.cylinder_distance(x, b, a, r, h)[None]
@@ -289,9 +262,10 @@ class DistanceToCylinder(Map):
 
 
 @pytree
-class DistanceToSegment(Map):
+class DistanceToSegment(_DistanceFamily):
     """Distance to the segment [a, b] minus ``radius`` (a capsule when radius > 0)."""
 
+    _anchor = "a"
     a: Array
     b: Array
     radius: Array
@@ -306,18 +280,6 @@ class DistanceToSegment(Map):
         object.__setattr__(self, "a", jnp.asarray(a_))
         object.__setattr__(self, "b", jnp.asarray(b_))
         object.__setattr__(self, "radius", jnp.asarray(r))
-
-    @property
-    def codomain(self) -> Manifold:
-        return Euclidean(1)
-
-    @property
-    def domain_dim(self) -> int:
-        return int(self.a.shape[-1])
-
-    @property
-    def batch(self) -> int | None:
-        return None if self.a.ndim == 1 else int(self.a.shape[0])
 
     def __call__(self, x: Array) -> Array:
         def one(x, a, b, r):

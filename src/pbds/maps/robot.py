@@ -44,6 +44,7 @@ __all__ = [
     "SphereBoxDistances",
     "SphereCupDistances",
     "SpherePairDistances",
+    "cup_distance_normal",
 ]
 
 Array = jax.Array
@@ -278,23 +279,56 @@ class SphereBoxDistances(Map):
         return (d - self.radius)[:, None]
 
 
+def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):
+    """(distance, unit gradient) of :func:`pbds.geometry.cup_distance` at x (same formula).
+
+    The gradient is the unit vector from the nearest surface point to x (zero on the
+    surface and on the axis where the wall is nearest, the safe substitutes of
+    ``cup_distance``).
+    """
+    p = x - base
+    z = p @ axis
+    radial = p - z * axis
+    rho = geometry.safe_norm(radial)
+    e_rho = radial / jnp.where(rho > 0, rho, 1.0)
+    dr = rho - radius
+    dz_wall = z - jnp.clip(z, 0.0, height)
+    d_wall = geometry.safe_norm(jnp.stack([dr, dz_wall]))
+    dr_disc = jnp.maximum(dr, 0.0)
+    d_disc = geometry.safe_norm(jnp.stack([dr_disc, z]))
+    wall = d_wall <= d_disc
+    d = jnp.where(wall, d_wall, d_disc)
+    g_rho = jnp.where(wall, dr, dr_disc)
+    g_z = jnp.where(wall, dz_wall, z)
+    dsafe = jnp.where(d > 0, d, 1.0)
+    n = jnp.where(d > 0, (g_rho * e_rho + g_z * axis) / dsafe, 0.0)
+    return d, n
+
+
 @pytree
 class SphereCupDistances(Map):
     """Family of K distances ``cup_distance(c_{i_k}) - r_k`` to one open, thin-walled cup.
 
     The cup (``base`` (3,) bottom centre, unit ``axis``, ``cup_radius``, ``cup_height``) is
-    shared by the whole family: replacing the ``base`` leaf moves it (a moving mug).
+    shared by the whole family: replacing the ``base`` leaf moves it (a moving mug). With
+    ``moving=True`` each member maps to R^2: (distance, s) with ``s = -n . velocity`` the rate
+    of change of the distance due to the cup's own motion (n the distance gradient,
+    ``velocity`` a leaf), for the moving-obstacle barrier of ``pbds.scenes.mug_tasks``.
     """
 
     sphere: np.ndarray = static()
     radius: Array
     base: Array
+    velocity: Array
     axis: Array
     cup_radius: Array
     cup_height: Array
     layout: KinematicsLayout = static()
+    moving: bool = static(default=False)
 
-    def __init__(self, layout, sphere, radius, base, cup_radius, cup_height, axis=(0, 0, 1)):
+    def __init__(
+        self, layout, sphere, radius, base, cup_radius, cup_height, axis=(0, 0, 1), moving=False
+    ):
         idx = _indices(sphere, "sphere", layout.num_spheres)
         a = as_array(axis, "axis", (1,))
         if a.shape != (3,) or not np.linalg.norm(a) > 0:
@@ -304,14 +338,16 @@ class SphereCupDistances(Map):
         object.__setattr__(self, "sphere", _FrozenIndex(idx))
         object.__setattr__(self, "radius", jnp.asarray(_radii(radius, idx.size, "radius")))
         object.__setattr__(self, "base", jnp.asarray(as_array(base, "base").reshape(3)))
+        object.__setattr__(self, "velocity", jnp.zeros(3))
         object.__setattr__(self, "axis", jnp.asarray(a / np.linalg.norm(a)))
         object.__setattr__(self, "cup_radius", jnp.asarray(float(cup_radius)))
         object.__setattr__(self, "cup_height", jnp.asarray(float(cup_height)))
         object.__setattr__(self, "layout", layout)
+        object.__setattr__(self, "moving", bool(moving))
 
     @property
     def codomain(self) -> Manifold:
-        return Euclidean(1)
+        return Euclidean(2 if self.moving else 1)
 
     @property
     def domain_dim(self) -> int:
@@ -323,10 +359,17 @@ class SphereCupDistances(Map):
 
     def __call__(self, x: Array) -> Array:
         c = self.layout.centres(x)[self.sphere.array]
-        d = jax.vmap(
-            lambda p: geometry.cup_distance(p, self.base, self.axis, self.cup_radius, self.cup_height)
+        if not self.moving:
+            d = jax.vmap(
+                lambda p: geometry.cup_distance(
+                    p, self.base, self.axis, self.cup_radius, self.cup_height
+                )
+            )(c)
+            return (d - self.radius)[:, None]
+        d, n = jax.vmap(
+            lambda p: cup_distance_normal(p, self.base, self.axis, self.cup_radius, self.cup_height)
         )(c)
-        return (d - self.radius)[:, None]
+        return jnp.stack([d - self.radius, -(n @ self.velocity)], axis=-1)
 
 
 @pytree

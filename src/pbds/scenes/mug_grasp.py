@@ -38,6 +38,7 @@ from pbds import geometry
 from pbds.errors import ConstraintViolationError, DomainError, NonFiniteError, ShapeError
 from pbds.scenes.mug_motion import SplineMug, as_mug_motion
 from pbds.scenes.mug_tasks import (
+    GraspSelector,
     MugDesign,
     build_policy,
     flatten_policy,
@@ -127,16 +128,19 @@ SCENARIOS = (1, 2, 3, 4, 5)
 
 
 class MugState(NamedTuple):
-    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp)."""
+    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp), and
+    the grasp ``azimuth`` (unit (2,) horizontal vector from the mug axis to the grasp point:
+    chosen at every call in mode 0, frozen in mode 1)."""
 
     mode: Any
+    azimuth: Any
 
 
 @dataclasses.dataclass(frozen=True)
 class MugTrajectory:
     """A rolled-out scene: ``t`` (N,), joint ``x`` and ``v`` (N, 7), the commanded
-    acceleration ``a`` (N, 7) at each sample, the state-machine ``mode`` (N,) used from each
-    sample on, and the mug's bottom centre ``mug`` (N, 3)."""
+    acceleration ``a`` (N, 7) at each sample, the state-machine ``mode`` (N,) and grasp
+    ``azimuth`` (N, 2) used from each sample on, and the mug's bottom centre ``mug`` (N, 3)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -144,6 +148,7 @@ class MugTrajectory:
     a: np.ndarray
     mode: np.ndarray
     mug: np.ndarray
+    azimuth: np.ndarray
 
     def __len__(self) -> int:
         return int(self.t.shape[-1])
@@ -199,30 +204,43 @@ class _Core:
             design, self.robot, self.boxes, mug_radius, mug_height
         )
         self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
+        self.selector = GraspSelector(
+            self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
+        )
         self.accel = jax.jit(self._accel)
         self._rollouts: dict[int, Callable] = {}
         self.figures = jax.jit(self._figures)
 
     # the state machine (Appx. A-I)
-    def _mode_update(self, mug: Any, q: Array, t: Array, mode: Array) -> Array:
+    def _mode_update(self, mug: Any, q: Array, t: Array, state: MugState) -> MugState:
         D = self.design
         p = mug.position(t)
         speed = jnp.linalg.norm(mug.velocity(t))
+        mode = jnp.asarray(state.mode, jnp.int32)
+        slow = speed <= D.mug_speed_threshold
+        chosen = self.selector.choose(p, self.robot_base, state.azimuth, moving=~slow)
+        az = jnp.where(mode == 1, jnp.asarray(state.azimuth), chosen)
         T = self.robot.hand_pose(q)
         hand, y_ax, z_ax = T[:3, 3], T[:3, 1], T[:3, 2]
-        az = grasp_azimuth(p, self.robot_base)
         goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
         goal = goal + self.mug_radius * jnp.concatenate([az, jnp.zeros(1)])
         near = jnp.linalg.norm(hand - goal) < D.switch_distance
         cos_max = np.cos(np.radians(D.switch_angle))
         aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ az) >= cos_max)
-        slow = speed <= D.mug_speed_threshold
         go = slow & near & aligned
-        mode = jnp.asarray(mode, jnp.int32)
-        return jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
+        new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
+        az = jnp.where(new == 1, az, chosen)
+        return MugState(new, az)
 
-    def policy_accel(self, p: Array, mode: Array, q: Array, qd: Array, policy: Any = None):
-        pol = set_inputs(self.policy if policy is None else policy, p, mode)
+    def policy_accel(self, mug: Any, t: Array, state: MugState, q: Array, qd: Array,
+                     policy: Any = None) -> Array:
+        pol = set_inputs(
+            self.policy if policy is None else policy,
+            mug.position(t),
+            state.mode,
+            state.azimuth,
+            mug.velocity(t),
+        )
         P, r = pol.chart_terms(0, q, qd)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
         L = jnp.linalg.cholesky(P)
@@ -230,8 +248,8 @@ class _Core:
 
     def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
         trace_counts["acceleration"] += 1
-        mode = self._mode_update(mug, q, t, state.mode)
-        return self.policy_accel(mug.position(t), mode, q, qd), MugState(mode)
+        state = self._mode_update(mug, q, t, state)
+        return self.policy_accel(mug, t, state, q, qd), state
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
@@ -244,25 +262,25 @@ class _Core:
         wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
         def step(carry, k):
-            q, qd, mode = carry
+            q, qd, state = carry
             t = k * dt
-            mode = self._mode_update(mug, q, t, mode)
+            state = self._mode_update(mug, q, t, state)
 
             def stage(sc, cw):
                 kq, kv, sq, sv = sc
                 ci, wi = cw
                 qs = q + ci * dt * kq
                 qds = qd + ci * dt * kv
-                a = self.policy_accel(mug.position(t + ci * dt), mode, qs, qds)
+                a = self.policy_accel(mug, t + ci * dt, state, qs, qds)
                 return (qds, a, sq + wi * qds, sv + wi * a), a
 
             z = jnp.zeros_like(q)
             (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
             q1 = q + dt * sq
             qd1 = qd + dt * sv
-            return (q1, qd1, mode), (q, qd, acc[0], mode, mug.position(t))
+            return (q1, qd1, state), (q, qd, acc[0], state.mode, mug.position(t), state.azimuth)
 
-        init = (q0, qd0, jnp.asarray(state0.mode, jnp.int32))
+        init = (q0, qd0, MugState(jnp.asarray(state0.mode, jnp.int32), jnp.asarray(state0.azimuth)))
         _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
         return outs
 
@@ -399,7 +417,14 @@ class MugGraspScene:
     @property
     def policy(self):
         """The task tree with the mug at its t = 0 position, mode 0 (azimuth +x)."""
-        return set_inputs(self._core.policy, jnp.asarray(self.mug_position(0.0)), jnp.asarray(0))
+        st = self.initial_state
+        return set_inputs(
+            self._core.policy,
+            jnp.asarray(self.mug_position(0.0)),
+            st.mode,
+            st.azimuth,
+            jnp.asarray(self.mug_velocity(0.0)),
+        )
 
     def flat_policy(self):
         """:attr:`policy` as a flat task list (maps composed down to the root)."""
@@ -407,7 +432,8 @@ class MugGraspScene:
 
     @property
     def initial_state(self) -> MugState:
-        return MugState(mode=jnp.asarray(0, jnp.int32))
+        az = self._core.selector.choose(jnp.asarray(self.mug_position(0.0)), self._core.robot_base)
+        return MugState(mode=jnp.asarray(0, jnp.int32), azimuth=jnp.asarray(az))
 
     def _check_start(self) -> None:
         f = self.evaluate_states(self.q0[None], np.array([0.0]))
@@ -454,8 +480,8 @@ class MugGraspScene:
         n = max(1, round(T / self.dt))
         fn = self._core.rollout_fn(n)
         outs = fn(self._mug, jnp.asarray(q0), jnp.asarray(qd0), self.initial_state, self.dt)
-        q, qd, a, mode, mug = (np.asarray(o) for o in outs)
-        traj = MugTrajectory(np.arange(n) * self.dt, q, qd, a, mode.astype(np.int64), mug)
+        q, qd, a, mode, mug, az = (np.asarray(o) for o in outs)
+        traj = MugTrajectory(np.arange(n) * self.dt, q, qd, a, mode.astype(np.int64), mug, az)
         if on_error == "raise" and not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             k = int(np.argmax(~np.all(np.isfinite(q) & np.isfinite(qd), axis=1)))
             raise NonFiniteError(f"the rollout became non-finite at step {k} (t = {k * self.dt:g})")
@@ -474,9 +500,9 @@ class MugGraspScene:
         fn = self._core.rollout_fn(n)
         batched = jax.jit(jax.vmap(fn, in_axes=(None, 0, 0, None, None)))
         outs = batched(self._mug, jnp.asarray(q0s), jnp.asarray(qd0s), self.initial_state, self.dt)
-        q, qd, a, mode, mug = (np.asarray(o) for o in outs)
+        q, qd, a, mode, mug, az = (np.asarray(o) for o in outs)
         t = np.broadcast_to(np.arange(n) * self.dt, q.shape[:2]).copy()
-        return MugTrajectory(t, q, qd, a, mode.astype(np.int64), mug)
+        return MugTrajectory(t, q, qd, a, mode.astype(np.int64), mug, az)
 
     # -- evaluation --------------------------------------------------------------------------
     def evaluate_states(self, q: Any, t: Any) -> dict[str, np.ndarray]:

@@ -52,11 +52,15 @@ from pbds.maps.robot import (
     SpherePairDistances,
 )
 from pbds.policy import Node, Policy
-from pbds.tasks.components import LinearDamping, Weight
+from pbds.tasks.components import LinearDamping, Metric, Weight
 
 __all__ = [
     "MUG_SPHERES_RULE",
     "GatedToggleWeight",
+    "GraspSelector",
+    "MovingBarrierMetric",
+    "MovingToggleWeight",
+    "ScaledToggleWeight",
     "HandMugMap",
     "MugDesign",
     "build_policy",
@@ -92,12 +96,13 @@ class MugDesign:
     # constraints
     box_barrier: tuple[float, float] = (1.8e-3, 2.0)
     beta_box: float = 0.12
-    mug_barrier: tuple[float, float] = (2e-4, 2.0)
+    mug_barrier: tuple[float, float] = (1e-3, 2.0)
     beta_mug: float = 0.06
-    self_barrier: tuple[float, float] = (2e-4, 2.0)
+    self_barrier: tuple[float, float] = (1e-3, 2.0)
     beta_self: float = 0.06
     joint_barrier: tuple[float, float] = (0.02, 2.0)
     beta_joint: float = 0.4
+    constraint_weight: float = 100.0
     # distance-toggled dampings (S^2 around the rim centre, S^1 about the mug axis)
     around_gain: float = 4.0
     around_beta: float = 0.25
@@ -108,15 +113,22 @@ class MugDesign:
     # attractors
     above_height: float = 0.1
     above_gain: float = 400.0
-    above_delta: float = 0.15
+    above_delta: float = 0.1
     rim_gain: float = 400.0
     rim_delta: float = 0.1
-    rim_weight: float = 20.0
+    rim_weight: float = 100.0
     rim_damping: float = 40.0
     above_weight: float = 10.0
     above_damping: float = 40.0
     axis_gain: float = 80.0
-    angle_gain: float = 40.0
+    axis_weight: float = 10.0
+    axis_damping: float = 18.0
+    angle_gain: float = 80.0
+    angle_weight: float = 10.0
+    angle_damping: float = 18.0
+    posture_gain: float = 1.0
+    reach: float = 0.72
+    preferred_reach: float = 0.45
     grasp_beta: float = 0.35
     grasp_width: float = 0.1
     smoothing: float = 0.01
@@ -158,9 +170,20 @@ def soft_quadratic_norm(k: float, delta: float, eps: float):
     return fn
 
 
-def linear_potential(k: float):
+def axis_potential(k: float):
+    """Phi(z) = k (1 + z_3) = k/2 |z + e_3|^2 on unit z: 0 when z points straight down."""
+
     def phi(y):
-        return k * y[0]
+        return k * (1.0 + y[2])
+
+    return phi
+
+
+def closing_potential(k: float):
+    """Phi(y) = k/2 (1 - y_1^2) on unit y: 0 when y is +-radial (y_1 = +-1)."""
+
+    def phi(y):
+        return 0.5 * k * (1.0 - y[0] ** 2)
 
     return phi
 
@@ -235,6 +258,170 @@ def _weight(
     )
 
 
+# -- moving-obstacle barrier ----------------------------------------------------------------
+@pytree
+class MovingBarrierMetric(Metric):
+    """Eq. 12 for a distance to a *moving* obstacle, on R^2 = (x, s) (``SphereCupDistances``
+    with ``moving=True``: s = dx/dt due to the obstacle's own motion).
+
+    The barrier acts on the obstacle-relative rate xdot_rel = xdot + s: Gamma(ydot, ydot) =
+    (-a / (2 x^(b+1)) xdot_rel^2, 0), i.e. eq. 12's geodesic term evaluated with the relative
+    velocity (the time-varying task map's extra terms -n . a_obstacle and the change of n
+    along the obstacle's motion are neglected). A static arm approached by the obstacle is
+    thus pushed away (xdot_rel = s < 0), which a metric on x alone cannot do: its geodesic
+    term vanishes at rest. The s coordinate carries unit metric and no weight. Distances are
+    floored at ``x_min`` (0.1 mm) so that a violated constraint stays finite.
+    """
+
+    a: Array
+    b: Array
+    x_min: float = static(default=1e-4)
+    coords: str = static(default="embedding")
+
+    def _l(self, y: Array) -> Array:
+        x = jnp.maximum(y[0], self.x_min)
+        return self.a / (self.b * x**self.b)
+
+    def matrix(self, y: Array) -> Array:
+        return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
+
+    def solve(self, y: Array, f: Array) -> Array:
+        return f * jnp.stack([jnp.exp(-self._l(y)), jnp.ones(())])
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        x = jnp.maximum(y[0], self.x_min)
+        rel = ydot[0] + y[1]
+        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * rel**2, jnp.zeros(())])
+
+    def kinetic(self, y: Array, ydot: Array) -> Array:
+        rel = ydot[0] + y[1]
+        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * rel**2
+
+
+@pytree
+class MovingToggleWeight(Weight):
+    """Eq. 13 on the obstacle-relative rate: w = diag(scale, 0) while xdot + s < 0 and
+    x < beta, else 0."""
+
+    beta: Array
+    scale: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = ((ydot[0] + y[1]) < 0.0) & (y[0] < self.beta)
+        return jnp.diag(jnp.stack([jnp.where(on, self.scale, 0.0), jnp.zeros(())]))
+
+
+@pytree
+class ScaledToggleWeight(Weight):
+    """Eq. 13 times a constant: w = scale while xdot < 0 and x < beta, else 0.
+
+    The scale gives the constraint tasks priority in the least-squares fusion over the
+    attractors (whose weights are raised for precision); eq. 13 itself is scale 1.
+    """
+
+    beta: Array
+    scale: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = (ydot[0] < 0.0) & (y[0] < self.beta)
+        return jnp.where(on, self.scale, 0.0).reshape(1, 1)
+
+
+# -- grasp azimuth ---------------------------------------------------------------------------
+class GraspSelector:
+    """Chooses the grasp azimuth phi around the rim (the rim point where the hand closes).
+
+    Candidates: ``n`` azimuths evenly spaced around the rim, each with both closing signs.
+    For each, the hand (its own spheres, both fingers' and link 7's) is placed at the grasp
+    pose (hand centre on the rim, approach axis down, closing direction radial) and its
+    clearance to every box is computed. Candidates clearing by at least ``clearance_ok`` are
+    feasible; among them the one whose grasp point lies nearest ``preferred_reach`` from the
+    robot base (horizontally) wins (the Panda's most comfortable top grasps: near mugs are
+    grasped on their far side, far mugs on their near side), else the one with the most
+    clearance. A pure function of the mug position (evaluated at every call in mode 0,
+    frozen in mode 1).
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        boxes: list,
+        mug_radius: float,
+        mug_height: float,
+        n: int = 24,
+        clearance_ok: float = 0.03,
+        preferred_reach: float = 0.45,
+    ) -> None:
+        fk = robot.forward(np.zeros(robot.dof))
+        k_hc = robot.frame_names.index("hand_centre")
+        T_hc = np.asarray(fk.T_world_frame)[k_hc]
+        c = np.asarray(fk.sphere_centres)
+        link = robot.sphere_link
+        sel = np.flatnonzero(link == robot.frame_links[k_hc])
+        T_inv = np.linalg.inv(T_hc)
+        self.local = (T_inv[:3, :3] @ c[sel].T).T + T_inv[:3, 3]  # in the hand-centre frame
+        self.radii = np.asarray(robot.sphere_radii)[sel]
+        self.box_c = np.stack([b[1] for b in boxes])
+        self.box_R = np.stack([b[2] for b in boxes])
+        self.box_h = np.stack([b[3] for b in boxes])
+        self.n = int(n)
+        self.clearance_ok = float(clearance_ok)
+        self.preferred_reach = float(preferred_reach)
+        self.hysteresis = 0.1
+        self.mug_radius = float(mug_radius)
+        self.mug_height = float(mug_height)
+
+    def clearances(self, mug_base: Array, azimuths: Array) -> Array:
+        """(n,) hand-box clearance at the grasp pose for unit azimuths (n, 2), best sign."""
+
+        def one(u, sign):
+            y = jnp.concatenate([sign * u, jnp.zeros(1)])
+            z = jnp.array([0.0, 0.0, -1.0])
+            x = jnp.cross(y, z)
+            R = jnp.stack([x, y, z], axis=1)
+            g = mug_base + jnp.concatenate([self.mug_radius * u, jnp.array([self.mug_height])])
+            pts = g + self.local @ R.T  # (M, 3)
+            p = jnp.einsum("bji,bmj->bmi", self.box_R, pts[None] - self.box_c[:, None])
+            q = jnp.abs(p) - self.box_h[:, None]
+            qmax = jnp.max(q, axis=-1)
+            outside = jnp.sqrt(jnp.sum(jnp.maximum(q, 0.0) ** 2, axis=-1))
+            d = jnp.where(qmax > 0.0, outside, qmax) - self.radii[None]
+            return jnp.min(d)
+
+        plus = jax.vmap(lambda u: one(u, 1.0))(azimuths)
+        minus = jax.vmap(lambda u: one(u, -1.0))(azimuths)
+        return jnp.maximum(plus, minus)
+
+    def choose(
+        self,
+        mug_base: Array,
+        robot_base: Any = (0.0, 0.0),
+        previous: Array | None = None,
+        moving: Any = False,
+    ) -> Array:
+        """The chosen unit azimuth (2,); ``previous`` (if given) is kept unless another
+        candidate scores ``hysteresis`` higher while the mug moves (no flicker between
+        near-equal choices), 1/20 of that at rest."""
+        far = grasp_azimuth(mug_base, robot_base)
+        ang = np.arange(self.n) * (2 * np.pi / self.n)
+        c, s_ = np.cos(ang), np.sin(ang)
+        cand = jnp.stack([c * far[0] - s_ * far[1], s_ * far[0] + c * far[1]], axis=1)
+        bonus = jnp.zeros(self.n)
+        if previous is not None:
+            cand = jnp.concatenate([jnp.asarray(previous)[None], cand])
+            h = jnp.where(moving, self.hysteresis, 0.05 * self.hysteresis)
+            bonus = jnp.concatenate([jnp.full(1, h), bonus])
+        clear = self.clearances(mug_base, cand)
+        feasible = clear >= self.clearance_ok
+        g = mug_base[:2] - jnp.asarray(robot_base)[:2] + self.mug_radius * cand
+        reach = jnp.sqrt(jnp.sum(g * g, axis=1))
+        pref = 1.0 / (1.0 + jnp.abs(reach - self.preferred_reach) / 0.05)
+        score = jnp.where(feasible, 1.0 + pref + bonus, clear / self.clearance_ok)
+        return cand[jnp.argmax(score)]
+
+
 # -- mug maps ------------------------------------------------------------------------------
 _KINDS = ("above", "rim", "axis", "angle", "around", "along")
 
@@ -246,19 +433,21 @@ class HandMugMap(Map):
     With the rim centre c = base + height a (mug axis a = +z), w = hand - c, rho the smoothed
     horizontal distance of the hand from the axis and eps = ``smoothing``:
 
-    - ``"above"``: (hand - g - h a, d_rim) in R^3 x R: offset from the point h = ``offset``
-      above the grasp point g (below);
+    - ``"above"``: (hand - g', d_rim) in R^3 x R: offset from the point g + h a, h =
+      ``offset``, above the grasp point g (below), pulled horizontally towards the robot base
+      to at most ``reach`` from it (an unreachable mug is approached as far as is
+      comfortable, not with the arm stretched into its limits);
     - ``"rim"``: (hand - g, d_rim) in R^3 x R: the hand's offset from the grasp point
       g = c + R (cos phi, sin phi, 0) on the rim, phi the grasp azimuth (``azimuth`` leaf,
       the unit vector (cos phi, sin phi); see ``grasp_azimuth``). 3-D tasks (not their
       distances) so that the least-squares fusion holds the hand on the line to the goal
       while the alignment tasks turn the wrist (a 1-D distance task leaves the perpendicular
       directions to the dampers alone);
-    - ``"axis"``: (1 + z_hand . a, d_rim): 1 - cos of the angle between the approach axis and
-      -a (straight down the mug axis);
-    - ``"angle"``: (1 - (y_hand . r)^2, d_rim), r = (cos phi, sin phi, 0) the radial unit
-      vector at the grasp azimuth: sin^2 of the angle between the finger-closing direction
-      and the radial line there;
+    - ``"axis"``: (z_hand, d_rim) in R^3 x R: the approach axis (its attractor pulls it to -a,
+      straight down the mug axis);
+    - ``"angle"``: (Rz(-phi) y_hand, d_rim) in R^3 x R: the finger-closing direction in the
+      frame of the grasp azimuth (first coordinate: its radial component; the attractor
+      pulls it to +-1, i.e. radial at the grasp point);
     - ``"around"``: (w / |w|, |w|) in S^2 x R;
     - ``"along"``: ((w_x, w_y) / rho, d_rim, rho) in S^1 x R^2 (rho scales the weight, so the
       damping stays bounded where the hand passes over the mug axis);
@@ -274,6 +463,7 @@ class HandMugMap(Map):
     cup_height: float = static(default=0.105)
     offset: float = static(default=0.0)
     smoothing: float = static(default=0.01)
+    reach: float = static(default=np.inf)
 
     def __post_init__(self) -> None:
         if self.kind not in _KINDS:
@@ -285,9 +475,7 @@ class HandMugMap(Map):
             return Product(Sphere(2), Euclidean(1))
         if self.kind == "along":
             return Product(Sphere(1), Euclidean(2))
-        if self.kind in ("rim", "above"):
-            return Euclidean(4)
-        return Euclidean(2)
+        return Euclidean(4)
 
     @property
     def domain_dim(self) -> int:
@@ -302,14 +490,25 @@ class HandMugMap(Map):
         rho = geometry.smooth_norm(w[:2], 1e-3)
         d_rim = geometry.smooth_norm(jnp.stack([rho - R, w[2]]), eps)
         k = self.kind
-        if k in ("rim", "above"):
-            g = jnp.concatenate([R * self.azimuth, jnp.zeros(1) + (k == "above") * self.offset])
+        if k == "rim":
+            g = jnp.concatenate([R * self.azimuth, jnp.zeros(1)])
             return jnp.concatenate([w - g, d_rim[None]])
+        if k == "above":
+            top = self.base + jnp.concatenate(
+                [R * self.azimuth, jnp.array([self.cup_height + self.offset])]
+            )
+            if np.isfinite(self.reach):
+                r = geometry.safe_norm(top[:2])
+                f = jnp.minimum(1.0, self.reach / jnp.where(r > 0, r, 1.0))
+                top = jnp.concatenate([top[:2] * f, top[2:]])
+            return jnp.concatenate([hand - top, d_rim[None]])
         if k == "axis":
-            return jnp.stack([1.0 + x[L.z_axis][2], d_rim])
+            return jnp.concatenate([x[L.z_axis], d_rim[None]])
         if k == "angle":
-            c = x[L.y_axis][:2] @ self.azimuth
-            return jnp.stack([1.0 - c * c, d_rim])
+            y = x[L.y_axis]
+            c, sn = self.azimuth[0], self.azimuth[1]
+            yr = jnp.stack([c * y[0] + sn * y[1], -sn * y[0] + c * y[1], y[2]])
+            return jnp.concatenate([yr, d_rim[None]])
         if k == "around":
             n = geometry.safe_norm(w)
             u = w / jnp.where(n > 0, n, 1.0)
@@ -368,11 +567,13 @@ def build_policy(
     bR = np.stack([np.asarray(boxes[b][2], float) for b in pairs[:, 1]])
     bh = np.stack([np.asarray(boxes[b][3], float) for b in pairs[:, 1]])
     box_map = SphereBoxDistances(L, pairs[:, 0], radii[pairs[:, 0]], bc, bR, bh)
-    cup_map = SphereCupDistances(L, moving, radii[moving], mug_base, mug_radius, mug_height)
+    cup_map = SphereCupDistances(
+        L, moving, radii[moving], mug_base, mug_radius, mug_height, moving=True
+    )
     sc = robot.self_collision_pairs
     self_map = SpherePairDistances(L, sc[:, 0], sc[:, 1], radii[sc[:, 0]] + radii[sc[:, 1]])
 
-    def mug_map(kind: str, offset: float = 0.0) -> HandMugMap:
+    def mug_map(kind: str, offset: float = 0.0, reach: float = np.inf) -> HandMugMap:
         return HandMugMap(
             base=jnp.asarray(np.asarray(mug_base, float)),
             azimuth=jnp.asarray([1.0, 0.0]),
@@ -382,14 +583,24 @@ def build_policy(
             cup_height=float(mug_height),
             offset=float(offset),
             smoothing=float(D.smoothing),
+            reach=float(reach),
         )
 
     hand_idx = tuple(range(L.position.start, L.position.stop))
+
+    def cw(beta: float) -> ScaledToggleWeight:
+        return ScaledToggleWeight(jnp.asarray(float(beta)), jnp.asarray(D.constraint_weight))
+
     g = D.grasp_beta, D.grasp_width
     children = [
-        tasks.Obstacle(box_map, barrier=D.box_barrier, beta=D.beta_box, name="arm_vs_boxes"),
-        tasks.Obstacle(cup_map, barrier=D.mug_barrier, beta=D.beta_mug, name="arm_vs_mug"),
-        tasks.Obstacle(self_map, barrier=D.self_barrier, beta=D.beta_self, name="self_collision"),
+        tasks.Obstacle(box_map, D.box_barrier, weight=cw(D.beta_box), name="arm_vs_boxes"),
+        tasks.Task(
+            cup_map,
+            metric=MovingBarrierMetric(jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])),
+            weight=MovingToggleWeight(jnp.asarray(D.beta_mug), jnp.asarray(D.constraint_weight)),
+            name="arm_vs_mug",
+        ),
+        tasks.Obstacle(self_map, D.self_barrier, weight=cw(D.beta_self), name="self_collision"),
         tasks.Damping(maps.Coordinate(hand_idx, L.dim), gain=D.hand_damping, name="hand_damping"),
         tasks.Damping(
             mug_map("around"),
@@ -404,7 +615,7 @@ def build_policy(
             name="along_rim_damping",
         ),
         tasks.Attractor(
-            mug_map("above", D.above_height),
+            mug_map("above", D.above_height, D.reach),
             potential=soft_quadratic_norm(D.above_gain, D.above_delta, D.smoothing),
             weight=_weight(4, 3, np.inf, 1.0, "above", scale=D.above_weight),
             dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.above_damping),
@@ -412,14 +623,16 @@ def build_policy(
         ),
         tasks.Attractor(
             mug_map("axis"),
-            potential=linear_potential(D.axis_gain),
-            weight=_weight(2, 1, np.inf, 1.0, "always"),
+            potential=axis_potential(D.axis_gain),
+            weight=_weight(4, 3, np.inf, 1.0, "always", scale=D.axis_weight),
+            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.axis_damping),
             name="axis_alignment",
         ),
         tasks.Attractor(
             mug_map("angle"),
-            potential=linear_potential(D.angle_gain),
-            weight=_weight(2, 1, *g, "always"),
+            potential=closing_potential(D.angle_gain),
+            weight=_weight(4, 3, *g, "always", scale=D.angle_weight),
+            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.angle_damping),
             name="grasp_angle_alignment",
         ),
         tasks.Attractor(
@@ -430,11 +643,18 @@ def build_policy(
             name="grasp_completion",
         ),
     ]
+    q_mid = (lo + hi) / 2
+
+    def posture(q):
+        return 0.5 * D.posture_gain * jnp.sum((q - q_mid) ** 2)
+
     root = [
         tasks.Damping(maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"),
-        tasks.JointLimit(lo, hi, barrier=D.joint_barrier, beta=D.beta_joint, name="joint_limits"),
+        tasks.JointLimit(lo, hi, D.joint_barrier, weight=cw(D.beta_joint), name="joint_limits"),
         Node(kin, children, name="kinematics"),
     ]
+    if D.posture_gain > 0:
+        root.insert(1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture"))
     policy = Policy(Euclidean(n), root)
     info = {
         "box_pairs": int(len(pairs)),
@@ -457,9 +677,16 @@ def grasp_azimuth(mug_base: Array, robot_base: Any = (0.0, 0.0)) -> Array:
     return jnp.where(n > 1e-9, d / jnp.where(n > 1e-9, n, 1.0), jnp.array([1.0, 0.0]))
 
 
-def set_inputs(policy: Policy, mug_base: Array, mode: Array, azimuth: Array | None = None):
-    """The policy with the mug at ``mug_base``, the gates of state-machine ``mode`` and the
-    grasp ``azimuth`` (unit (2,) vector; default ``grasp_azimuth(mug_base)``).
+def set_inputs(
+    policy: Policy,
+    mug_base: Array,
+    mode: Array,
+    azimuth: Array | None = None,
+    mug_velocity: Array | None = None,
+) -> Policy:
+    """The policy with the mug at ``mug_base`` moving at ``mug_velocity`` (default 0), the
+    gates of state-machine ``mode`` and the grasp ``azimuth`` (unit (2,) vector; default
+    ``grasp_azimuth(mug_base)``).
 
     Works on traced values (no validation): mode 0 gates the "above" tasks on, mode 1 the
     "grasp" tasks.
@@ -467,12 +694,14 @@ def set_inputs(policy: Policy, mug_base: Array, mode: Array, azimuth: Array | No
     on_above = jnp.where(mode == 0, 1.0, 0.0)
     if azimuth is None:
         azimuth = grasp_azimuth(mug_base)
+    if mug_velocity is None:
+        mug_velocity = jnp.zeros(3)
 
     def visit(x):
         if isinstance(x, HandMugMap):
             return replace(x, base=mug_base, azimuth=azimuth)
         if isinstance(x, SphereCupDistances):
-            return replace(x, base=mug_base)
+            return replace(x, base=mug_base, velocity=mug_velocity)
         if isinstance(x, GatedToggleWeight) and x.group != "always":
             return replace(x, gate=on_above if x.group == "above" else 1.0 - on_above)
         return x

@@ -24,6 +24,7 @@ from pbds.sim.loop import (
 from pbds.sim.metrics import (
     PANDA_LIMITS,
     SimTrajectory,
+    acceleration_tracking,
     as_trajectory,
     grasp_figures,
     hardware_usage,
@@ -51,6 +52,7 @@ __all__ = [
     "SimTrajectory",
     "SimulationAborted",
     "Simulator",
+    "acceleration_tracking",
     "as_trajectory",
     "build_model",
     "build_scene_model",

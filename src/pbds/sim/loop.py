@@ -63,6 +63,7 @@ class SimRecord:
     robot-obstacle mesh distance MuJoCo reported (capped at the model's clearance margin),
     ``limit_active`` (n+1,) active joint-limit constraints; ``mode`` (n,) the policy state's
     ``mode`` after each call (the mode that call used; -1 when the state has none);
+    ``saturated`` (n,) whether the motor torque was clipped at that step (``torque_limits``);
     ``aborted`` None, or why the run stopped early (then n is the step it stopped at);
     ``events`` every active robot-obstacle contact; ``state`` the policy state after the
     last call.
@@ -88,6 +89,7 @@ class SimRecord:
     clearance: np.ndarray
     limit_active: np.ndarray
     mode: np.ndarray
+    saturated: np.ndarray
     aborted: str | None
     events: list[ContactEvent]
     state: Any
@@ -131,9 +133,9 @@ class Simulator:
     """Reusable closed-loop runner for one scene (the MuJoCo model is built once).
 
     ``Simulator(scene, rate=1000, substeps=1, friction=True, compensation="observer",
-    v_eps=0.01, observer_gain=1.0, clearance_margin=0.02)``; :meth:`run` simulates
-    ``scene.duration`` seconds from ``scene.q0, scene.qd0`` (or the given state) and returns
-    a :class:`SimRecord`.
+    v_eps=0.01, observer_gain=1.0, torque_limits=None, clearance_margin=0.02)``;
+    :meth:`run` simulates ``scene.duration`` seconds from ``scene.q0, scene.qd0`` (or the
+    given state) and returns a :class:`SimRecord`.
 
     Friction compensation ``compensation``:
 
@@ -148,6 +150,11 @@ class Simulator:
       (it must not push into an unexpected contact). On hardware, a momentum observer on
       the measured torques plays this role; velocity differencing is fine here (no noise).
     - ``"feedforward+observer"``: both.
+
+    ``torque_limits``: None (torques unbounded, the default: the check is of the policy as
+    commanded), ``"panda"`` (the Panda's 87/12 Nm) or (7,) Nm; the motor torque (gravity
+    included) is clipped there, as the robot's drives would, and ``record.saturated`` marks
+    the steps.
     """
 
     def __init__(
@@ -160,6 +167,7 @@ class Simulator:
         compensation: str = "observer",
         v_eps: float = 0.01,
         observer_gain: float = 1.0,
+        torque_limits: Any = None,
         clearance_margin: float = 0.02,
         sim: SimModel | None = None,
     ) -> None:
@@ -179,6 +187,17 @@ class Simulator:
         self.compensation = compensation
         self.v_eps = float(v_eps)
         self.observer_gain = float(observer_gain)
+        if isinstance(torque_limits, str):
+            if torque_limits != "panda":
+                raise DomainError(f"torque_limits must be 'panda', (7,) or None: {torque_limits!r}")
+            from pbds.sim.metrics import PANDA_LIMITS
+
+            torque_limits = PANDA_LIMITS["torque"]
+        if torque_limits is not None:
+            torque_limits = np.broadcast_to(np.asarray(torque_limits, dtype=np.float64), (7,))
+            if not np.all(torque_limits > 0):
+                raise DomainError(f"torque limits must be positive: {torque_limits}")
+        self.torque_limits = torque_limits
         h = 1.0 / (self.rate * self.substeps)
         self.sim = sim or build_scene_model(
             scene, timestep=h, friction=friction, clearance_margin=clearance_margin
@@ -293,6 +312,8 @@ class Simulator:
             d.qfrc_gravcomp,
         )
         zeros = np.zeros(7)
+        tau_lim = self.torque_limits
+        saturated = np.zeros(n, dtype=bool)
         wall0 = perf()
 
         for k in range(n):
@@ -328,6 +349,11 @@ class Simulator:
             if use_ff:
                 u = u + fl * np.tanh((qd + qdd / rate) / v_eps)
             tau += u
+            if tau_lim is not None:
+                motor = tau + gravcomp
+                if np.any(np.abs(motor) > tau_lim):
+                    saturated[k] = True
+                    tau = np.clip(motor, -tau_lim, tau_lim) - gravcomp
             applied[:] = tau
             step2(m, d)
             # Contacts and limits found in step1 belong to the state at t_k.
@@ -381,6 +407,7 @@ class Simulator:
             clearance=np.minimum(clear[: n + 1], sim.clearance_margin),
             limit_active=lim[: n + 1],
             mode=modes[:n],
+            saturated=saturated[:n],
             aborted=aborted,
             events=events,
             state=state,

@@ -82,16 +82,27 @@ def grasp_figures(
     return {"rim_distance": rim, "approach_deg": approach, "closing_deg": closing}
 
 
+def _first_switch(t: np.ndarray, mode: Any) -> float:
+    if mode is None:
+        return float("nan")
+    mode = np.asarray(mode)
+    k = np.flatnonzero(np.diff(mode) != 0)
+    return float(t[k[0] + 1]) if k.size else float("nan")
+
+
 def tracking_error(record: SimRecord, kin: Any, robot: Any | None = None) -> dict[str, Any]:
-    """Compare the simulated joints with a kinematic rollout (``kin.t``, ``kin.x``) at the
-    rollout's sample times: ``max_joint`` (rad, over joints and time), ``per_joint`` (7,),
-    ``rms_joint``, ``final_joint``; with ``robot`` also ``max_hand``/``final_hand`` (m)
-    hand-centre position differences."""
+    """Compare the simulated joints with a kinematic rollout (``kin.t``, ``kin.x``, optional
+    ``kin.mode``) at the rollout's sample times: ``max_joint`` (rad, over joints and time),
+    ``per_joint`` (7,), ``rms_joint``, ``final_joint``; with ``robot`` also ``max_hand`` /
+    ``final_hand`` (m) hand-centre position differences and ``t_max_hand``. When both carry
+    a state-machine mode: ``switch`` / ``switch_reference`` (s) the first mode change of each
+    and ``max_hand_before_switch`` (m) over the samples before the earlier of the two (after
+    a switch that happens a few ms apart, the two runs briefly follow different attractors)."""
     t = np.asarray(kin.t, dtype=np.float64)
     X = np.asarray(kin.x, dtype=np.float64)
     idx = np.round(t * record.rate).astype(int)
     keep = idx <= record.n_steps
-    idx, X = idx[keep], X[keep]
+    idx, X, t = idx[keep], X[keep], t[keep]
     E = record.q[idx] - X
     out: dict[str, Any] = {
         "max_joint": float(np.abs(E).max()),
@@ -100,13 +111,35 @@ def tracking_error(record: SimRecord, kin: Any, robot: Any | None = None) -> dic
         "final_joint": float(np.abs(E[-1]).max()),
         "samples": len(idx),
     }
+    ref_mode = getattr(kin, "mode", None)
+    has_modes = ref_mode is not None and np.all(record.mode >= 0)
+    if has_modes:
+        t_sim = np.arange(record.n_steps) / record.rate
+        out["switch"] = _first_switch(t_sim, record.mode)
+        out["switch_reference"] = _first_switch(t, np.asarray(ref_mode)[keep])
     if robot is not None:
         Ps = _hand_poses(robot, record.q[idx])[:, :3, 3]
         Pk = _hand_poses(robot, X)[:, :3, 3]
         dp = np.linalg.norm(Ps - Pk, axis=1)
         out["max_hand"] = float(dp.max())
+        out["t_max_hand"] = float(t[int(np.argmax(dp))])
         out["final_hand"] = float(dp[-1])
+        if has_modes:
+            first = np.nanmin([out["switch"], out["switch_reference"], np.inf])
+            before = t < first
+            out["max_hand_before_switch"] = float(dp[before].max()) if before.any() else 0.0
     return out
+
+
+def acceleration_tracking(record: SimRecord) -> dict[str, Any]:
+    """How well the torque loop realises the commanded acceleration: per joint median and
+    99th percentile of ``|qdd_real - qdd_cmd|`` (rad/s^2) and the overall worst."""
+    R = np.abs(record.qdd_real - record.qdd_cmd)
+    return {
+        "median": np.median(R, axis=0),
+        "p99": np.quantile(R, 0.99, axis=0),
+        "max": float(R.max()) if R.size else 0.0,
+    }
 
 
 def joint_limit_margin(record: SimRecord, lower: np.ndarray, upper: np.ndarray) -> float:

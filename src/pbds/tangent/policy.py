@@ -9,7 +9,6 @@ Same interface as ``pbds.Policy``: ``acceleration(x, v)`` in embedding coordinat
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -18,9 +17,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
-from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
+from pbds.errors import DomainError
 from pbds.manifolds import Manifold
-from pbds.policy import Jet, Node, pinv_solve, push_jet, validate_state
+from pbds.policy import Jet, Node, PolicyBase, pinv_solve, push_jet, validate_state
 from pbds.tangent.task import TangentTask, lift
 from pbds.tasks.task import Task
 
@@ -45,7 +44,7 @@ def _task_sums(task: TangentTask, jet: Jet) -> tuple[Array, Array]:
 
 
 @pytree
-class TangentPolicy:
+class TangentPolicy(PolicyBase):
     """A multi-task PBDS policy whose tasks map TM -> TN_i (Definition D.2).
 
     ``tasks``: ``TangentTask`` objects; base ``pbds.tasks.Task`` objects are accepted and
@@ -84,13 +83,6 @@ class TangentPolicy:
         return list(self.children)
 
     # -- pure, jit-able core (chart coordinates of M) --------------------------------------
-    def root_jet(self, chart: Any, q: Array, qd: Array) -> Jet:
-        m = self.manifold.dim
-        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
-        if self.manifold.is_euclidean:
-            return jet
-        return push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
-
     def chart_terms(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
         """(P, r) = (sum C^T w C, sum C^T w A) in chart ``chart`` of M."""
         jet = self.root_jet(chart, q, qd)
@@ -118,36 +110,6 @@ class TangentPolicy:
                 out.append(jax.vmap(task.terms)(x, u, k, J))
         return out
 
-    def embedding_acceleration(self, x: Array, v: Array, chart: Any = None) -> tuple[Array, Array]:
-        """(a, rcond): the acceleration in embedding coordinates of M at (x, v)."""
-        M = self.manifold
-        c = M.choose_chart(x) if chart is None else chart
-        q, qd = M.tangent_to_chart(c, x, v)
-        qdd, cond = self.chart_acceleration(c, q, qd)
-        if M.is_euclidean:
-            return qdd, cond
-        return M.tangent_to_embedding(c, q, qd, qdd)[2], cond
-
-    # -- validated public API --------------------------------------------------------------
-    def acceleration(self, x: Any, v: Any, chart: int | str | None = None) -> np.ndarray:
-        """The policy's acceleration at (x, v), embedding coordinates of M in and out.
-
-        Raises ShapeError / OffManifoldError / NonFiniteError on bad input and
-        IllPosedPolicyError when sum C^T w C is singular.
-        """
-        x, v = validate_state(self.manifold, x, v)
-        c = None if chart is None else self.manifold.chart_index(chart)
-        a, cond = _jit_embedding_acceleration(self, x, v, c)
-        a, cond = np.asarray(a), float(cond)
-        if not cond > self.rcond:
-            raise IllPosedPolicyError(
-                f"sum C^T w C is singular at x={np.asarray(x)} (rcond={cond:.2e}); add a "
-                "task that covers the whole manifold (e.g. damping) to regularise the policy"
-            )
-        if not np.all(np.isfinite(a)):
-            raise NonFiniteError(f"the policy produced a non-finite acceleration at x={x}")
-        return a
-
     def mass(self, x: Any, v: Any, chart: int | str | None = None) -> np.ndarray:
         """sum_i C_i^T w_i C_i at (x, v) in a chart of M (the policy's total "mass")."""
         x, v = validate_state(self.manifold, x, v)
@@ -155,16 +117,6 @@ class TangentPolicy:
         c = M.choose_chart(x) if chart is None else M.chart_index(chart)
         q, qd = M.tangent_to_chart(c, x, v)
         return np.asarray(_jit_chart_terms(self, c, q, qd)[0])
-
-    def jit(self, chart: int | str | None = None):
-        """A compiled ``(x, v) -> a`` closure (no validation)."""
-        c = None if chart is None else self.manifold.chart_index(chart)
-        return jax.jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
-
-
-@functools.partial(jax.jit, static_argnums=(3,))
-def _jit_embedding_acceleration(policy: TangentPolicy, x, v, chart):
-    return policy.embedding_acceleration(x, v, chart)
 
 
 @jax.jit

@@ -1,0 +1,594 @@
+r"""Robust constraint weighting and the safe rollout mode.
+
+Which mode to pick
+------------------
+- ``pbds.rollout`` (fixed-step RK4, 4 policy calls per step) is the default and is safe when
+  ``dt`` respects :func:`fixed_step_bound` for the scene: the barrier's stiffness
+  ``lambda = 2 |Gamma(x)| |xdot|`` times ``dt`` must stay inside RK4's stability interval
+  (``lambda dt < 2.78``) and a step must not cross the remaining clearance. With the
+  stiffness-bounded weight below this holds for all distances in ordinary scenes at
+  ``dt <= 0.02``; fast starts close to an obstacle (say 0.1 away at 5 m/s) and huge gains
+  need far smaller steps.
+- :func:`rollout` here (adaptive Dormand-Prince 5(4) with error control and a barrier guard,
+  on the same output grid) is the mode to pick for anything run unattended, for fast
+  approaches, moving obstacles, extreme barrier parameters or gains, and whenever ``dt`` is
+  chosen for the caller's convenience rather than from the bound. It costs 8 policy calls
+  per output sample in free space (7 stages plus the sample's diagnostics; 1.6-2x the
+  default's 5) and more only where the dynamics need it: near an active barrier the step
+  shrinks to what the error tolerance and the guard require (measured in
+  ``pbds.bench.robustness``). A step is never accepted if it is non-finite or if it shrinks
+  any constraint distance to less than ``guard`` times its value at the start of the step,
+  so no accepted state lies inside an obstacle.
+
+The policy fix (why the paper's weight blows up in notches)
+-----------------------------------------------------------
+With the weight of eq. 13 (``w = 1`` while the distance x decreases) the constraint task
+only brakes: its desired acceleration ``-Gamma(x) xdot^2 = a xdot^2 / (2 x^(b+1))`` is
+quadratic in the approach speed and the other tasks pull with a fixed authority. Pressed
+into a concave corner by the attractor (a push p along the normal) the robot cannot slide
+away and creeps on towards the surface: ``w G xdot^2 ~ w_o p`` (G = -Gamma, w_o the other
+tasks' weight along the normal) gives ``xdot ~ -sqrt(2 w_o p / a) x^((b+1)/2)``, i.e.
+``x ~ 2 a / (w_o p t^2)`` for b = 2. The continuous dynamics stay bounded (see
+:func:`lyapunov`), but their stiffness along that solution, ``2 G |xdot| ~ sqrt(2 a w_o p)
+x^(-3/2)``, grows without bound, so every fixed step size eventually leaves RK4's stability
+interval: the notch blow-up happens at a clearance proportional to ``dt^(2/3)``, i.e. at every
+dt, only later for smaller dt.
+
+:class:`BarrierWeight` weights an active constraint by ``w = 1 + G(x) / G_ref`` (capped at
+``max_weight`` for conditioning) instead of 1: the same as eq. 13 where ``G << G_ref`` (far
+from the surface, where the paper's behaviour is kept), growing in proportion to the
+barrier's own Christoffel symbol near it. The creep stiffness is then bounded at every
+distance by ``2 sqrt(G_ref w_o p)``. The weighted kinetic energy
+
+    E = sum_i 1/2 w_i |ydot_i|^2 + sum_i Phi_i
+
+(the eq. 9 form with each task's weight in place of its metric) satisfies, along solutions,
+``dE/dt = sum_i <F_D,i, ydot_i> + sum_barriers 1/2 xdot^3 w (d log w/dx - d log g/dx)``,
+which is <= 0 whenever ``d log w/dx >= d log g/dx`` on each barrier: true for w = 1 and for
+``w = 1 + G/G_ref`` as long as ``G_ref >= b / (2 a^(1/b))`` (enforced by
+:func:`stiffness_reference`); a barrier switches on and off only at ``xdot = 0`` (beta =
+infinity), where its term of E vanishes, so E never jumps. With a Damping task on the
+whole manifold (identity metric and weight), ``E >= |v|^2 / 2``, hence the speed bound
+``|v(t)| <= sqrt(2 E(0))`` (:func:`speed_bound`).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError
+from pbds.maps.base import Map
+from pbds.policy import Node, _leaf_chart_jet, push_jet, validate_state
+from pbds.rollout import Trajectory, _check_start, _finish, _scheme, _steps
+from pbds.tasks.components import BarrierMetric, Weight
+from pbds.tasks.task import Task
+
+__all__ = [
+    "MAX_WEIGHT",
+    "STIFFNESS_REF",
+    "BarrierWeight",
+    "Obstacle",
+    "fixed_step_bound",
+    "lyapunov",
+    "rollout",
+    "rollout_batch",
+    "rollout_policies",
+    "speed_bound",
+    "stiffness_reference",
+]
+
+Array = jax.Array
+
+STIFFNESS_REF = 30.0
+"""Default G_ref: the barrier's weight is 1 + G(x)/G_ref, G = a / (2 x^(b+1)) = -Gamma.
+
+For the (2, 2) barrier w = 2 at x = 0.32 and w = 1.03 at x = 1. Chosen so that the paper's
+Fig. 5c and the local-minima benchmark keep their results while the creep stiffness
+2 sqrt(G_ref w_o p) allows dt = 0.02 for pushes p up to ~45 (numbers in docs of the bench)."""
+
+MAX_WEIGHT = 1e8
+"""Cap of the constraint weight: keeps sum J^T W J well inside the rcond limits (1e-10)."""
+
+RK4_STABILITY = 2.785
+"""Classical RK4 is stable for lambda dt in (-2.785, 0] on the real axis."""
+
+
+def stiffness_reference(a: float, b: float, stiffness: float = STIFFNESS_REF) -> float:
+    """The G_ref actually used: ``max(stiffness, b / (2 a^(1/b)))`` (keeps E dissipative)."""
+    if not (stiffness > 0 and np.isfinite(stiffness)):
+        raise DomainError(f"stiffness must be a positive finite number, got {stiffness}")
+    return float(max(stiffness, b / (2.0 * a ** (1.0 / b))))
+
+
+@pytree
+class BarrierWeight(Weight):
+    """Eq. 13's toggle times ``min(1 + G(x) / g_ref, max_weight)``, G = a / (2 x^(b+1)).
+
+    ``smooth=False``: on while xdot < 0 and x < beta (eq. 13). ``smooth=True``: the C1 toggle
+    of ``tasks.SmoothToggleWeight`` (widths ``v_width``, ``x_width``). See the module
+    docstring for why the factor is there.
+    """
+
+    a: Array
+    b: Array
+    beta: Array
+    g_ref: Array
+    max_weight: Array
+    v_width: Array
+    x_width: Array
+    smooth: bool = static(default=False)
+    x_min: float = static(default=1e-12)
+    coords: str = static(default="embedding")
+
+    def factor(self, x: Array) -> Array:
+        """The distance-dependent factor ``min(1 + G(x)/g_ref, max_weight)``."""
+        x = jnp.maximum(x, self.x_min)
+        G = 0.5 * self.a / x ** (self.b + 1.0)
+        return jnp.minimum(1.0 + G / self.g_ref, self.max_weight)
+
+    def toggle(self, y: Array, ydot: Array) -> Array:
+        if not self.smooth:
+            return jnp.where((ydot[0] < 0.0) & (y[0] < self.beta), 1.0, 0.0)
+
+        def step(t):
+            t = jnp.clip(t, 0.0, 1.0)
+            return t * t * (3.0 - 2.0 * t)
+
+        finite = jnp.isfinite(self.beta)
+        sx = jnp.where(finite, step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0)
+        return step(-ydot[0] / self.v_width) * sx
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = self.toggle(y, ydot)
+        # where() keeps the (possibly huge) factor out of switched-off tasks entirely
+        return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)
+
+
+def Obstacle(
+    map: Map,
+    barrier: tuple[float, float] = (2.0, 2.0),
+    beta: float = np.inf,
+    weight: str = "toggle",
+    smooth_width: tuple[float, float] = (0.05, 0.1),
+    stiffness: float = STIFFNESS_REF,
+    max_weight: float = MAX_WEIGHT,
+    name: str = "obstacle",
+) -> Task:
+    """``tasks.Obstacle`` with the stiffness-bounded weight (the proposed engine default).
+
+    Same metric (eq. 12, log form), zero potential and dissipation, and the toggle of eq. 13
+    (``weight="toggle"``) or its C1 variant (``"smooth"``), multiplied by
+    ``min(1 + G(x) / G_ref, max_weight)`` with ``G_ref = stiffness_reference(a, b, stiffness)``.
+    ``stiffness=np.inf`` recovers the paper's weight exactly.
+    """
+    if map.codomain.dim != 1:
+        raise DomainError("Obstacle needs a distance map (1-D task manifold)")
+    a, b = (float(v) for v in barrier)
+    metric = BarrierMetric(a, b)  # validates a, b
+    if not beta > 0:
+        raise DomainError(f"activation distance beta must be > 0, got {beta}")
+    if weight not in ("toggle", "smooth"):
+        raise DomainError(f"weight must be 'toggle' or 'smooth', got {weight!r}")
+    vw, xw = (float(v) for v in smooth_width)
+    if vw <= 0 or xw <= 0:
+        raise DomainError("smooth_width entries must be > 0")
+    if not max_weight >= 1:
+        raise DomainError(f"max_weight must be >= 1, got {max_weight}")
+    g_ref = np.inf if stiffness == np.inf else stiffness_reference(a, b, stiffness)
+    w = BarrierWeight(
+        *(jnp.asarray(float(v)) for v in (a, b, beta, g_ref, max_weight, vw, xw)),
+        smooth=weight == "smooth",
+    )
+    return Task(map, metric, None, None, w, name)
+
+
+def fixed_step_bound(
+    barrier: tuple[float, float] = (2.0, 2.0),
+    push: float = 10.0,
+    other_weight: float = 2.0,
+    speed: float = 0.0,
+    clearance: float = np.inf,
+    stiffness: float | None = STIFFNESS_REF,
+) -> float:
+    """Largest dt for which fixed-step RK4 is expected to stay stable near one barrier.
+
+    Two limits, both from the linearised barrier term ``lambda = 2 G(x) |xdot|``:
+
+    - creep into a corner under a normal push ``push`` (the attractor's gradient along the
+      normal, e.g. 2 k d for Phi = k d^2 at goal distance d; ``other_weight`` the other
+      tasks' weight along the normal, 2 for an attractor plus damping):
+      ``lambda <= 2 sqrt(G_ref w_o p)`` with the stiffness-bounded weight (``stiffness=None``
+      for the paper's weight: no bound, returns 0);
+    - an approach at ``speed`` from ``clearance``: ``lambda`` peaks at
+      ``speed * a x^-(b+1)`` if the start is inside the peak distance, at
+      ``speed * a^(-1/b) (2 (b + 1))^((b+1)/b) e^(-(b+1)/b)`` otherwise, and a step must not
+      cross the clearance: ``dt < clearance / speed``.
+
+    Returns ``min(RK4_STABILITY / lambda_max, clearance / (2 speed))``. A rough guide, not a
+    guarantee (several barriers couple); the safe :func:`rollout` needs no such choice.
+    """
+    a, b = (float(v) for v in barrier)
+    bounds = []
+    if stiffness is None:
+        return 0.0
+    g_ref = stiffness_reference(a, b, stiffness)
+    if push > 0:
+        bounds.append(RK4_STABILITY / (2.0 * np.sqrt(g_ref * other_weight * push)))
+    if speed > 0:
+        s_peak = 2.0 * (b + 1.0) / b
+        x_peak = (a / (b * s_peak)) ** (1.0 / b)
+        if clearance < x_peak:
+            lam = speed * a / clearance ** (b + 1.0)
+        else:
+            lam = speed * a ** (-1.0 / b) * (b * s_peak) ** ((b + 1.0) / b) * np.exp(-s_peak / 2)
+        bounds.append(RK4_STABILITY / lam)
+        if np.isfinite(clearance):
+            bounds.append(clearance / (2.0 * speed))
+    return float(min(bounds)) if bounds else float("inf")
+
+
+# -- the weighted energy E and the speed bound ------------------------------------------------
+def _task_energy(task: Task, jet: Any) -> tuple[Array, Array]:
+    def one(jet_):
+        c, (y, u, _, _) = _leaf_chart_jet(task, jet_, None)
+        W, _ = task.terms(c, y, u)
+        kin = 0.5 * u @ W @ u
+        return kin, task.energy(c, y, u)[1]
+
+    y, u, k, J = push_jet(task.map, jet)
+    if task.batch is None:
+        return one((y, u, k, J))
+    kin, pot = jax.vmap(one)((y, u, k, J))
+    return jnp.sum(kin), jnp.sum(pot)
+
+
+def chart_lyapunov(policy: Any, chart: Any, q: Array, qd: Array) -> Array:
+    """E = sum_i 1/2 ydot_i^T W_i ydot_i + Phi_i at chart state (q, qd) (module docstring)."""
+    total = jnp.zeros(())
+
+    def visit(children, jet):
+        nonlocal total
+        for child in children:
+            if isinstance(child, Node):
+                visit(child.children, push_jet(child.map, jet))
+                continue
+            kin, pot = _task_energy(child, jet)
+            total = total + kin + pot
+
+    visit(policy.children, policy.root_jet(chart, q, qd))
+    return total
+
+
+@jax.jit
+def _embedding_lyapunov(policy: Any, x: Array, v: Array) -> Array:
+    M = policy.manifold
+    c = M.choose_chart(x)
+    q, qd = M.tangent_to_chart(c, x, v)
+    return chart_lyapunov(policy, c, q, qd)
+
+
+def lyapunov(policy: Any, x: Any, v: Any) -> float:
+    """The weighted energy E of the module docstring at (x, v), embedding coordinates.
+
+    Non-increasing along solutions when every non-constraint task's weight equals its
+    metric (the defaults of ``Attractor`` and ``Damping``) and every constraint uses eq. 13
+    or :class:`BarrierWeight` with beta = infinity. Stacked policies: vmap ``_embedding_lyapunov``.
+    """
+    x, v = validate_state(policy.manifold, x, v)
+    return float(_embedding_lyapunov(policy, x, v))
+
+
+def speed_bound(policy: Any, x0: Any, v0: Any) -> float:
+    """``sqrt(2 E(0))``: a bound on |v(t)| for all t >= 0 (continuous time).
+
+    Valid when ``policy`` has a Damping task on the identity map with the identity metric
+    and weight (so that E >= |v|^2 / 2), every other task's weight is its metric, and
+    every constraint has beta = infinity (a constraint switched on at x = beta while
+    approaching adds 1/2 w(beta) xdot^2 to E at that moment).
+    """
+    return float(np.sqrt(2.0 * lyapunov(policy, x0, v0)))
+
+
+# -- the safe rollout ---------------------------------------------------------------------------
+# Dormand-Prince 5(4) tableau (rows of A padded to 7 columns).
+_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+_A = np.zeros((7, 7))
+for _i, _row in enumerate(
+    (
+        (),
+        (1 / 5,),
+        (3 / 40, 9 / 40),
+        (44 / 45, -56 / 15, 32 / 9),
+        (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+        (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+        (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
+    )
+):
+    _A[_i, : len(_row)] = _row
+_B = _A[6].copy()
+_B4 = np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
+_E = _B - _B4
+
+
+def _barrier_values(policy: Any, chart: Any, q: Array, t: Array) -> Array:
+    """Every constraint distance at chart point q (and time t for time-varying policies)."""
+    fn = getattr(policy, "chart_barrier_distances", None)
+    if fn is not None:
+        return fn(chart, q, t)
+    M = policy.manifold
+    x = q if M.is_euclidean else M.chart_to_embedding(chart, q)
+    out: list[Array] = []
+
+    def visit(children, y):
+        for child in children:
+            if isinstance(child, Node):
+                visit(child.children, child.map(y))
+            elif child.metric.is_barrier:
+                out.append(jnp.reshape(child.map(y), (-1,)))
+
+    visit(policy.children, x)
+    return jnp.concatenate(out) if out else jnp.full((1,), jnp.inf)
+
+
+def _accel(policy: Any, chart: Any, q: Array, qd: Array, t: Array) -> tuple[Array, Array]:
+    fn = getattr(policy, "chart_acceleration_at", None)
+    if fn is not None:
+        return fn(chart, q, qd, t)
+    return policy.chart_acceleration(chart, q, qd)
+
+
+def _energy(policy: Any, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
+    fn = getattr(policy, "chart_lyapunov", None)
+    if fn is None:
+        return jnp.asarray(jnp.nan), jnp.asarray(-jnp.inf)
+    return fn(chart, q, qd)
+
+
+def _dp5_step(policy, chart, q, qd, t, h):
+    """One Dormand-Prince step of (q, qd)' = (qd, qdd): new state and error vector.
+
+    The seven stages run in a ``lax.scan`` so that the policy is traced once (4x faster
+    compilation than unrolled stages, same arithmetic).
+    """
+    m = q.shape[0]
+    y0 = jnp.concatenate([q, qd])
+    A, C = jnp.asarray(_A), jnp.asarray(_C)
+
+    def stage(K, i):
+        yi = y0 + h * (A[i] @ K)
+        acc, _ = _accel(policy, chart, yi[:m], yi[m:], t + C[i] * h)
+        return K.at[i].set(jnp.concatenate([yi[m:], acc])), None
+
+    K, _ = jax.lax.scan(stage, jnp.zeros((7, 2 * m)), jnp.arange(7))
+    y1 = y0 + h * (jnp.asarray(_B) @ K)
+    err = h * (jnp.asarray(_E) @ K)
+    return y1[:m], y1[m:], err
+
+
+@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9))
+def _safe_core(
+    policy: Any,
+    x0: Array,
+    v0: Array,
+    n: int,
+    dt: Array,
+    scheme: Array,
+    rtol: float,
+    atol: float,
+    guard: float,
+    max_substeps: int,
+):
+    """The safe scan. ``scheme``: -1 to switch charts automatically, else a fixed chart
+    index (traced, so that all chart schemes share one compilation)."""
+    M = policy.manifold
+    switching = M.num_charts > 1
+    scheme = jnp.asarray(scheme, jnp.int32)
+    dt = jnp.asarray(dt, jnp.float64)
+    h_min = dt * 1e-12
+
+    def pick(x):
+        if not switching:
+            return jnp.zeros((), jnp.int32)
+        return jnp.where(scheme < 0, M.choose_chart(x), scheme).astype(jnp.int32)
+
+    def rechart(c, q, qd):
+        if not switching:
+            return c, q, qd
+        x, v, _ = M.tangent_to_embedding(c, q, qd)
+        c = pick(x)
+        q, qd = M.tangent_to_chart(c, x, v)
+        return c, q, qd
+
+    def substep(carry):
+        tl, tk, c, q, qd, h, nacc, nrej, fail = carry
+        c, q, qd = rechart(c, q, qd)
+        rest = dt - tl
+        truncated = h >= rest
+        hh = jnp.where(truncated, rest, h)
+        t = tk + tl
+        q1, qd1, err = _dp5_step(policy, c, q, qd, t, hh)
+        y0 = jnp.concatenate([q, qd])
+        y1 = jnp.concatenate([q1, qd1])
+        scale = atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
+        enorm = jnp.max(jnp.abs(err) / scale)
+        finite = jnp.all(jnp.isfinite(y1)) & jnp.isfinite(enorm)
+        pts = jnp.stack([q, jnp.where(finite, q1, q)])
+        d = jax.vmap(lambda p, s: _barrier_values(policy, c, p, s))(pts, jnp.stack([t, t + hh]))
+        guarded = jnp.all((d[1] > guard * d[0]) | (d[0] == jnp.inf))
+        ok = finite & (enorm <= 1.0) & guarded
+        fac = jnp.where(enorm > 0, 0.9 * jnp.where(finite, enorm, 1.0) ** -0.2, 5.0)
+        fac = jnp.clip(fac, 0.2, 5.0)
+        fac = jnp.where(finite & guarded, fac, 0.25)
+        h_next = jnp.where(ok & truncated & (fac >= 1.0), jnp.maximum(h, hh * fac), hh * fac)
+        tl = jnp.where(ok, jnp.where(truncated, dt, tl + hh), tl)
+        q = jnp.where(ok, q1, q)
+        qd = jnp.where(ok, qd1, qd)
+        fail = fail | (~ok & (hh <= h_min))
+        return tl, tk, c, q, qd, h_next, nacc + ok, nrej + (~ok), fail
+
+    def keep_going(carry):
+        tl, _, _, _, _, _, nacc, nrej, fail = carry
+        return (tl < dt) & (~fail) & (nacc + nrej < max_substeps)
+
+    def step(state, k):
+        c, q, qd, h = state
+        c, q, qd = rechart(c, q, qd)
+        x, v, _ = M.tangent_to_embedding(c, q, qd)
+        tk = k * dt
+        _, cond = _accel(policy, c, q, qd, tk)
+        V, lb = _energy(policy, c, q, qd)
+        zero = jnp.zeros((), jnp.int32)
+        dead = ~(jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(qd)))
+        init = (jnp.zeros(()), tk, c, q, qd, h, zero, zero, dead)
+        tl, _, c1, q1, qd1, h1, nacc, nrej, fail = jax.lax.while_loop(keep_going, substep, init)
+        fail = fail | (tl < dt)
+        q1 = jnp.where(fail, jnp.nan, q1)
+        qd1 = jnp.where(fail, jnp.nan, qd1)
+        out = (x, v, c, V, lb, cond, nacc, nrej, fail)
+        return (c1, q1, qd1, jnp.minimum(h1, dt)), out
+
+    c0 = pick(x0)
+    q0, qd0 = M.tangent_to_chart(c0, x0, v0)
+    _, outs = jax.lax.scan(step, (c0, q0, qd0, dt), jnp.arange(n))
+    return outs
+
+
+_SAFE_DEFAULTS = {"rtol": 1e-8, "atol": 1e-10, "guard": 0.5, "max_substeps": 20_000}
+
+
+def _scheme_index(M: Any, charts: Any) -> int:
+    s = _scheme(M, charts)
+    return -1 if s is None else int(s)
+
+
+def _options(rtol, atol, guard, max_substeps) -> tuple[float, float, float, int]:
+    if not (rtol > 0 and atol > 0):
+        raise DomainError(f"rtol and atol must be > 0, got {rtol}, {atol}")
+    if not 0 < guard < 1:
+        raise DomainError(f"guard must lie in (0, 1), got {guard}")
+    if int(max_substeps) < 1:
+        raise DomainError(f"max_substeps must be >= 1, got {max_substeps}")
+    return float(rtol), float(atol), float(guard), int(max_substeps)
+
+
+def _split(outs):
+    return outs[:6], {
+        "accepted": np.asarray(outs[6]),
+        "rejected": np.asarray(outs[7]),
+        "failed": np.asarray(outs[8]),
+    }
+
+
+def rollout(
+    policy: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    charts: int | str | None = "switch",
+    on_error: str = "raise",
+    rtol: float = _SAFE_DEFAULTS["rtol"],
+    atol: float = _SAFE_DEFAULTS["atol"],
+    guard: float = _SAFE_DEFAULTS["guard"],
+    max_substeps: int = _SAFE_DEFAULTS["max_substeps"],
+    return_stats: bool = False,
+) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
+    """The safe rollout mode: ``pbds.rollout``'s interface and output grid, adaptive inside.
+
+    Samples at t_k = k dt, k = 0..N-1 (N = round(duration / dt)), the first the initial
+    state, as ``pbds.rollout``. Between samples: Dormand-Prince 5(4) sub-steps with error
+    control (per component, ``|err| <= atol + rtol |y|`` in chart coordinates), a barrier
+    guard (a sub-step is rejected, and the step size quartered, if it is non-finite or
+    shrinks any constraint distance below ``guard`` times its start value), and chart
+    switching before every sub-step under ``charts="switch"``. A sample interval that
+    needs more than ``max_substeps`` attempts, or a step below 1e-12 dt, is reported as a
+    failure: the state becomes NaN from there (``on_error="raise"`` raises NonFiniteError).
+
+    ``return_stats=True`` also returns ``{"accepted", "rejected", "failed"}`` per sample
+    interval. Cost and when to use it: module docstring. Time-varying policies (an object
+    with ``chart_acceleration_at(chart, q, qd, t)`` and optionally
+    ``chart_barrier_distances(chart, q, t)``) are supported.
+    """
+    opts = _options(rtol, atol, guard, max_substeps)
+    M = policy.manifold
+    x0, v0 = validate_state(M, x0, v0)
+    _check_start(policy, x0)
+    n = _steps(duration, dt)
+    outs = _safe_core(policy, x0, v0, n, float(dt), _scheme_index(M, charts), *opts)
+    main, stats = _split(outs)
+    traj = _finish(policy, main, n, float(dt), on_error)
+    return (traj, stats) if return_stats else traj
+
+
+@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9))
+def _safe_batch(policy, X0, V0, n, dt, fixed, rtol, atol, guard, max_substeps):
+    return jax.vmap(
+        lambda a, b: _safe_core(policy, a, b, n, dt, fixed, rtol, atol, guard, max_substeps)
+    )(X0, V0)
+
+
+@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9))
+def _safe_policies(policies, X0, V0, n, dt, fixed, rtol, atol, guard, max_substeps):
+    return jax.vmap(
+        lambda p, a, b: _safe_core(p, a, b, n, dt, fixed, rtol, atol, guard, max_substeps)
+    )(policies, X0, V0)
+
+
+def rollout_batch(
+    policy: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    charts: int | str | None = "switch",
+    on_error: str = "raise",
+    return_stats: bool = False,
+    **options: Any,
+) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
+    """:func:`rollout` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
+    opts = _options(**{**_SAFE_DEFAULTS, **options})
+    M = policy.manifold
+    X0 = np.asarray(x0, dtype=np.float64)
+    V0 = np.asarray(v0, dtype=np.float64)
+    if X0.ndim != 2 or X0.shape != V0.shape:
+        raise DomainError(f"rollout_batch needs x0, v0 of shape (B, d), got {X0.shape}, {V0.shape}")
+    pairs = [validate_state(M, a, b) for a, b in zip(X0, V0, strict=True)]
+    for a, _ in pairs:
+        _check_start(policy, a)
+    X0 = jnp.stack([p[0] for p in pairs])
+    V0 = jnp.stack([p[1] for p in pairs])
+    n = _steps(duration, dt)
+    outs = _safe_batch(policy, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
+    main, stats = _split(outs)
+    traj = _finish(policy, main, n, float(dt), on_error)
+    return (traj, stats) if return_stats else traj
+
+
+def rollout_policies(
+    policies: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    charts: int | str | None = "switch",
+    on_error: str = "return",
+    return_stats: bool = False,
+    **options: Any,
+) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
+    """:func:`rollout` of B stacked policies of one structure (see ``pbds.rollout_policies``)."""
+    opts = _options(**{**_SAFE_DEFAULTS, **options})
+    M = policies.manifold
+    X0 = jnp.asarray(x0, dtype=jnp.float64)
+    V0 = jnp.asarray(v0, dtype=jnp.float64)
+    n = _steps(duration, dt)
+    outs = _safe_policies(policies, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
+    main, stats = _split(outs)
+    first = jax.tree.map(lambda a: a[0], policies)
+    traj = _finish(first, main, n, float(dt), on_error)
+    return (traj, stats) if return_stats else traj

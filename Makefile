@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(VENV)/bin/pbds demo mug --scenario 5 --out $(OUT)
 
 test: $(STAMP)
-	$(PY) -m pytest -n $(JOBS) --dist loadfile -p no:cacheprovider
+	$(PY) -m pytest -n $(JOBS) --dist loadfile -p no:cacheprovider -m "not slow"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests examples

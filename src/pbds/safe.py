@@ -62,10 +62,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
-from pbds.errors import DomainError
+from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.maps.base import Map
 from pbds.policy import Node, _leaf_chart_jet, push_jet, validate_state
-from pbds.rollout import Trajectory, _check_start, _finish, _scheme, _steps
+from pbds.rollout import Trajectory, _check_start, _finish, _scheme, _steps, task_values
 from pbds.tasks.components import BarrierMetric, Weight
 from pbds.tasks.task import Task
 
@@ -351,7 +351,8 @@ def _energy(policy: Any, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]
 
 
 def _dp5_step(policy, chart, q, qd, t, h):
-    """One Dormand-Prince step of (q, qd)' = (qd, qdd): new state and error vector.
+    """One Dormand-Prince step of (q, qd)' = (qd, qdd): new state, error vector, and the
+    rcond of the policy at the step's start.
 
     The seven stages run in a ``lax.scan`` so that the policy is traced once (4x faster
     compilation than unrolled stages, same arithmetic).
@@ -362,16 +363,16 @@ def _dp5_step(policy, chart, q, qd, t, h):
 
     def stage(K, i):
         yi = y0 + h * (A[i] @ K)
-        acc, _ = _accel(policy, chart, yi[:m], yi[m:], t + C[i] * h)
-        return K.at[i].set(jnp.concatenate([yi[m:], acc])), None
+        acc, cond = _accel(policy, chart, yi[:m], yi[m:], t + C[i] * h)
+        return K.at[i].set(jnp.concatenate([yi[m:], acc])), cond
 
-    K, _ = jax.lax.scan(stage, jnp.zeros((7, 2 * m)), jnp.arange(7))
+    K, conds = jax.lax.scan(stage, jnp.zeros((7, 2 * m)), jnp.arange(7))
     y1 = y0 + h * (jnp.asarray(_B) @ K)
     err = h * (jnp.asarray(_E) @ K)
-    return y1[:m], y1[m:], err
+    return y1[:m], y1[m:], err, conds[0]
 
 
-@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9))
+@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9, 10))
 def _safe_core(
     policy: Any,
     x0: Array,
@@ -383,14 +384,21 @@ def _safe_core(
     atol: float,
     guard: float,
     max_substeps: int,
+    log: bool = False,
 ):
-    """The safe scan. ``scheme``: -1 to switch charts automatically, else a fixed chart
-    index (traced, so that all chart schemes share one compilation)."""
+    """The safe integrator: one ``while_loop`` over sub-step attempts for the whole rollout.
+
+    Each rollout advances at its own pace and writes a sample whenever it reaches a grid
+    point, so under ``vmap`` the cost is the largest total number of attempts in the batch
+    (not the sum over samples of the batch's largest count). ``scheme``: -1 to switch charts
+    automatically, else a fixed chart index (traced: all chart schemes share one compile).
+    """
     M = policy.manifold
     switching = M.num_charts > 1
     scheme = jnp.asarray(scheme, jnp.int32)
     dt = jnp.asarray(dt, jnp.float64)
     h_min = dt * 1e-12
+    d = x0.shape[0]
 
     def pick(x):
         if not switching:
@@ -405,58 +413,90 @@ def _safe_core(
         q, qd = M.tangent_to_chart(c, x, v)
         return c, q, qd
 
-    def substep(carry):
-        tl, tk, c, q, qd, h, nacc, nrej, fail = carry
+    def body(carry):
+        k, tl, c, q, qd, h, nacc, nrej, fail, buf = carry
         c, q, qd = rechart(c, q, qd)
+        t = k * dt + tl
         rest = dt - tl
         truncated = h >= rest
         hh = jnp.where(truncated, rest, h)
-        t = tk + tl
-        q1, qd1, err = _dp5_step(policy, c, q, qd, t, hh)
+        q1, qd1, err, cond = _dp5_step(policy, c, q, qd, t, hh)
+        # the sample at grid point k (written when the attempt starts there; idempotent)
+        at_grid = tl == 0.0
+        x, v, _ = M.tangent_to_embedding(c, q, qd)
+        V, lb = _energy(policy, c, q, qd)
+        sample = (x, v, c, V, lb, cond)
+        if log:
+            sample = (*sample, task_values(policy, x))
+        bx = jax.tree.map(
+            lambda b_, s_: b_.at[k].set(jnp.where(at_grid, s_, b_[k])), buf[0], sample
+        )
+        last = k == n - 1
+        # error control and the barrier guard
         y0 = jnp.concatenate([q, qd])
         y1 = jnp.concatenate([q1, qd1])
         scale = atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
         enorm = jnp.max(jnp.abs(err) / scale)
         finite = jnp.all(jnp.isfinite(y1)) & jnp.isfinite(enorm)
         pts = jnp.stack([q, jnp.where(finite, q1, q)])
-        d = jax.vmap(lambda p, s: _barrier_values(policy, c, p, s))(pts, jnp.stack([t, t + hh]))
-        guarded = jnp.all((d[1] > guard * d[0]) | (d[0] == jnp.inf))
-        ok = finite & (enorm <= 1.0) & guarded
+        dist = jax.vmap(lambda p_, s_: _barrier_values(policy, c, p_, s_))(
+            pts, jnp.stack([t, t + hh])
+        )
+        guarded = jnp.all((dist[1] > guard * dist[0]) | (dist[0] == jnp.inf))
+        dead = ~(jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(qd))) | fail
+        ok = finite & (enorm <= 1.0) & guarded & ~last & ~dead
         fac = jnp.where(enorm > 0, 0.9 * jnp.where(finite, enorm, 1.0) ** -0.2, 5.0)
         fac = jnp.clip(fac, 0.2, 5.0)
         fac = jnp.where(finite & guarded, fac, 0.25)
         h_next = jnp.where(ok & truncated & (fac >= 1.0), jnp.maximum(h, hh * fac), hh * fac)
-        tl = jnp.where(ok, jnp.where(truncated, dt, tl + hh), tl)
+        h_next = jnp.minimum(h_next, dt)
+        arrived = ok & truncated
+        nacc1 = nacc + ok
+        nrej1 = nrej + (~ok & ~last & ~dead)
+        exhausted = (~ok & (hh <= h_min)) | (nacc1 + nrej1 >= max_substeps)
+        broke = ~dead & ~last & ~arrived & exhausted
+        # an interval ends on arrival, on failure, or (dead state) at once
+        done = arrived | broke | dead | last
+        stats = (nacc1, nrej1, broke | dead)
+        bs = jax.tree.map(
+            lambda b_, s_: b_.at[k].set(jnp.where(done & ~last, s_, b_[k])), buf[1], stats
+        )
         q = jnp.where(ok, q1, q)
         qd = jnp.where(ok, qd1, qd)
-        fail = fail | (~ok & (hh <= h_min))
-        return tl, tk, c, q, qd, h_next, nacc + ok, nrej + (~ok), fail
-
-    def keep_going(carry):
-        tl, _, _, _, _, _, nacc, nrej, fail = carry
-        return (tl < dt) & (~fail) & (nacc + nrej < max_substeps)
-
-    def step(state, k):
-        c, q, qd, h = state
-        c, q, qd = rechart(c, q, qd)
-        x, v, _ = M.tangent_to_embedding(c, q, qd)
-        tk = k * dt
-        _, cond = _accel(policy, c, q, qd, tk)
-        V, lb = _energy(policy, c, q, qd)
+        nan = broke | dead
+        q = jnp.where(nan, jnp.nan, q)
+        qd = jnp.where(nan, jnp.nan, qd)
+        tl = jnp.where(done, 0.0, jnp.where(ok, tl + hh, tl))
+        k = jnp.where(done, k + 1, k)
         zero = jnp.zeros((), jnp.int32)
-        dead = ~(jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(qd)))
-        init = (jnp.zeros(()), tk, c, q, qd, h, zero, zero, dead)
-        tl, _, c1, q1, qd1, h1, nacc, nrej, fail = jax.lax.while_loop(keep_going, substep, init)
-        fail = fail | (tl < dt)
-        q1 = jnp.where(fail, jnp.nan, q1)
-        qd1 = jnp.where(fail, jnp.nan, qd1)
-        out = (x, v, c, V, lb, cond, nacc, nrej, fail)
-        return (c1, q1, qd1, jnp.minimum(h1, dt)), out
+        nacc = jnp.where(done, zero, nacc1)
+        nrej = jnp.where(done, zero, nrej1)
+        return k, tl, c, q, qd, h_next, nacc, nrej, nan, (bx, bs)
+
+    def more(carry):
+        return carry[0] < n
 
     c0 = pick(x0)
     q0, qd0 = M.tangent_to_chart(c0, x0, v0)
-    _, outs = jax.lax.scan(step, (c0, q0, qd0, dt), jnp.arange(n))
-    return outs
+    m = q0.shape[0]
+    template = (
+        jnp.zeros(d),
+        jnp.zeros(d),
+        jnp.zeros((), jnp.int32),
+        jnp.zeros(()),
+        jnp.zeros(()),
+        jnp.zeros(()),
+    )
+    if log:
+        template = (*template, task_values(policy, x0))
+    bx = jax.tree.map(lambda a: jnp.zeros((n, *jnp.shape(a)), jnp.asarray(a).dtype), template)
+    bs = (jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32), jnp.zeros(n, bool))
+    zero = jnp.zeros((), jnp.int32)
+    init = (zero, jnp.zeros(()), c0, q0, qd0, dt, zero, zero, jnp.asarray(False), (bx, bs))
+    del m
+    out = jax.lax.while_loop(more, body, init)
+    bx, bs = out[-1]
+    return (*bx[:6], *bs, *bx[6:])
 
 
 _SAFE_DEFAULTS = {"rtol": 1e-8, "atol": 1e-10, "guard": 0.5, "max_substeps": 20_000}
@@ -477,8 +517,32 @@ def _options(rtol, atol, guard, max_substeps) -> tuple[float, float, float, int]
     return float(rtol), float(atol), float(guard), int(max_substeps)
 
 
+def _finish_safe(policy: Any, main: Any, n: int, dt: float, on_error: str) -> Trajectory:
+    """``pbds.rollout``'s checks, reporting whichever failure came first: an (A2) failure
+    makes the safe integrator exhaust its budget and leave NaN behind, and the cause is the
+    ill-posed policy, not the NaN."""
+    if on_error == "raise":
+        x, v, cond = (np.asarray(main[i]) for i in (0, 1, 5))
+        bad = ~(np.all(np.isfinite(x), axis=-1) & np.all(np.isfinite(v), axis=-1))
+        ill = cond <= getattr(policy, "rcond", 0.0)
+        kb = int(np.argmax(bad.reshape(-1, n).any(0))) if bad.any() else n
+        ki = int(np.argmax(ill.reshape(-1, n).any(0))) if ill.any() else n
+        if ki < n and ki <= kb:
+            raise IllPosedPolicyError(
+                f"(A2) fails during the rollout at step {ki}: sum J^T W J is singular; "
+                "add a damping task on the whole manifold to regularise the policy"
+            )
+        if kb < n:
+            raise NonFiniteError(
+                f"the safe rollout failed at step {kb} (t = {kb * dt:g}): no acceptable "
+                "sub-step (non-finite dynamics, or the sub-step budget was exhausted)"
+            )
+    return _finish(policy, main, n, dt, "return")
+
+
 def _split(outs):
-    return outs[:6], {
+    main = outs[:6] if len(outs) == 9 else (*outs[:6], outs[9])
+    return main, {
         "accepted": np.asarray(outs[6]),
         "rejected": np.asarray(outs[7]),
         "failed": np.asarray(outs[8]),
@@ -498,6 +562,7 @@ def rollout(
     guard: float = _SAFE_DEFAULTS["guard"],
     max_substeps: int = _SAFE_DEFAULTS["max_substeps"],
     return_stats: bool = False,
+    log_tasks: bool = False,
 ) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
     """The safe rollout mode: ``pbds.rollout``'s interface and output grid, adaptive inside.
 
@@ -511,8 +576,9 @@ def rollout(
     failure: the state becomes NaN from there (``on_error="raise"`` raises NonFiniteError).
 
     ``return_stats=True`` also returns ``{"accepted", "rejected", "failed"}`` per sample
-    interval. Cost and when to use it: module docstring. Time-varying policies (an object
-    with ``chart_acceleration_at(chart, q, qd, t)`` and optionally
+    interval; ``log_tasks=True`` fills ``Trajectory.task_values`` as ``pbds.rollout`` does.
+    Cost and when to use it: module docstring. Time-varying policies (an object with
+    ``chart_acceleration_at(chart, q, qd, t)`` and optionally
     ``chart_barrier_distances(chart, q, t)``) are supported.
     """
     opts = _options(rtol, atol, guard, max_substeps)
@@ -520,9 +586,11 @@ def rollout(
     x0, v0 = validate_state(M, x0, v0)
     _check_start(policy, x0)
     n = _steps(duration, dt)
-    outs = _safe_core(policy, x0, v0, n, float(dt), _scheme_index(M, charts), *opts)
+    outs = _safe_core(
+        policy, x0, v0, n, float(dt), _scheme_index(M, charts), *opts, bool(log_tasks)
+    )
     main, stats = _split(outs)
-    traj = _finish(policy, main, n, float(dt), on_error)
+    traj = _finish_safe(policy, main, n, float(dt), on_error)
     return (traj, stats) if return_stats else traj
 
 
@@ -566,7 +634,7 @@ def rollout_batch(
     n = _steps(duration, dt)
     outs = _safe_batch(policy, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)
-    traj = _finish(policy, main, n, float(dt), on_error)
+    traj = _finish_safe(policy, main, n, float(dt), on_error)
     return (traj, stats) if return_stats else traj
 
 
@@ -590,5 +658,5 @@ def rollout_policies(
     outs = _safe_policies(policies, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)
     first = jax.tree.map(lambda a: a[0], policies)
-    traj = _finish(first, main, n, float(dt), on_error)
+    traj = _finish_safe(first, main, n, float(dt), on_error)
     return (traj, stats) if return_stats else traj

@@ -178,6 +178,20 @@ def simulate_scene(
             "dist": first.dist,
         },
     }
+    # The same MuJoCo check along the kinematic rollout: contacts there come from the policy
+    # and our sphere hull, not from the simulated deviation.
+    kin_ref = reference if reference is not None else kin
+    if kin_ref is not None:
+        mug_k = getattr(kin_ref, "mug", None)
+        if mug_k is None:
+            mug_k = np.stack([scene.mug_position(float(t)) for t in kin_ref.t])
+        kc, kcl, kev = sim.check_trajectory(runner.sim, kin_ref.t, kin_ref.x, mug_k)
+        contacts["kinematic_rollout"] = {
+            "robot_obstacle": int(kc.sum()),
+            "steps": int(np.count_nonzero(kc)),
+            "min_clearance": float(kcl.min()),
+            "first_t": float(kev[0].t) if kev else None,
+        }
     limits = {
         "margin": sim.joint_limit_margin(record, lo, hi),
         "margin_mujoco_range": sim.joint_limit_margin(record, mj_lo, mj_hi),
@@ -226,13 +240,14 @@ def run(
     friction: bool = True,
     compensation: str = "observer",
     torque_limits: Any = None,
-    verbose: bool = True,
+    verbose: bool = False,
 ) -> dict[str, Any]:
     """Simulate mug scenario ``scenario`` (1-5) in MuJoCo at ``rate`` Hz.
 
     Writes ``sim_scenario{N}.npz`` (per-step record) and ``sim_scenario{N}.json`` (the figures)
     into ``out_dir`` when given, an MP4 to ``video`` when given (raises RuntimeError naming
-    the missing GL backend or ffmpeg), prints :func:`format_table` when ``verbose`` and returns
+    the missing GL backend or ffmpeg), prints :func:`format_table` when ``verbose`` (the CLI
+    prints it itself) and returns
     the figures (JSON-ready, plus ``record`` and ``simulator`` objects)."""
     from pbds import scenes
     from pbds.sim import model as sim_model
@@ -281,7 +296,7 @@ def run(
         from pbds.sim.render import render_video
 
         snap = os.path.splitext(video)[0] + "_final.png"
-        render_video(result["simulator"].sim, rec, video, snapshot=snap)
+        render_video(result["simulator"].sim, rec, video, camera="both", snapshot=snap)
         files["video"], files["snapshot"] = video, snap
     result["files"] = files
     if out_dir:
@@ -306,6 +321,7 @@ def format_table(result: dict[str, Any]) -> str:
     kin = result.get("scene_evaluate_kinematic") or {}
     sim_ev = result.get("scene_evaluate_sim") or {}
     kin_all, sim_all = kin.get("all", {}), sim_ev.get("all", {})
+    kc = c.get("kinematic_rollout")
 
     def fig(d: dict[str, Any], key: str, scale: float = 1.0, fmt: str = "{:8.2f}") -> str:
         return fmt.format(d[key] * scale) if key in d else f"{'-':>8}"
@@ -339,6 +355,14 @@ def format_table(result: dict[str, Any]) -> str:
         f"(steps {c['robot_obstacle_steps']}), robot-robot: {c['robot_self']}, "
         f"min mesh clearance {c['min_clearance'] * 1e3:.1f} mm "
         f"(reported up to {c['clearance_margin'] * 1e3:.0f} mm)",
+        *(
+            [
+                f"same check along the kinematic rollout: {kc['robot_obstacle']} contacts "
+                f"({kc['steps']} samples), min mesh clearance {kc['min_clearance'] * 1e3:.1f} mm"
+            ]
+            if kc
+            else []
+        ),
         f"joint-limit margin {lim['margin']:.4f} rad (MuJoCo ranges "
         f"{lim['margin_mujoco_range']:.4f} rad, limit constraints active "
         f"{lim['mujoco_limit_active']})",

@@ -173,6 +173,57 @@ class ArmKinematics(Map):
             return self._fk(x)
         return _arm_fk(self, x)
 
+    def jet(self, jet: tuple) -> tuple:
+        """Closed-form push of (q, qd, k, J) (J None: identity): (y, J_f qd, J_f k +
+        D^2 f(qd, qd), J_f J) with the geometric Jacobian J_f and, for a point P on link k,
+        D^2 f(qd, qd) = sum_{j<k} qd_j (zdot_j x (P - o_j) + z_j x (Pdot - odot_j)), zdot_j
+        = w_j x z_j (w_j the angular velocity of the link carrying joint j); for an axis a:
+        sum_{j<k} qd_j (zdot_j x a + z_j x adot)."""
+        q, qd, k_in, J_in = jet
+        link, _, _, f_link = self._constants()
+        T = self._links(q)
+        centres, p, z, y = self._points(T)
+        axes_local = np.asarray(self.robot.joint_axis, dtype=np.float64)
+        Tc = T[1:]
+        zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)  # (J, 3)
+        oj = Tc[:, :3, 3]
+        n_j = zj.shape[0]
+        tri = np.tril(np.ones((n_j + 1, n_j)), -1)  # tri[k, j] = 1 for j < k
+        wj = zj * qd[:, None]
+        w_link = jnp.asarray(tri) @ wj  # (L, 3) angular velocity of each link
+        m_link = jnp.asarray(tri) @ jnp.cross(wj, oj)  # v(P on link k) = w_k x P - m_k
+        pl = np.concatenate([link, [f_link]])
+        moves = (np.arange(n_j)[None, :] < pl[:, None]).astype(np.float64)  # (S+1, J)
+        mf = moves[-1]
+        pts = jnp.concatenate([centres, p[None]])  # (S+1, 3)
+        axes = jnp.stack([z, y])  # (2, 3)
+        rel = pts[:, None, :] - oj[None]  # (S+1, J, 3)
+        Jp = jnp.cross(zj[None], rel) * moves[..., None]  # (S+1, J, 3)
+        Ja = jnp.cross(zj[None], axes[:, None, :]) * mf[None, :, None]  # (2, J, 3)
+        vp = jnp.cross(w_link[pl], pts) - m_link[pl]  # (S+1, 3)
+        va = jnp.cross(w_link[f_link][None], axes)  # (2, 3)
+        v_o = jnp.cross(w_link[:-1], oj) - m_link[:-1]  # (J, 3) joint-origin velocities
+        z_dot = jnp.cross(w_link[:-1], zj)  # (J, 3)
+        cq = moves * qd[None, :]  # (S+1, J)
+        ap = jnp.einsum(
+            "sj,sja->sa",
+            cq,
+            jnp.cross(z_dot[None], rel) + jnp.cross(zj[None], vp[:, None, :] - v_o[None]),
+        )
+        aa = jnp.einsum(
+            "j,nja->na",
+            mf * qd,
+            jnp.cross(z_dot[None], axes[:, None, :]) + jnp.cross(zj[None], va[:, None, :]),
+        )
+        Jf = jnp.concatenate(
+            [jnp.swapaxes(Jp, 1, 2).reshape(-1, n_j), jnp.swapaxes(Ja, 1, 2).reshape(-1, n_j)]
+        )
+        out = jnp.concatenate([centres.reshape(-1), p, z, y])
+        u = jnp.concatenate([vp.reshape(-1), va.reshape(-1)])
+        kk = jnp.concatenate([ap.reshape(-1), aa.reshape(-1)]) + Jf @ k_in
+        J = Jf if J_in is None else Jf @ J_in
+        return out, u, kk, J
+
 
 def _analytic_tangent(m: ArmKinematics, q: Array, qd: Array) -> tuple[Array, Array]:
     """(FK(q), D FK(q) qd) in closed form (see the module docstring)."""
@@ -278,6 +329,36 @@ class SphereBoxDistances(Map):
         d = jnp.where(qmax > 0.0, outside, qmax)
         return (d - self.radius)[:, None]
 
+    def jet(self, jet: tuple) -> tuple:
+        """Closed-form push of the parent's jet: outside, the gradient in box coordinates is
+        sign(p) m / |m| (m the positive excesses) and the Hessian (diag(active) - g g^T)/|m|;
+        inside, the nearest face's normal and no curvature."""
+        c, u, k, J = (t[self.sphere.array] for t in _gather_centre_jets(self.layout, jet, None))
+        Rt = jnp.swapaxes(self.rotation, 1, 2)  # world -> box
+        p = jnp.einsum("kij,kj->ki", Rt, c - self.centre)
+        pu = jnp.einsum("kij,kj->ki", Rt, u)
+        pk = jnp.einsum("kij,kj->ki", Rt, k)
+        pJ = jnp.einsum("kij,kjm->kim", Rt, J)
+        q = jnp.abs(p) - self.half_extents
+        qmax = jnp.max(q, axis=-1)
+        sgn = jnp.where(p >= 0.0, 1.0, -1.0)
+        m = jnp.maximum(q, 0.0)
+        dout = geometry.safe_norm(m)
+        out_pos = dout > 0
+        ds = jnp.where(out_pos, dout, 1.0)
+        g_out = jnp.where(out_pos[:, None], sgn * m / ds[:, None], 0.0)
+        face = jax.nn.one_hot(jnp.argmax(q, axis=-1), 3, dtype=p.dtype)
+        g_in = sgn * face
+        outside = qmax > 0.0
+        g = jnp.where(outside[:, None], g_out, g_in)
+        d = jnp.where(outside, dout, qmax)
+        yd = jnp.sum(g * pu, -1)
+        active = (q > 0.0).astype(p.dtype)
+        curv = jnp.where(outside & out_pos, (jnp.sum(active * pu * pu, -1) - yd**2) / ds, 0.0)
+        kk = jnp.sum(g * pk, -1) + curv
+        JJ = jnp.einsum("ka,kam->km", g, pJ)
+        return (d - self.radius)[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
+
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):
     """(distance, unit gradient) of :func:`pbds.geometry.cup_distance` at x (same formula).
@@ -371,6 +452,63 @@ class SphereCupDistances(Map):
         )(c)
         return jnp.stack([d - self.radius, -(n @ self.velocity)], axis=-1)
 
+    def jet(self, jet: tuple) -> tuple:
+        """Closed-form push of the parent's jet.
+
+        In the meridian half-plane (rho, z) the cup is the polyline (0, 0)-(R, 0)-(R, H); the
+        nearest feature is a segment interior (no curvature in the plane) or one of the two
+        corners (Hessian (I - e e^T) / d in the plane), and the revolution adds
+        (dd/drho) |v_azimuthal|^2 / rho. With ``moving=True`` the second coordinate s is
+        returned with zero derivatives: it enters the moving barrier's metric and weight by
+        value only and carries no weight itself (``MovingToggleWeight``), so P and r are
+        exact.
+        """
+        c, u, k, J = (t[self.sphere.array] for t in _gather_centre_jets(self.layout, jet, None))
+        a, R, H = self.axis, self.cup_radius, self.cup_height
+        p = c - self.base
+        z = p @ a
+        radial = p - z[:, None] * a
+        rho = geometry.safe_norm(radial)
+        on_axis = rho <= 0
+        rs = jnp.where(on_axis, 1.0, rho)
+        e_rho = jnp.where(on_axis[:, None], 0.0, radial / rs[:, None])
+        # nearest points on the wall {rho = R, 0 <= z <= H} and the disc {z = 0, rho <= R}
+        zw = jnp.clip(z, 0.0, H)
+        vw = jnp.stack([rho - R, z - zw], -1)
+        rd = jnp.minimum(rho, R)
+        vd = jnp.stack([rho - rd, z], -1)
+        dw = geometry.safe_norm(vw)
+        dd = geometry.safe_norm(vd)
+        wall = dw <= dd
+        v2 = jnp.where(wall[:, None], vw, vd)
+        corner = jnp.where(wall, (z < 0.0) | (z > H), rho > R)
+        d = jnp.where(wall, dw, dd)
+        pos = d > 0
+        ds = jnp.where(pos, d, 1.0)
+        e2 = jnp.where(pos[:, None], v2 / ds[:, None], 0.0)  # unit (d/drho, d/dz)
+        g = e2[:, :1] * e_rho + e2[:, 1:] * a  # (K, 3) gradient
+        u_rho = jnp.sum(u * e_rho, -1)
+        u_z = u @ a
+        u_perp2 = jnp.sum(u * u, -1) - u_rho**2 - u_z**2
+        um = jnp.stack([u_rho, u_z], -1)
+        um_e = jnp.sum(um * e2, -1)
+        plane = jnp.where(corner & pos, (jnp.sum(um * um, -1) - um_e**2) / ds, 0.0)
+        revol = jnp.where(on_axis, 0.0, e2[:, 0] * u_perp2 / rs)
+        yd = jnp.sum(g * u, -1)
+        kk = jnp.sum(g * k, -1) + plane + revol
+        JJ = jnp.einsum("ka,kam->km", g, J)
+        y0 = d - self.radius
+        if not self.moving:
+            return y0[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
+        zero = jnp.zeros_like(y0)
+        y = jnp.stack([y0, -(g @ self.velocity)], -1)
+        return (
+            y,
+            jnp.stack([yd, zero], -1),
+            jnp.stack([kk, zero], -1),
+            jnp.stack([JJ, jnp.zeros_like(JJ)], 1),
+        )
+
 
 @pytree
 class SpherePairDistances(Map):
@@ -407,6 +545,51 @@ class SpherePairDistances(Map):
         c = self.layout.centres(x)
         d = geometry.safe_norm(c[self.a.array] - c[self.b.array])
         return (d - self.radius_sum)[:, None]
+
+    def jet(self, jet: tuple) -> tuple:
+        """Closed-form push of the parent's jet (the second-order term of |v| is
+        |vdot_perp|^2 / |v|; zero substitutes where the centres coincide)."""
+        cs = _gather_centre_jets(self.layout, jet, None)
+        (ca, ua, ka, Ja), (cb, ub, kb, Jb) = (
+            tuple(t[self.a.array] for t in cs),
+            tuple(t[self.b.array] for t in cs),
+        )
+        dv, du, dk, dJ = ca - cb, ua - ub, ka - kb, Ja - Jb
+        n = geometry.safe_norm(dv)
+        pos = n > 0
+        ns = jnp.where(pos, n, 1.0)
+        e = jnp.where(pos[:, None], dv / ns[:, None], 0.0)
+        yd = jnp.sum(e * du, -1)
+        kk = jnp.sum(e * dk, -1) + jnp.where(pos, (jnp.sum(du * du, -1) - yd**2) / ns, 0.0)
+        JJ = jnp.einsum("ka,kam->km", e, dJ)
+        return (n - self.radius_sum)[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
+
+
+def _gather_centre_jets(layout: KinematicsLayout, jet: tuple, idx: Any) -> tuple:
+    """(S, 3), (S, 3), (S, 3), (S, 3, m) sphere-centre parts of a jet on the layout."""
+    x, u, k, J = jet
+    S = layout.num_spheres
+    sl = layout.spheres
+    if J is None:
+        raise DomainError("sphere-distance maps need the kinematics node as their parent")
+    return (
+        x[sl].reshape(S, 3),
+        u[sl].reshape(S, 3),
+        k[sl].reshape(S, 3),
+        J[sl].reshape(S, 3, -1),
+    )
+
+
+def _push_small(f: Any, jet: tuple) -> tuple:
+    """push_jet for a small map (same formula as ``pbds.policy.push_jet``)."""
+    y, u, k, J = jet
+
+    def f_dot(y_, u_):
+        return jax.jvp(f, (y_,), (u_,))
+
+    (y1, u1), (_, k1) = jax.jvp(f_dot, (y, u), (u, k))
+    J1 = jax.vmap(lambda t: jax.jvp(f, (y,), (t,))[1], in_axes=-1, out_axes=-1)(J)
+    return y1, u1, k1, J1
 
 
 class _FrozenIndex:

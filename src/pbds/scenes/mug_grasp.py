@@ -36,6 +36,7 @@ import numpy as np
 
 from pbds import geometry
 from pbds.errors import ConstraintViolationError, DomainError, NonFiniteError, ShapeError
+from pbds.scenes.fast_tree import fast_terms
 from pbds.scenes.mug_motion import SplineMug, as_mug_motion
 from pbds.scenes.mug_tasks import (
     GraspSelector,
@@ -128,12 +129,30 @@ SCENARIOS = (1, 2, 3, 4, 5)
 
 
 class MugState(NamedTuple):
-    """State of the two-state machine: ``mode`` 0 (above-mug attractor) or 1 (grasp), and
-    the grasp ``azimuth`` (unit (2,) horizontal vector from the mug axis to the grasp point:
-    chosen at every call in mode 0, frozen in mode 1)."""
+    """State of the two-state machine, packed in one array ``data`` (6,) (one argument of a
+    compiled call): ``mode`` 0 (above-mug attractor) or 1 (grasp), the grasp ``azimuth``
+    (unit (2,) horizontal vector from the mug axis to the grasp point, re-chosen in mode 0
+    whenever the mug has moved 2 mm since ``chosen_at``, frozen in mode 1) and
+    ``chosen_at`` (3,), the mug position of that choice."""
 
-    mode: Any
-    azimuth: Any
+    data: Any
+
+    @classmethod
+    def make(cls, mode: Any, azimuth: Any, chosen_at: Any) -> MugState:
+        m = jnp.reshape(jnp.asarray(mode, jnp.float64), (1,))
+        return cls(jnp.concatenate([m, jnp.asarray(azimuth), jnp.asarray(chosen_at)]))
+
+    @property
+    def mode(self) -> Any:
+        return jnp.asarray(self.data)[0].astype(jnp.int32)
+
+    @property
+    def azimuth(self) -> Any:
+        return jnp.asarray(self.data)[1:3]
+
+    @property
+    def chosen_at(self) -> Any:
+        return jnp.asarray(self.data)[3:6]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,6 +214,7 @@ class _Core:
     """The policy tree and its compiled functions for one design and obstacle set."""
 
     def __init__(self, design: MugDesign, boxes: tuple, mug_radius: float, mug_height: float):
+        self.fast = True  # evaluate the tree with pbds.scenes.fast_tree (same result)
         self.design = design
         self.robot = _panda()
         self.boxes = [(n, np.asarray(c), np.asarray(R), np.asarray(h)) for n, c, R, h in boxes]
@@ -204,6 +224,7 @@ class _Core:
             design, self.robot, self.boxes, mug_radius, mug_height
         )
         self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
+        self.layout = self.policy.children[-1].map.layout
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
@@ -212,44 +233,65 @@ class _Core:
         self.figures = jax.jit(self._figures)
 
     # the state machine (Appx. A-I)
-    def _mode_update(self, mug: Any, q: Array, t: Array, state: MugState) -> MugState:
+    def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState) -> MugState:
+        """New state from the mug position p and velocity v and the hand frame (position,
+        z axis, y axis)."""
         D = self.design
-        p = mug.position(t)
-        speed = jnp.linalg.norm(mug.velocity(t))
+        hand, z_ax, y_ax = frame
+        speed = jnp.sqrt(v @ v)
         mode = jnp.asarray(state.mode, jnp.int32)
         slow = speed <= D.mug_speed_threshold
-        chosen = self.selector.choose(p, self.robot_base, state.azimuth, moving=~slow)
-        az = jnp.where(mode == 1, jnp.asarray(state.azimuth), chosen)
-        T = self.robot.hand_pose(q)
-        hand, y_ax, z_ax = T[:3, 3], T[:3, 1], T[:3, 2]
+        # Grasp azimuth: re-chosen in mode 0 once the mug has moved 2 mm since the last choice.
+        p_last = jnp.asarray(state.chosen_at)
+        redo = (mode == 0) & (jnp.sum((p - p_last) ** 2) > 0.002**2)
+        chosen = jax.lax.cond(
+            redo,
+            lambda: self.selector.choose(p, self.robot_base, state.azimuth, moving=~slow),
+            lambda: jnp.asarray(state.azimuth, jnp.float64),
+        )
+        chosen_at = jnp.where(redo, p, p_last)
         goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
-        goal = goal + self.mug_radius * jnp.concatenate([az, jnp.zeros(1)])
+        goal = goal + self.mug_radius * jnp.concatenate([chosen, jnp.zeros(1)])
         near = jnp.linalg.norm(hand - goal) < D.switch_distance
         cos_max = np.cos(np.radians(D.switch_angle))
-        aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ az) >= cos_max)
+        aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ chosen) >= cos_max)
         go = slow & near & aligned
         new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
-        az = jnp.where(new == 1, az, chosen)
-        return MugState(new, az)
+        return MugState.make(new, chosen, chosen_at)
 
-    def policy_accel(self, mug: Any, t: Array, state: MugState, q: Array, qd: Array,
-                     policy: Any = None) -> Array:
-        pol = set_inputs(
-            self.policy if policy is None else policy,
-            mug.position(t),
-            state.mode,
-            state.azimuth,
-            mug.velocity(t),
-        )
-        P, r = pol.chart_terms(0, q, qd)
+    def _kinematics(self, q: Array, qd: Array) -> tuple:
+        node = self.policy.children[-1]
+        return node.map.jet((q, qd, jnp.zeros_like(q), None))
+
+    @staticmethod
+    def _frame(kin_jet: tuple, layout: Any) -> tuple:
+        y = kin_jet[0]
+        return y[layout.position], y[layout.z_axis], y[layout.y_axis]
+
+    def policy_accel(
+        self, p: Array, v: Array, state: MugState, q: Array, qd: Array, kin_jet: Any = None
+    ) -> Array:
+        """qdd of the policy with the mug at p moving at v, in state ``state``."""
+        pol = set_inputs(self.policy, p, state.mode, state.azimuth, v)
+        if self.fast:
+            pushed = {} if kin_jet is None else {"kinematics": kin_jet}
+            P, r = fast_terms(pol, q, qd, pushed)
+        else:
+            P, r = pol.chart_terms(0, q, qd)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
         L = jnp.linalg.cholesky(P)
         return jax.scipy.linalg.cho_solve((L, True), r)
 
+    def step_state(self, p: Array, v: Array, q: Array, qd: Array, state: MugState):
+        """(new state, kinematics jet) at (q, qd) with the mug at p moving at v."""
+        jet = self._kinematics(q, qd)
+        return self._mode_update(p, v, self._frame(jet, self.layout), state), jet
+
     def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
         trace_counts["acceleration"] += 1
-        state = self._mode_update(mug, q, t, state)
-        return self.policy_accel(mug, t, state, q, qd), state
+        p, v = mug.position(t), mug.velocity(t)
+        state, jet = self.step_state(p, v, q, qd, state)
+        return self.policy_accel(p, v, state, q, qd, jet), state
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
@@ -264,14 +306,15 @@ class _Core:
         def step(carry, k):
             q, qd, state = carry
             t = k * dt
-            state = self._mode_update(mug, q, t, state)
+            state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state)
 
             def stage(sc, cw):
                 kq, kv, sq, sv = sc
                 ci, wi = cw
                 qs = q + ci * dt * kq
                 qds = qd + ci * dt * kv
-                a = self.policy_accel(mug, t + ci * dt, state, qs, qds)
+                ts = t + ci * dt
+                a = self.policy_accel(mug.position(ts), mug.velocity(ts), state, qs, qds)
                 return (qds, a, sq + wi * qds, sv + wi * a), a
 
             z = jnp.zeros_like(q)
@@ -280,7 +323,7 @@ class _Core:
             qd1 = qd + dt * sv
             return (q1, qd1, state), (q, qd, acc[0], state.mode, mug.position(t), state.azimuth)
 
-        init = (q0, qd0, MugState(jnp.asarray(state0.mode, jnp.int32), jnp.asarray(state0.azimuth)))
+        init = (q0, qd0, jax.tree.map(jnp.asarray, state0))
         _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
         return outs
 
@@ -432,8 +475,9 @@ class MugGraspScene:
 
     @property
     def initial_state(self) -> MugState:
-        az = self._core.selector.choose(jnp.asarray(self.mug_position(0.0)), self._core.robot_base)
-        return MugState(mode=jnp.asarray(0, jnp.int32), azimuth=jnp.asarray(az))
+        p0 = jnp.asarray(self.mug_position(0.0))
+        az = self._core.selector.choose(p0, self._core.robot_base)
+        return MugState.make(0, az, p0)
 
     def _check_start(self) -> None:
         f = self.evaluate_states(self.q0[None], np.array([0.0]))

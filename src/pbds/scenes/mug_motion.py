@@ -40,57 +40,48 @@ class SplineMug:
     """p(t) = p1 + p1dot u + c u^2, u = s(t) - s1, c = (p2 - p1 - p1dot (s2 - s1)) / (s2 - s1)^2.
 
     s(t) is the logistic warp of :func:`warp_parameters`. ``SplineMug.fixed(p)`` is a mug at
-    rest at p (p1dot = 0, p2 = p1).
+    rest at p (p1dot = 0, p2 = p1). The parameters live in one leaf ``params`` (15,) =
+    (p1, p1dot, c, s1, s_min, s_max, k, t0, 0) so that a compiled call takes one argument.
     """
 
-    p1: Array
-    p1dot: Array
-    p2: Array
-    s1: Array
-    s2: Array
-    s_min: Array
-    s_max: Array
-    k: Array
-    t0: Array
+    params: Array
 
     @classmethod
     def fixed(cls, p: Any) -> SplineMug:
         p = np.asarray(p, dtype=np.float64).reshape(3)
-        z = np.zeros(3)
-        one = np.asarray(1.0)
-        return cls(p, z, p.copy(), np.asarray(0.0), one, np.asarray(0.0), one, one, np.asarray(0.0))
+        return cls(np.concatenate([p, np.zeros(6), [0.0, 0.0, 1.0, 1.0, 0.0, 0.0]]))
 
     @classmethod
     def warped(cls, s12, p1, p1dot, p2, t_range, s_range, eps: float = 0.01) -> SplineMug:
         k, t0 = warp_parameters(*t_range, *s_range, eps=eps)
-        f = np.asarray
-        return cls(
-            f(p1, dtype=np.float64),
-            f(p1dot, dtype=np.float64),
-            f(p2, dtype=np.float64),
-            f(float(s12[0])),
-            f(float(s12[1])),
-            f(float(s_range[0])),
-            f(float(s_range[1])),
-            f(k),
-            f(t0),
-        )
+        p1 = np.asarray(p1, dtype=np.float64).reshape(3)
+        p1dot = np.asarray(p1dot, dtype=np.float64).reshape(3)
+        p2 = np.asarray(p2, dtype=np.float64).reshape(3)
+        h = float(s12[1]) - float(s12[0])
+        if not h > 0:
+            raise DomainError("spline2 needs s2 > s1")
+        c = (p2 - p1 - p1dot * h) / h**2
+        rest = [float(s12[0]), float(s_range[0]), float(s_range[1]), k, t0, 0.0]
+        return cls(np.concatenate([p1, p1dot, c, rest]))
+
+    def _parts(self):
+        a = self.params
+        return a[0:3], a[3:6], a[6:9], a[9], a[10], a[11], a[12], a[13]
 
     def _s(self, t: Any, xp: Any) -> Any:
-        return self.s_min + (self.s_max - self.s_min) / (1.0 + xp.exp(-self.k * (t - self.t0)))
+        _, _, _, _, s_min, s_max, k, t0 = self._parts()
+        return s_min + (s_max - s_min) / (1.0 + xp.exp(-k * (t - t0)))
 
     def position(self, t: Any, xp: Any = jnp) -> Any:
-        h = self.s2 - self.s1
-        c = (self.p2 - self.p1 - self.p1dot * h) / (h * h)
-        u = self._s(t, xp) - self.s1
-        return self.p1 + self.p1dot * u + c * u * u
+        p1, p1dot, c, s1, *_ = self._parts()
+        u = self._s(t, xp) - s1
+        return p1 + p1dot * u + c * u * u
 
     def velocity(self, t: Any, xp: Any = jnp) -> Any:
-        h = self.s2 - self.s1
-        c = (self.p2 - self.p1 - self.p1dot * h) / (h * h)
+        p1, p1dot, c, s1, s_min, s_max, k, _ = self._parts()
         s = self._s(t, xp)
-        ds = self.k * (s - self.s_min) * (self.s_max - s) / (self.s_max - self.s_min)
-        return (self.p1dot + 2.0 * c * (s - self.s1)) * ds
+        ds = k * (s - s_min) * (s_max - s) / (s_max - s_min)
+        return (p1dot + 2.0 * c * (s - s1)) * ds
 
 
 @pytree

@@ -517,6 +517,14 @@ class HandMugMap(Map):
         return jnp.concatenate([u, d_rim[None], rho[None]])
 
 
+def _register_diagonal() -> None:
+    from pbds.scenes.fast_tree import DIAGONAL_WEIGHTS
+
+    for c in (GatedToggleWeight, MovingToggleWeight, ScaledToggleWeight):
+        if c not in DIAGONAL_WEIGHTS:
+            DIAGONAL_WEIGHTS.append(c)
+
+
 # -- the tree ------------------------------------------------------------------------------
 def _link_shoulder_prune(robot: Any, boxes: list[tuple], moving: np.ndarray, beta: float):
     """Pairs (sphere, box) that can ever come within ``beta`` (exact for links 1 and 2).
@@ -555,6 +563,7 @@ def build_policy(
 ) -> tuple[Policy, dict[str, Any]]:
     """The mug policy as a task tree, and a dict describing it (families and sizes)."""
     D = design
+    _register_diagonal()
     lo, hi = robot.joint_limits
     n = robot.dof
     kin = ArmKinematics(robot, None, "hand_centre", analytic=analytic)

@@ -19,6 +19,7 @@ from pbds.sim.loop import (
     SimRecord,
     SimulationAborted,
     Simulator,
+    check_trajectory,
     simulate,
 )
 from pbds.sim.metrics import (
@@ -56,6 +57,7 @@ __all__ = [
     "as_trajectory",
     "build_model",
     "build_scene_model",
+    "check_trajectory",
     "ffmpeg_executable",
     "gl_backend",
     "gl_backend_problem",

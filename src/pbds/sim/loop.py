@@ -34,7 +34,8 @@ class SimulationAborted(PBDSError):
 
 @dataclasses.dataclass
 class ContactEvent:
-    """One active MuJoCo contact (penetration) between a robot geom and an obstacle."""
+    """One active MuJoCo contact between a robot geom and an obstacle; ``dist`` (<= 0) is
+    the penetration into the obstacle's surface (for the mug: past its zero-thickness wall)."""
 
     step: int
     t: float
@@ -214,8 +215,9 @@ class Simulator:
         sim = self.sim
         con = d.contact
         geom = con.geom[:n]
-        dist = con.dist[:n]
         active = con.exclude[:n] == 0
+        # Distance to the obstacle's surface (the mug's plates: to their mid-surface).
+        dist = con.dist[:n] + sim.geom_offset[geom[:, 0]] + sim.geom_offset[geom[:, 1]]
         g0, g1 = sim.geom_group[geom[:, 0]], sim.geom_group[geom[:, 1]]
         robot_obs = ((g0 == 1) & (g1 >= 2)) | ((g1 == 1) & (g0 >= 2))
         robot_self = (g0 == 1) & (g1 == 1)
@@ -415,6 +417,34 @@ class Simulator:
             compensation=self.compensation,
             wall_time=wall,
         )
+
+
+def check_trajectory(
+    sim: SimModel, t: Any, q: Any, mug: Any
+) -> tuple[np.ndarray, np.ndarray, list[ContactEvent]]:
+    """MuJoCo's collision check along a given joint trajectory (no dynamics): e.g. the
+    kinematic rollout, to tell contacts the policy's own geometry allows from contacts the
+    simulated deviation causes. ``t`` (N,), ``q`` (N, 7), ``mug`` (N, 3) bottom centres.
+    Returns active robot-obstacle contacts per sample (N,), the reported clearance (N,)
+    (capped at the model's margin) and the contact events (``step`` = sample index)."""
+    import mujoco
+
+    t = np.asarray(t, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    mug = np.asarray(mug, dtype=np.float64)
+    m = sim.model
+    d = mujoco.MjData(m)
+    scanner = Simulator.__new__(Simulator)
+    scanner.sim = sim
+    counts = np.zeros(len(t), dtype=np.int64)
+    clear = np.full(len(t), np.inf)
+    events: list[ContactEvent] = []
+    for k in range(len(t)):
+        d.qpos[:] = q[k]
+        d.mocap_pos[sim.mug_mocap] = mug[k]
+        mujoco.mj_fwdPosition(m, d)
+        counts[k], _, clear[k] = scanner._scan_contacts(d, k, float(t[k]), events)
+    return counts, np.minimum(clear, sim.clearance_margin), events
 
 
 def simulate(scene: Any, **kwargs: Any) -> SimRecord:

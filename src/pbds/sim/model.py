@@ -101,8 +101,10 @@ class SimModel:
     ``mug_mocap`` the mocap index of the mug; ``robot_geoms`` ids of every collidable robot
     geom; ``obstacle_geoms`` dict obstacle name -> geom ids (``"table"``, the box names,
     ``"mug"``); ``geom_group`` (ngeom,) 0 = other, 1 = robot, 2 + i = obstacle i of
-    ``obstacle_names``; ``frictionloss`` (7,) the dry friction left in the model;
-    ``friction`` whether the model's friction is on; ``timestep`` of the physics.
+    ``obstacle_names``; ``geom_offset`` (ngeom,) added to MuJoCo's contact distance to get
+    the distance to the obstacle's surface (wall/2 for the mug's plates, else 0);
+    ``frictionloss`` (7,) the dry friction left in the model; ``friction`` whether the
+    model's friction is on; ``timestep`` of the physics.
     """
 
     model: Any
@@ -113,6 +115,7 @@ class SimModel:
     obstacle_names: tuple[str, ...]
     obstacle_geoms: dict[str, np.ndarray]
     geom_group: np.ndarray
+    geom_offset: np.ndarray
     frictionloss: np.ndarray
     friction: bool
     timestep: float
@@ -179,17 +182,18 @@ def _hand_spec(assets: str) -> Any:
     return hand
 
 
-def _detection(clearance: float) -> dict[str, float]:
+def _detection(clearance: float, depth: float = 0.0) -> dict[str, float]:
     """Geom ``margin``/``gap`` so that pairs closer than ``clearance`` are *reported* and only
-    penetrations (dist < 0) are active contacts. MuJoCo >= 4 detects a pair when
-    dist < margin + gap and includes it in the solver when dist < margin; MuJoCo 3 detects
-    when dist < margin and includes it when dist < margin - gap."""
+    penetrations deeper than ``depth`` (dist < -depth) are active contacts. MuJoCo >= 4
+    detects a pair when dist < margin + gap and includes it in the solver when
+    dist < margin; MuJoCo 3 detects when dist < margin and includes it when
+    dist < margin - gap."""
     import mujoco
 
     major = int(mujoco.__version__.split(".")[0])
     if major >= 4:
-        return {"margin": 0.0, "gap": float(clearance)}
-    return {"margin": float(clearance), "gap": float(clearance)}
+        return {"margin": -float(depth), "gap": float(clearance + depth)}
+    return {"margin": float(clearance), "gap": float(clearance + depth)}
 
 
 def build_model(
@@ -198,7 +202,7 @@ def build_model(
     *,
     mug_radius: float = 0.04,
     mug_height: float = 0.105,
-    mug_segments: int = 24,
+    mug_segments: int = 32,
     mug_wall: float = 0.002,
     timestep: float = 0.001,
     friction: bool = True,
@@ -206,8 +210,16 @@ def build_model(
 ) -> SimModel:
     """Compile the scene. ``obstacle_boxes``: ``(name, centre, R_world_box, half_extents)``
     (the table included, as ``scene.obstacle_boxes``); the mug is a mocap body at
-    ``mug_position0`` (bottom centre), a ring of ``mug_segments`` boxes of thickness
-    ``mug_wall`` centred on the radius plus a bottom disc of the same thickness."""
+    ``mug_position0`` (bottom centre).
+
+    The mug is the scene file's zero-thickness open cup, built as a ring of ``mug_segments``
+    boxes of thickness ``mug_wall`` centred on the cylinder (radius ``mug_radius``, from
+    z = -wall/2 to height + wall/2) and a disc of the same thickness centred on the bottom
+    plane. Its geoms become active contacts only once a robot geom reaches the *mid-surface*
+    (penetration deeper than wall/2): a contact with the cup the scene file defines, to the
+    ring's polygon error r (1 / cos(pi / n) - 1) (0.19 mm for 32 segments). The 2 mm wall
+    keeps a 1 ms step from jumping over the surface below 2 m/s. ``SimModel.geom_offset``
+    holds the wall/2 that turns MuJoCo's distances into distances to that surface."""
     import mujoco
 
     if timestep <= 0 or not np.isfinite(timestep):
@@ -300,35 +312,41 @@ def build_model(
 
     mug = wb.add_body(name="mug", mocap=True, pos=np.asarray(mug_position0, dtype=np.float64))
     n = int(mug_segments)
-    chord = 2.0 * mug_radius * np.sin(np.pi / n)
+    # Tangent plates touching the cylinder at their centre lines; half length to the next
+    # plate's plane (tan(pi/n) r) plus a little overlap so the ring is closed.
+    half_len = mug_radius * np.tan(np.pi / n) + mug_wall / 4
+    thin = _detection(clearance_margin, mug_wall / 2)
     for k in range(n):
         a = 2.0 * np.pi * k / n
         mug.add_geom(
             name=f"obstacle/mug/wall{k}",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[mug_wall / 2, chord / 2 + mug_wall / 4, mug_height / 2],
+            size=[mug_wall / 2, half_len, mug_height / 2 + mug_wall / 2],
             pos=[mug_radius * np.cos(a), mug_radius * np.sin(a), mug_height / 2],
             quat=[np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)],
             rgba=[0.85, 0.20, 0.18, 1.0],
             contype=OBSTACLE_CONTYPE,
             conaffinity=OBSTACLE_CONAFFINITY,
-            **detect,
+            **thin,
         )
     mug.add_geom(
         name="obstacle/mug/bottom",
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[mug_radius, mug_wall / 2, 0],
-        pos=[0.0, 0.0, mug_wall / 2],
+        size=[mug_radius + mug_wall / 2, mug_wall / 2, 0],
+        pos=[0.0, 0.0, 0.0],
         rgba=[0.85, 0.20, 0.18, 1.0],
         contype=OBSTACLE_CONTYPE,
         conaffinity=OBSTACLE_CONAFFINITY,
-        **detect,
+        **thin,
     )
+
     model = spec.compile()
-    return _index(model, names, friction, clearance_margin)
+    return _index(model, names, friction, clearance_margin, mug_wall / 2)
 
 
-def _index(model: Any, names: list[str], friction: bool, margin: float) -> SimModel:
+def _index(
+    model: Any, names: list[str], friction: bool, margin: float, mug_offset: float
+) -> SimModel:
     import mujoco
 
     jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ARM_JOINTS]
@@ -338,6 +356,7 @@ def _index(model: Any, names: list[str], friction: bool, margin: float) -> SimMo
         raise RuntimeError(f"unexpected Panda model: nq = {model.nq}, nv = {model.nv}")
     robot_bodies = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in MJ_BODY.values()}
     group = np.zeros(model.ngeom, dtype=np.int64)
+    offset = np.zeros(model.ngeom)
     obstacle_geoms: dict[str, list[int]] = {n: [] for n in names}
     robot = []
     for g in range(model.ngeom):
@@ -347,6 +366,8 @@ def _index(model: Any, names: list[str], friction: bool, margin: float) -> SimMo
             owner = gname.split("/")[1]
             group[g] = 2 + names.index(owner)
             obstacle_geoms[owner].append(g)
+            if owner == "mug":
+                offset[g] = mug_offset
         elif collidable and model.geom_bodyid[g] in robot_bodies:
             group[g] = 1
             robot.append(g)
@@ -362,6 +383,7 @@ def _index(model: Any, names: list[str], friction: bool, margin: float) -> SimMo
         obstacle_names=tuple(names),
         obstacle_geoms={k: np.asarray(v) for k, v in obstacle_geoms.items()},
         geom_group=group,
+        geom_offset=offset,
         frictionloss=np.asarray(model.dof_frictionloss[dof_adr], dtype=np.float64).copy(),
         friction=friction,
         timestep=float(model.opt.timestep),

@@ -186,8 +186,9 @@ def render_frames(
     shadows: bool = False,
 ) -> Any:
     """Yield (height, width, 3) uint8 frames of the recorded run at ``fps`` (simulated
-    time), contact points shown; the last state is always the last frame. ``camera``: see
-    :meth:`OffscreenRenderer.use_camera`. Shadows cost ~3x per frame in software GL."""
+    time); the last state is always the last frame. ``camera``: see
+    :meth:`OffscreenRenderer.use_camera`, or ``"both"`` (overview and mug close-up side by
+    side, frames ``2 width`` wide). Shadows cost ~3x per frame in software GL."""
 
     m = sim.model
     cast = m.light_castshadow.copy()
@@ -207,22 +208,26 @@ def _frames(sim, record, fps, width, height, camera, overlay):
     T = n / record.rate
     times = np.arange(0.0, T, 1.0 / fps)
     idx = np.unique(np.concatenate([np.round(times * record.rate).astype(int), [n]]))
+    cams = ["overview", "mug"] if camera == "both" else [camera]
     with OffscreenRenderer(m, width, height) as r:
-        r.use_camera(camera)
-        r.option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTPOINT] = 1
-        r.option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = 1
+        # Active contacts only (MuJoCo would also draw the reported near-contacts).
+        r.option.flags[mujoco.mjtVisFlag.mjVIS_CONTACTPOINT] = 0
         seen = np.cumsum(record.contacts_obstacle)
         for k in idx:
             d.qpos[sim.qpos_adr] = record.q[k]
             d.qvel[sim.dof_adr] = record.qd[k]
             d.mocap_pos[sim.mug_mocap] = record.mug[k]
             mujoco.mj_forward(m, d)
-            if camera == "mug":
-                r.look_at(record.mug[k] + [0.0, 0.0, 0.08])
             text = ""
             if overlay:
                 text = f"t = {k / record.rate:5.2f} s   contacts so far: {int(seen[min(k, n)])}"
-            yield r.render(d, text)
+            panels = []
+            for i, cam in enumerate(cams):
+                r.use_camera(cam)
+                if cam == "mug":
+                    r.look_at(record.mug[k] + np.array([0.0, 0.0, 0.08]))
+                panels.append(r.render(d, text if i == 0 else "close-up on the mug"))
+            yield panels[0] if len(panels) == 1 else np.concatenate(panels, axis=1)
 
 
 def write_mp4(frames: Any, path: str, fps: float = 30.0, crf: int = 23) -> str:

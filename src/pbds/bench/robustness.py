@@ -1,0 +1,385 @@
+"""Robustness stress suite: generated adversarial scenes, rolled out, counted per class.
+
+Scenes: ``pbds.bench.stress_scenes`` (9 classes on R^2 and S^2; ``n_per_class`` of each,
+``quick`` 8). Every scene is rolled out in three configurations:
+
+- ``recommended``: the stiffness-bounded constraint weight (``pbds.safe.Obstacle``, the
+  proposed default) and the safe rollout mode (``pbds.safe.rollout``): what the docs
+  recommend for unattended use, and what the acceptance counts are about;
+- ``fixed-step``: the same policy with the default fixed-step RK4 (``pbds.rollout``);
+- ``paper``: eq. 13's weight (``tasks.Obstacle`` as the paper writes it) with fixed-step RK4.
+
+All at the scene's dt (0.02) and duration (40 s; 50 s for extreme gains, 10 s for the
+degenerate class). Time-varying scenes (moving obstacles) use the same RK4 scheme with time
+as ``pbds.rollout`` (which has no time argument). Scenes of one structure are stacked into
+one pytree and rolled out in one vmapped scan.
+
+Counts per class and configuration:
+
+- ``nonfinite``: rollouts with any NaN/inf sample;
+- ``inside``: rollouts with any sample inside an obstacle (signed distance <= 0, moving
+  obstacles at the sample's time), and ``inside_steps`` the number of such samples;
+- ``over_bound``: rollouts whose maximum speed exceeds the bound. Static scenes:
+  ``sqrt(2 E(0))`` of ``pbds.safe.speed_bound`` (derived there: E is non-increasing in
+  continuous time, E >= |v|^2/2). Moving obstacles do work on the robot, so E is not
+  monotone there; the bound used is ``sqrt(2 E(0)) + 2 max |cdot|`` (an empirical bound with
+  margin: fleeing an obstacle needs at most its speed; the measured worst ratio is reported);
+- ``goal_or_rest``: the last sample within ``goal_tolerance`` of the goal, or at rest
+  (speed below ``rest_speed``); ``unsettled`` counts the others;
+- ``ill_posed``: rollouts in which (A2) failed (rcond <= the policy's limit) - expected for
+  every ``degenerate`` scene, where the default rollout raises IllPosedPolicyError;
+- for the safe mode, the sub-steps per sample (mean and max) and wall time.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import safe
+from pbds.bench import stress_scenes as ss
+from pbds.rollout import _rollout_core
+
+__all__ = ["CONFIG", "CONFIGURATIONS", "evaluate", "format_table", "run", "run_scenes"]
+
+CONFIGURATIONS = ("recommended", "fixed-step", "paper")
+CONFIG: dict[str, Any] = {
+    "n_per_class": 60,
+    "quick_per_class": 8,
+    "goal_tolerance": 0.05,
+    "rest_speed": 1e-2,
+    "moving_bound_factor": 2.0,
+    "safe_options": dict(safe._SAFE_DEFAULTS),
+}
+
+
+# -- rollouts -------------------------------------------------------------------------------------
+def _stack(policies: Sequence[Any]) -> Any:
+    return jax.tree.map(lambda *a: jnp.stack(a), *policies)
+
+
+def _rk4_time_core(policy, x0, v0, n, dt):
+    """``pbds.rollout``'s RK4 scheme with time passed to the policy (moving obstacles)."""
+    M = policy.manifold
+    switching = M.num_charts > 1
+
+    def accel(c, q, qd, t):
+        return policy.chart_acceleration_at(c, q, qd, t)
+
+    def step(state, k):
+        c, q, qd = state
+        if switching:
+            x, v, _ = M.tangent_to_embedding(c, q, qd)
+            c = M.choose_chart(x)
+            q, qd = M.tangent_to_chart(c, x, v)
+        x, v, _ = M.tangent_to_embedding(c, q, qd)
+        t = k * dt
+        k1v, cond = accel(c, q, qd, t)
+        V, lb = policy.chart_lyapunov(c, q, qd)
+        k2v, _ = accel(c, q + 0.5 * dt * qd, qd + 0.5 * dt * k1v, t + 0.5 * dt)
+        k2x = qd + 0.5 * dt * k1v
+        k3x = qd + 0.5 * dt * k2v
+        k3v, _ = accel(c, q + 0.5 * dt * k2x, k3x, t + 0.5 * dt)
+        k4x = qd + dt * k3v
+        k4v, _ = accel(c, q + dt * k3x, k4x, t + dt)
+        q1 = q + dt / 6.0 * (qd + 2 * k2x + 2 * k3x + k4x)
+        qd1 = qd + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        return (jnp.asarray(c, jnp.int32), q1, qd1), (x, v, jnp.asarray(c, jnp.int32), V, lb, cond)
+
+    c0 = M.choose_chart(x0) if switching else jnp.zeros((), jnp.int32)
+    q0, qd0 = M.tangent_to_chart(c0, x0, v0)
+    _, outs = jax.lax.scan(step, (jnp.asarray(c0, jnp.int32), q0, qd0), jnp.arange(n))
+    return outs
+
+
+@functools.partial(jax.jit, static_argnums=(3, 5))
+def _fixed_step(policies, X0, V0, n, dt, timed):
+    if timed:
+        return jax.vmap(lambda p, a, b: _rk4_time_core(p, a, b, n, dt))(policies, X0, V0)
+    return jax.vmap(lambda p, a, b: _rollout_core(p, a, b, n, dt, None))(policies, X0, V0)
+
+
+@jax.jit
+def _energies(policies, X0, V0):
+    def one(p, x, v):
+        base = getattr(p, "base", p)
+        return safe._embedding_lyapunov(base, x, v)
+
+    return jax.vmap(one)(policies, X0, V0)
+
+
+def _group_key(s: ss.StressScene) -> tuple:
+    return (s.manifold, s.moving, s.degenerate, s.duration, s.dt)
+
+
+def run_scenes(
+    scenes: Sequence[ss.StressScene],
+    configurations: Sequence[str] = CONFIGURATIONS,
+    safe_options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Roll every scene out in every configuration; per-scene records and timings."""
+    opts = {**CONFIG["safe_options"], **(safe_options or {})}
+    groups: dict[tuple, list[int]] = {}
+    for i, s in enumerate(scenes):
+        groups.setdefault(_group_key(s), []).append(i)
+    records: dict[str, list[Any]] = {c: [None] * len(scenes) for c in configurations}
+    timing: dict[str, float] = dict.fromkeys(configurations, 0.0)
+    for key, idx in groups.items():
+        _, moving, _, duration, dt = key
+        sub = [scenes[i] for i in idx]
+        X0 = jnp.asarray(np.stack([s.start for s in sub]))
+        V0 = jnp.asarray(np.stack([s.v0 for s in sub]))
+        n = max(1, round(duration / dt))
+        for conf in configurations:
+            form = "paper" if conf == "paper" else "fixed"
+            stacked = _stack([ss.build_policy(s, form) for s in sub])
+            E0 = np.asarray(_energies(stacked, X0, V0))
+            t0 = time.perf_counter()
+            stats = None
+            if conf == "recommended":
+                traj, stats = safe.rollout_policies(
+                    stacked, X0, V0, duration, dt, on_error="return", return_stats=True, **opts
+                )
+                outs = (traj.x, traj.v, traj.rcond)
+            else:
+                o = _fixed_step(stacked, X0, V0, n, float(dt), bool(moving))
+                outs = (np.asarray(o[0]), np.asarray(o[1]), np.asarray(o[5]))
+            timing[conf] += time.perf_counter() - t0
+            x, v, rc = (np.asarray(a) for a in outs)
+            for j, i in enumerate(idx):
+                st = None if stats is None else {k: a[j] for k, a in stats.items()}
+                records[conf][i] = evaluate(scenes[i], x[j], v[j], rc[j], float(E0[j]), st)
+    return {"records": records, "timing": timing}
+
+
+# -- metrics --------------------------------------------------------------------------------------
+def speed_bound(scene: ss.StressScene, E0: float) -> float:
+    """The speed bound of the module docstring for one scene."""
+    b = float(np.sqrt(2.0 * max(E0, 0.0)))
+    if scene.moving:
+        if scene.manifold == "R2":
+            cdot = np.linalg.norm(scene.moving_p1, axis=-1)
+        else:
+            cdot = np.abs(scene.moving_omega)
+        b += CONFIG["moving_bound_factor"] * float(np.max(cdot, initial=0.0))
+    return b
+
+
+def evaluate(
+    scene: ss.StressScene,
+    x: np.ndarray,
+    v: np.ndarray,
+    rcond: np.ndarray,
+    E0: float,
+    stats: dict[str, np.ndarray] | None = None,
+) -> dict[str, Any]:
+    """Metrics of one rollout (samples x, v (N, d), rcond (N,))."""
+    finite = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(v), axis=1)
+    nonfinite = not bool(finite.all())
+    t = np.arange(len(x)) * scene.dt
+    xs = np.where(finite[:, None], x, scene.start)
+    clr = scene.clearance(xs, t)
+    inside_steps = int(np.sum(finite & (clr <= 0.0)))
+    speed = np.linalg.norm(np.where(finite[:, None], v, 0.0), axis=1)
+    bound = speed_bound(scene, E0)
+    vmax = float(np.max(speed)) if finite.any() else float("nan")
+    last = int(np.nonzero(finite)[0][-1]) if finite.any() else 0
+    err = float(np.linalg.norm(x[last] - scene.goal)) if finite.any() else float("inf")
+    final_speed = float(speed[last])
+    goal = (not nonfinite) and err < CONFIG["goal_tolerance"]
+    rest = (not nonfinite) and final_speed < CONFIG["rest_speed"]
+    ill_posed = bool(np.any(rcond <= 1e-10))
+    # without a damping task neither the speed bound nor convergence is claimed
+    applies = not scene.degenerate
+    rec = {
+        "name": scene.name,
+        "cls": scene.cls,
+        "manifold": scene.manifold,
+        "variant": scene.variant,
+        "nonfinite": nonfinite,
+        "inside_steps": inside_steps,
+        "inside": inside_steps > 0,
+        "min_clearance": float(np.min(clr[finite])) if finite.any() else float("nan"),
+        "max_speed": vmax,
+        "speed_bound": bound,
+        "over_bound": applies and ((not nonfinite) and vmax > bound),
+        "goal": applies and goal,
+        "rest": applies and rest,
+        "goal_or_rest": (goal or rest) if applies else None,
+        "final_error": err,
+        "final_speed": final_speed,
+        "ill_posed": ill_posed,
+        "silent_failure": nonfinite and not ill_posed,
+    }
+    if stats is not None:
+        rec["substeps_mean"] = float(np.mean(stats["accepted"] + stats["rejected"]))
+        rec["substeps_max"] = int(np.max(stats["accepted"] + stats["rejected"]))
+        rec["safe_failed"] = bool(np.any(stats["failed"]))
+    return rec
+
+
+def summarize(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Counts over a list of records (one class or all)."""
+    n = len(records)
+    out = {
+        "n": n,
+        "nonfinite": sum(r["nonfinite"] for r in records),
+        "inside": sum(r["inside"] for r in records),
+        "inside_steps": sum(r["inside_steps"] for r in records),
+        "over_bound": sum(r["over_bound"] for r in records),
+        "goal": sum(r["goal"] for r in records),
+        "rest": sum((r["rest"] and not r["goal"]) for r in records),
+        "goal_or_rest": sum(bool(r["goal_or_rest"]) for r in records),
+        "unsettled": sum(r["goal_or_rest"] is False for r in records),
+        "claims": sum(r["goal_or_rest"] is not None for r in records),
+        "ill_posed": sum(r["ill_posed"] for r in records),
+        "silent_failure": sum(r["silent_failure"] for r in records),
+    }
+    ratios = [
+        r["max_speed"] / r["speed_bound"]
+        for r in records
+        if r["goal_or_rest"] is not None and np.isfinite(r["max_speed"]) and r["speed_bound"] > 0
+    ]
+    out["worst_speed_ratio"] = float(max(ratios)) if ratios else float("nan")
+    clear = [r["min_clearance"] for r in records if np.isfinite(r["min_clearance"])]
+    out["min_clearance"] = float(min(clear)) if clear else float("nan")
+    if records and "substeps_mean" in records[0]:
+        out["substeps_mean"] = float(np.mean([r["substeps_mean"] for r in records]))
+        out["substeps_max"] = int(max(r["substeps_max"] for r in records))
+        out["safe_failed"] = sum(r["safe_failed"] for r in records)
+    return out
+
+
+def run(
+    out_dir: str | Path | None = "bench_robustness",
+    quick: bool = False,
+    seed: int = 0,
+    n_per_class: int | None = None,
+    configurations: Sequence[str] = CONFIGURATIONS,
+) -> dict[str, Any]:
+    """Generate the scenes, roll them out, count; write ``robustness.json`` and
+    ``robustness.md`` to ``out_dir`` (if given). Returns the result dict (``config``,
+    ``summary[configuration][class]``, ``records``, ``timing``, ``files``)."""
+    per = n_per_class or (CONFIG["quick_per_class"] if quick else CONFIG["n_per_class"])
+    t0 = time.perf_counter()
+    scenes = ss.generate(per, seed)
+    t_gen = time.perf_counter() - t0
+    res = run_scenes(scenes, configurations)
+    summary: dict[str, dict[str, Any]] = {}
+    for conf in configurations:
+        recs = res["records"][conf]
+        summary[conf] = {c: summarize([r for r in recs if r["cls"] == c]) for c in ss.CLASSES}
+        summary[conf]["all"] = summarize(recs)
+    result: dict[str, Any] = {
+        "benchmark": "robustness",
+        "seed": int(seed),
+        "quick": bool(quick),
+        "n_per_class": int(per),
+        "n_scenes": len(scenes),
+        "config": CONFIG,
+        "configurations": list(configurations),
+        "summary": summary,
+        "records": res["records"],
+        "timing": {"generate": t_gen, **res["timing"]},
+        "files": {},
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "robustness.md").write_text(format_table(result) + "\n")
+        with open(out / "robustness.json", "w") as fh:
+            json.dump(_jsonable(result), fh, indent=1)
+        result["files"] = {"json": str(out / "robustness.json"), "md": str(out / "robustness.md")}
+    return result
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if np.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The per-class table(s) as markdown."""
+    confs = result["configurations"]
+    lines = [
+        f"Robustness stress suite: {result['n_scenes']} scenes ({result['n_per_class']} per "
+        f"class and manifold, R^2 and S^2, seed {result['seed']}), dt = 0.02.",
+        "",
+    ]
+    for conf in confs:
+        title = {
+            "recommended": "Recommended: stiffness-bounded weight + safe rollout "
+            "(`pbds.safe.Obstacle`, `pbds.safe.rollout`)",
+            "fixed-step": "Stiffness-bounded weight + default fixed-step RK4 (`pbds.rollout`)",
+            "paper": "Paper's eq. 13 weight (`tasks.Obstacle`) + default fixed-step RK4",
+        }[conf]
+        s = result["summary"][conf]
+        extra = "recommended" == conf and "substeps_mean" in s["all"]
+        head = (
+            "| class | scenes | NaN/inf | inside (runs / samples) | min clearance |"
+            " over speed bound | max speed / bound | goal | rest | goal or rest |"
+            " (A2) flagged | silent failure |"
+        )
+        sep = "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        if extra:
+            head += " sub-steps per sample (mean / max) |"
+            sep += "---:|"
+        lines += [f"**{title}** ({result['timing'].get(conf, float('nan')):.0f} s)", "", head, sep]
+        for c in [*ss.CLASSES, "all"]:
+            r = s[c]
+            claims = r["claims"] > 0
+            na = "n/a"
+            cells = [
+                c,
+                str(r["n"]),
+                str(r["nonfinite"]),
+                f"{r['inside']} / {r['inside_steps']}",
+                _fmt(r["min_clearance"]),
+                str(r["over_bound"]) if claims else na,
+                _fmt(r["worst_speed_ratio"]) if claims else na,
+                str(r["goal"]) if claims else na,
+                str(r["rest"]) if claims else na,
+                f"{r['goal_or_rest']} / {r['claims']}" if claims else na,
+                str(r["ill_posed"]),
+                str(r["silent_failure"]),
+            ]
+            if extra:
+                cells.append(f"{r['substeps_mean']:.2f} / {r['substeps_max']}")
+            if c == "all":
+                cells = [f"**{x}**" for x in cells]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += [
+        "Speed bound: sqrt(2 E(0)) with E the weighted energy of `pbds.safe` (static scenes, "
+        "derived); plus 2 x the fastest obstacle's speed with moving obstacles (empirical). "
+        "Goal: within 0.05 at the end; rest: final speed < 0.01 (goal or rest counted over the "
+        "scenes that claim it). The degenerate class violates (A2) on purpose (no damping "
+        "task): every run must be flagged (the default rollout raises IllPosedPolicyError) and "
+        "none may fail silently (NaN without the flag); speed bound and convergence are not "
+        "claimed there.",
+    ]
+    return "\n".join(lines)
+
+
+def _fmt(v: float) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:.3g}"

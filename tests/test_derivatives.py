@@ -113,7 +113,7 @@ def test_jet_jdot_qdot_matches_finite_differences(fmap):
     q = jnp.asarray(RNG.normal(size=3))
     qd = jnp.asarray(RNG.normal(size=3))
     jet = (q, qd, jnp.zeros(3), jnp.eye(3))
-    y, ydot, k, J = push_jet(fmap, jet)
+    _, ydot, k, J = push_jet(fmap, jet)
     np.testing.assert_allclose(np.asarray(J), np.asarray(jax.jacfwd(fmap)(q)), rtol=1e-10)
     np.testing.assert_allclose(np.asarray(ydot), np.asarray(J @ qd), rtol=1e-10)
     np.testing.assert_allclose(np.asarray(k), _fd_jdot(fmap, q, qd), rtol=1e-5, atol=1e-7)

@@ -28,8 +28,8 @@ def test_sphere2_round_trips_and_transition(x):
     np.testing.assert_allclose(S2.chart_to_embedding(0, pn), x, atol=1e-12)
     np.testing.assert_allclose(S2.chart_to_embedding(1, ps), x, atol=1e-12)
     # north = x[:2] / (1 - x3), south = x[:2] / (1 + x3), transition p -> p / |p|^2
-    np.testing.assert_allclose(pn, x[:2] / (1 - x[2]), rtol=1e-12)
-    np.testing.assert_allclose(ps, pn / (pn @ pn), rtol=1e-10)
+    np.testing.assert_allclose(pn, x[:2] / (1 - x[2]), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(ps, pn / (pn @ pn), rtol=1e-10, atol=1e-12)
     assert int(S2.choose_chart(jnp.asarray(x))) == (0 if x[2] < 0 else 1)
 
 

@@ -77,4 +77,3 @@ def pullup_terms(policy: Policy, chart: Any, q: Array, qd: Array) -> tuple[Array
 def pullup_acceleration(policy: Policy, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
     """(qdd, rcond) in chart coordinates by the pull-up tree."""
     return pinv_solve(*pullup_terms(policy, chart, q, qd))
-

@@ -165,16 +165,12 @@ def _page(scene: Any, traj: Any, series: dict, path: Path, scenario: int) -> Pat
         centres = np.asarray(jax.vmap(lambda x: scene.robot.collision_spheres(x)[0])(q))
         radii = np.asarray(scene.robot.sphere_radii)
         link = np.asarray(jax.vmap(scene.robot.link_poses)(q))
-        bodies = web.arm_bodies_from_mujoco_meshes(
-            link, use_meshes=False, spheres=(centres, radii)
-        )
+        bodies = web.arm_bodies_from_mujoco_meshes(link, use_meshes=False, spheres=(centres, radii))
     for name, c, R, h in scene.obstacle_boxes:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, c
         color = "#8c6d46" if name == "table" else "#4c78a8"
-        bodies.append(
-            {"name": name, "kind": "box", "half_extents": h, "poses": T, "color": color}
-        )
+        bodies.append({"name": name, "kind": "box", "half_extents": h, "poses": T, "color": color})
     mug = traj.mug[::stride]
     Tm = np.tile(np.eye(4), (len(t), 1, 1))
     Tm[:, :3, 3] = mug + np.array([0.0, 0.0, scene.mug_height / 2])

@@ -220,9 +220,7 @@ class SO3(Manifold):
         return switch_chart(chart, branches, p)
 
     def embedding_to_chart(self, chart: Any, x: Array) -> Array:
-        branches = [
-            lambda x, C=C: so3_log(C.T @ x.reshape(3, 3)) for C in _SO3_CENTRES
-        ]
+        branches = [lambda x, C=C: so3_log(C.T @ x.reshape(3, 3)) for C in _SO3_CENTRES]
         return switch_chart(chart, branches, x)
 
     def choose_chart(self, x: Array) -> Array:

@@ -213,7 +213,8 @@ class GatedToggleWeight(Weight):
     """w = gate * s((beta - d) / width) * (length + l)^power * diag(mask), embedding coords.
 
     ``d = y[toggle]`` is the toggle distance, ``l = y[scaled]`` (default: the toggle) a
-    length of a distance-toggled task (Appx. A-III), s the C1 smooth step (1 below beta - width, 0 above beta; 1 everywhere when beta is inf);
+    length of a distance-toggled task (Appx. A-III), s the C1 smooth step (1 below beta - width, 0
+    above beta; 1 everywhere when beta is inf);
     ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
     mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
     task spaces to hand-space units (power 2 on S^2/S^1, so their weight is about that of a
@@ -413,7 +414,7 @@ class GraspSelector:
         boxes: list,
         mug_radius: float,
         mug_height: float,
-        n: int = 16,
+        n: int = 24,
         clearance_ok: float = 0.03,
         preferred_reach: float = 0.45,
     ) -> None:

@@ -113,6 +113,7 @@ def _leaf_rows(task: Task, jet: tuple):
     if task.batch is not None and task.manifold.is_euclidean:
         W, a = jax.vmap(lambda y_, u_: task.terms(0, y_, u_))(y, u)  # (K, n, n), (K, n)
         if diag:
+            n = y.shape[-1]
             w = jnp.diagonal(W, axis1=1, axis2=2).reshape(-1)
             return "rows", J.reshape(-1, J.shape[-1]), w, (a - k).reshape(-1)
         WJ = jnp.einsum("kab,kbm->kam", W, J)

@@ -43,6 +43,7 @@ from pbds.scenes.mug_tasks import (
     MugDesign,
     build_policy,
     flatten_policy,
+    grasp_azimuth,
     set_inputs,
 )
 
@@ -95,9 +96,7 @@ def scene_boxes() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
         ("box5", (0.8, 0.4, h / 2), _rz(2 * np.pi / 10), large),
         ("box6", (0.8, 0.4, 3 * h / 2), _rz(np.pi / 10), large),
     ]
-    return [
-        (n, np.asarray(c, float), np.asarray(R, float), np.asarray(s) / 2) for n, c, R, s in boxes
-    ]
+    return [(n, np.asarray(c, float), np.asarray(R, float), np.asarray(s) / 2) for n, c, R, s in boxes]
 
 
 def _scenario_motion(k: int) -> tuple[Any, float]:
@@ -107,32 +106,20 @@ def _scenario_motion(k: int) -> tuple[Any, float]:
         return SplineMug.fixed((0.1, 0.2, 0.0)), 7.0
     if k == 3:
         m = SplineMug.warped(
-            (0.5, 5.0),
-            (0.1, 0.2, 0.0),
-            0.1 * np.array([1.0, -0.5, 0.0]),
-            (0.5, 0.55, 0.0),
-            (0.5, 5.0),
-            (0.5, 5.0),
+            (0.5, 5.0), (0.1, 0.2, 0.0), 0.1 * np.array([1.0, -0.5, 0.0]), (0.5, 0.55, 0.0),
+            (0.5, 5.0), (0.5, 5.0),
         )
         return m, 10.0
     if k == 4:
         m = SplineMug.warped(
-            (0.05, 5.0),
-            (0.9, 0.35, 10 * INCH),
-            0.1 * np.array([-1.3, 0.5, 0.7]),
-            (0.45, 0.5, 0.0),
-            (0.5, 5.0),
-            (0.05, 5.0),
+            (0.05, 5.0), (0.9, 0.35, 10 * INCH), 0.1 * np.array([-1.3, 0.5, 0.7]),
+            (0.45, 0.5, 0.0), (0.5, 5.0), (0.05, 5.0),
         )
         return m, 10.0
     if k == 5:
         m = SplineMug.warped(
-            (0.1, 5.0),
-            (0.9, 0.9, 0.0),
-            0.1 * np.array([-1.0, -1.0, 3.0]),
-            (0.1, 0.2, 0.0),
-            (0.3, 7.0),
-            (0.1, 5.0),
+            (0.1, 5.0), (0.9, 0.9, 0.0), 0.1 * np.array([-1.0, -1.0, 3.0]), (0.1, 0.2, 0.0),
+            (0.3, 7.0), (0.1, 5.0),
         )
         return m, 15.0
     raise DomainError(f"mug_grasp scenario must be 1..5, got {k!r}")
@@ -142,20 +129,18 @@ SCENARIOS = (1, 2, 3, 4, 5)
 
 
 class MugState(NamedTuple):
-    """State of the two-state machine, packed in one array ``data`` (7,) (one argument of a
+    """State of the two-state machine, packed in one array ``data`` (6,) (one argument of a
     compiled call): ``mode`` 0 (above-mug attractor) or 1 (grasp), the grasp ``azimuth``
-    (unit (2,) horizontal vector from the mug axis to the grasp point; in mode 0 re-chosen
-    when the mug has moved 2 mm since ``chosen_at`` and at least 50 ms have passed since
-    ``chosen_time``; frozen in mode 1), ``chosen_at`` (3,) the mug position and
-    ``chosen_time`` the time of that choice."""
+    (unit (2,) horizontal vector from the mug axis to the grasp point, re-chosen in mode 0
+    whenever the mug has moved 2 mm since ``chosen_at``, frozen in mode 1) and
+    ``chosen_at`` (3,), the mug position of that choice."""
 
     data: Any
 
     @classmethod
-    def make(cls, mode: Any, azimuth: Any, chosen_at: Any, chosen_time: Any = 0.0) -> MugState:
+    def make(cls, mode: Any, azimuth: Any, chosen_at: Any) -> MugState:
         m = jnp.reshape(jnp.asarray(mode, jnp.float64), (1,))
-        tc = jnp.reshape(jnp.asarray(chosen_time, jnp.float64), (1,))
-        return cls(jnp.concatenate([m, jnp.asarray(azimuth), jnp.asarray(chosen_at), tc]))
+        return cls(jnp.concatenate([m, jnp.asarray(azimuth), jnp.asarray(chosen_at)]))
 
     @property
     def mode(self) -> Any:
@@ -168,10 +153,6 @@ class MugState(NamedTuple):
     @property
     def chosen_at(self) -> Any:
         return jnp.asarray(self.data)[3:6]
-
-    @property
-    def chosen_time(self) -> Any:
-        return jnp.asarray(self.data)[6]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,12 +178,7 @@ def _validate_boxes(obstacles: Any) -> list[tuple[str, np.ndarray, np.ndarray, n
     out = []
     for i, ob in enumerate(obstacles):
         if isinstance(ob, dict):
-            ob = (
-                ob.get("name", f"box{i}"),
-                ob["centre"],
-                ob.get("R", np.eye(3)),
-                ob["half_extents"],
-            )
+            ob = (ob.get("name", f"box{i}"), ob["centre"], ob.get("R", np.eye(3)), ob["half_extents"])
         if len(ob) != 4:
             raise DomainError(f"obstacle {i}: expected (name, centre, R_world_box, half_extents)")
         name, c, R, h = ob
@@ -217,9 +193,7 @@ def _validate_boxes(obstacles: Any) -> list[tuple[str, np.ndarray, np.ndarray, n
         if not (np.all(np.isfinite(c)) and np.all(np.isfinite(R)) and np.all(np.isfinite(h))):
             raise NonFiniteError(f"obstacle {name!r} has non-finite data")
         if np.any(h <= 0):
-            raise DomainError(
-                f"obstacle {name!r}: box sizes must be positive, got half extents {h}"
-            )
+            raise DomainError(f"obstacle {name!r}: box sizes must be positive, got half extents {h}")
         if not np.allclose(R.T @ R, np.eye(3), atol=1e-8) or np.linalg.det(R) < 0:
             raise DomainError(f"obstacle {name!r}: R_world_box is not a rotation")
         out.append((str(name), c, R, h))
@@ -259,9 +233,9 @@ class _Core:
         self.figures = jax.jit(self._figures)
 
     # the state machine (Appx. A-I)
-    def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState, t: Array) -> MugState:
-        """New state at time t from the mug position p and velocity v and the hand frame
-        (position, z axis, y axis)."""
+    def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState) -> MugState:
+        """New state from the mug position p and velocity v and the hand frame (position,
+        z axis, y axis)."""
         D = self.design
         hand, z_ax, y_ax = frame
         speed = jnp.sqrt(v @ v)
@@ -269,19 +243,13 @@ class _Core:
         slow = speed <= D.mug_speed_threshold
         # Grasp azimuth: re-chosen in mode 0 once the mug has moved 2 mm since the last choice.
         p_last = jnp.asarray(state.chosen_at)
-        moved = jnp.sum((p - p_last) ** 2) > 0.002**2
-        redo = (mode == 0) & moved & (t - state.chosen_time >= 0.05)
-
-        def choose(args):
-            # The barrier keeps XLA from hoisting the (costly) selection out of the branch.
-            p_, az_, slow_ = jax.lax.optimization_barrier(args)
-            return self.selector.choose(p_, self.robot_base, az_, moving=~slow_)
-
+        redo = (mode == 0) & (jnp.sum((p - p_last) ** 2) > 0.002**2)
         chosen = jax.lax.cond(
-            redo, choose, lambda args: jnp.asarray(args[1], jnp.float64), (p, state.azimuth, slow)
+            redo,
+            lambda: self.selector.choose(p, self.robot_base, state.azimuth, moving=~slow),
+            lambda: jnp.asarray(state.azimuth, jnp.float64),
         )
         chosen_at = jnp.where(redo, p, p_last)
-        chosen_time = jnp.where(redo, t, state.chosen_time)
         goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
         goal = goal + self.mug_radius * jnp.concatenate([chosen, jnp.zeros(1)])
         near = jnp.linalg.norm(hand - goal) < D.switch_distance
@@ -289,7 +257,7 @@ class _Core:
         aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ chosen) >= cos_max)
         go = slow & near & aligned
         new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
-        return MugState.make(new, chosen, chosen_at, chosen_time)
+        return MugState.make(new, chosen, chosen_at)
 
     def _kinematics(self, q: Array, qd: Array) -> tuple:
         node = self.policy.children[-1]
@@ -314,15 +282,15 @@ class _Core:
         L = jnp.linalg.cholesky(P)
         return jax.scipy.linalg.cho_solve((L, True), r)
 
-    def step_state(self, p: Array, v: Array, q: Array, qd: Array, state: MugState, t: Array):
-        """(new state, kinematics jet) at (q, qd, t) with the mug at p moving at v."""
+    def step_state(self, p: Array, v: Array, q: Array, qd: Array, state: MugState):
+        """(new state, kinematics jet) at (q, qd) with the mug at p moving at v."""
         jet = self._kinematics(q, qd)
-        return self._mode_update(p, v, self._frame(jet, self.layout), state, t), jet
+        return self._mode_update(p, v, self._frame(jet, self.layout), state), jet
 
     def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
         trace_counts["acceleration"] += 1
         p, v = mug.position(t), mug.velocity(t)
-        state, jet = self.step_state(p, v, q, qd, state, t)
+        state, jet = self.step_state(p, v, q, qd, state)
         return self.policy_accel(p, v, state, q, qd, jet), state
 
     def rollout_fn(self, n: int) -> Callable:
@@ -338,7 +306,7 @@ class _Core:
         def step(carry, k):
             q, qd, state = carry
             t = k * dt
-            state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state, t)
+            state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state)
 
             def stage(sc, cw):
                 kq, kv, sq, sv = sc
@@ -373,17 +341,12 @@ class _Core:
             cm, rm = c[moving], radii[moving]
             per_box = []
             for _, bc, bR, bh in self.boxes:
-                d = jax.vmap(lambda x, bc=bc, bR=bR, bh=bh: geometry.box_distance(x, bc, bR, bh))(
-                    cm
-                )
+                d = jax.vmap(lambda x, bc=bc, bR=bR, bh=bh: geometry.box_distance(x, bc, bR, bh))(cm)
                 per_box.append(d - rm)
             box = jnp.min(jnp.stack(per_box))
-            cup = (
-                jax.vmap(lambda x: geometry.cup_distance(x, pk, jnp.array([0.0, 0.0, 1.0]), R, H))(
-                    cm
-                )
-                - rm
-            )
+            cup = jax.vmap(
+                lambda x: geometry.cup_distance(x, pk, jnp.array([0.0, 0.0, 1.0]), R, H)
+            )(cm) - rm
             sd = jnp.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=-1)
             self_c = jnp.min(sd - radii[pairs[:, 0]] - radii[pairs[:, 1]])
             margin = jnp.min(jnp.minimum(qk - lo, hi - qk))
@@ -514,12 +477,14 @@ class MugGraspScene:
     def initial_state(self) -> MugState:
         p0 = jnp.asarray(self.mug_position(0.0))
         az = self._core.selector.choose(p0, self._core.robot_base)
-        return MugState.make(0, az, p0, -1.0)
+        return MugState.make(0, az, p0)
 
     def _check_start(self) -> None:
         f = self.evaluate_states(self.q0[None], np.array([0.0]))
         bad = {
-            k: float(f[k][0]) for k in ("obstacle_clearance", "self_clearance") if not f[k][0] > 0
+            k: float(f[k][0])
+            for k in ("obstacle_clearance", "self_clearance")
+            if not f[k][0] > 0
         }
         if bad:
             raise ConstraintViolationError(f"the start configuration is in collision: {bad}")
@@ -671,13 +636,7 @@ def mug_grasp(
             raise DomainError("a custom mug_position needs a duration")
         motion, T = mug_position, float(duration)
     return MugGraspScene(
-        motion,
-        T,
-        q0=q0,
-        qd0=qd0,
-        dt=dt,
-        design=design,
-        obstacles=obstacles,
+        motion, T, q0=q0, qd0=qd0, dt=dt, design=design, obstacles=obstacles,
         scenario=None if scenario is None else int(scenario),
     )
 

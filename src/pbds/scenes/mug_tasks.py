@@ -56,15 +56,13 @@ from pbds.tasks.components import LinearDamping, Metric, Weight
 
 __all__ = [
     "MUG_SPHERES_RULE",
-    "GatedBarrierWeight",
     "GatedToggleWeight",
     "GraspSelector",
-    "HandMugMap",
     "MovingBarrierMetric",
     "MovingToggleWeight",
-    "MugDesign",
     "ScaledToggleWeight",
-    "ToggledBarrierMetric",
+    "HandMugMap",
+    "MugDesign",
     "build_policy",
     "flatten_policy",
     "grasp_azimuth",
@@ -129,12 +127,6 @@ class MugDesign:
     angle_weight: float = 10.0
     angle_damping: float = 18.0
     posture_gain: float = 1.0
-    # approach floor (mode 0): the hand stays above rim + floor_height near the mug
-    floor_height: float = 0.06
-    floor_barrier: tuple[float, float] = (1.8e-3, 2.0)
-    floor_beta: float = 0.1
-    floor_toggle: float = 0.25
-    floor_width: float = 0.05
     reach: float = 0.72
     preferred_reach: float = 0.45
     grasp_beta: float = 0.35
@@ -152,13 +144,7 @@ class MugDesign:
                 raise DomainError(f"MugDesign.{f.name} must be finite and >= 0, got {v}")
         if len(self.joint_damping) != 7:
             raise DomainError("MugDesign.joint_damping needs 7 gains")
-        for name in (
-            "box_barrier",
-            "mug_barrier",
-            "self_barrier",
-            "joint_barrier",
-            "floor_barrier",
-        ):
+        for name in ("box_barrier", "mug_barrier", "self_barrier", "joint_barrier"):
             a, b = getattr(self, name)
             if not (a > 0 and b > 1):
                 raise DomainError(f"MugDesign.{name} needs a > 0 and b > 1 (eq. 12)")
@@ -212,9 +198,8 @@ def _step(t: Array) -> Array:
 class GatedToggleWeight(Weight):
     """w = gate * s((beta - d) / width) * (length + l)^power * diag(mask), embedding coords.
 
-    ``d = y[toggle]`` is the toggle distance, ``l = y[scaled]`` (default: the toggle) a
-    length of a distance-toggled task (Appx. A-III), s the C1 smooth step (1 below beta - width, 0
-    above beta; 1 everywhere when beta is inf);
+    ``d = y[toggle]`` is the toggle distance, ``l = y[scaled]`` (default: the toggle) a length of a distance-toggled task (Appx. A-III), s the
+    C1 smooth step (1 below beta - width, 0 above beta; 1 everywhere when beta is inf);
     ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
     mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
     task spaces to hand-space units (power 2 on S^2/S^1, so their weight is about that of a
@@ -344,60 +329,11 @@ class ScaledToggleWeight(Weight):
         return jnp.where(on, self.scale, 0.0).reshape(1, 1)
 
 
-@pytree
-class ToggledBarrierMetric(Metric):
-    """Eq. 12 on the first coordinate of (x, d) in R^2, unit metric on the toggle distance d:
-    Gamma(ydot, ydot) = (-a / (2 x^(b+1)) xdot^2, 0) (x floored at ``x_min``)."""
-
-    a: Array
-    b: Array
-    x_min: float = static(default=1e-4)
-    coords: str = static(default="embedding")
-
-    def _l(self, y: Array) -> Array:
-        x = jnp.maximum(y[0], self.x_min)
-        return self.a / (self.b * x**self.b)
-
-    def matrix(self, y: Array) -> Array:
-        return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
-
-    def solve(self, y: Array, f: Array) -> Array:
-        return f * jnp.stack([jnp.exp(-self._l(y)), jnp.ones(())])
-
-    def geodesic(self, y: Array, ydot: Array) -> Array:
-        x = jnp.maximum(y[0], self.x_min)
-        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * ydot[0] ** 2, jnp.zeros(())])
-
-    def kinetic(self, y: Array, ydot: Array) -> Array:
-        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * ydot[0] ** 2
-
-
-@pytree
-class GatedBarrierWeight(Weight):
-    """w = diag(gate * scale * s((beta_d - d) / width), 0) while xdot < 0 and 0 < x < beta
-    (eq. 13 on x, distance-toggled by d, gated by the state machine's ``group``; off where
-    the constraint is already violated, x <= 0, which the toggle may enter)."""
-
-    gate: Array
-    beta: Array
-    beta_d: Array
-    width: Array
-    scale: Array
-    group: str = static(default="above")
-    coords: str = static(default="embedding")
-
-    def __call__(self, y: Array, ydot: Array) -> Array:
-        on = (ydot[0] < 0.0) & (y[0] < self.beta) & (y[0] > 0.0)
-        s = _step((self.beta_d - y[1]) / self.width)
-        w = jnp.where(on, self.gate * self.scale * s, 0.0)
-        return jnp.diag(jnp.stack([w, jnp.zeros(())]))
-
-
 # -- grasp azimuth ---------------------------------------------------------------------------
 class GraspSelector:
     """Chooses the grasp azimuth phi around the rim (the rim point where the hand closes).
 
-    Candidates: ``n`` azimuths evenly spaced around the rim.
+    Candidates: ``n`` azimuths evenly spaced around the rim, each with both closing signs.
     For each, the hand (its own spheres, both fingers' and link 7's) is placed at the grasp
     pose (hand centre on the rim, approach axis down, closing direction radial) and its
     clearance to every box is computed. Candidates clearing by at least ``clearance_ok`` are
@@ -438,8 +374,7 @@ class GraspSelector:
         self.mug_height = float(mug_height)
 
     def clearances(self, mug_base: Array, azimuths: Array) -> Array:
-        """(n,) hand-box clearance at the grasp pose for unit azimuths (n, 2) (the hand is
-        symmetric about its closing axis to within a few mm, so one closing sign is checked)."""
+        """(n,) hand-box clearance at the grasp pose for unit azimuths (n, 2), best sign."""
 
         def one(u, sign):
             y = jnp.concatenate([sign * u, jnp.zeros(1)])
@@ -455,7 +390,9 @@ class GraspSelector:
             d = jnp.where(qmax > 0.0, outside, qmax) - self.radii[None]
             return jnp.min(d)
 
-        return jax.vmap(lambda u: one(u, 1.0))(azimuths)
+        plus = jax.vmap(lambda u: one(u, 1.0))(azimuths)
+        minus = jax.vmap(lambda u: one(u, -1.0))(azimuths)
+        return jnp.maximum(plus, minus)
 
     def choose(
         self,
@@ -486,7 +423,7 @@ class GraspSelector:
 
 
 # -- mug maps ------------------------------------------------------------------------------
-_KINDS = ("above", "rim", "axis", "angle", "around", "along", "floor")
+_KINDS = ("above", "rim", "axis", "angle", "around", "along")
 
 
 @pytree
@@ -514,11 +451,6 @@ class HandMugMap(Map):
     - ``"around"``: (w / |w|, |w|) in S^2 x R;
     - ``"along"``: ((w_x, w_y) / rho, d_rim, rho) in S^1 x R^2 (rho scales the weight, so the
       damping stays bounded where the hand passes over the mug axis);
-    - ``"floor"``: (x, rho - R) in R^2 with x = w_z - h + relu_eps(rho - R): the hand's
-      height above the approach cone (apex plane h = ``offset`` above the rim over the rim
-      circle, widening at 45 degrees outside it; relu_eps the smoothed ramp), and its
-      horizontal distance outside the rim circle (the toggle): in mode 0 the hand comes
-      down onto the mug from above, never from the side under the rim level;
 
     with d_rim the (smoothed) distance of the hand centre to the rim circle.
     """
@@ -543,8 +475,6 @@ class HandMugMap(Map):
             return Product(Sphere(2), Euclidean(1))
         if self.kind == "along":
             return Product(Sphere(1), Euclidean(2))
-        if self.kind == "floor":
-            return Euclidean(2)
         return Euclidean(4)
 
     @property
@@ -579,23 +509,18 @@ class HandMugMap(Map):
             c, sn = self.azimuth[0], self.azimuth[1]
             yr = jnp.stack([c * y[0] + sn * y[1], -sn * y[0] + c * y[1], y[2]])
             return jnp.concatenate([yr, d_rim[None]])
-        if k == "floor":
-            e = rho - R
-            ramp = 0.5 * (e + geometry.smooth_norm(e[None], eps))
-            return jnp.stack([w[2] - self.offset + ramp, e])
         if k == "around":
             n = geometry.safe_norm(w)
             u = w / jnp.where(n > 0, n, 1.0)
             return jnp.concatenate([u, n[None]])
-        n = geometry.safe_norm(w[:2])  # exact: the point lies on S^1
-        u = jnp.where(n > 0, w[:2] / jnp.where(n > 0, n, 1.0), jnp.array([1.0, 0.0]))
+        u = w[:2] / rho
         return jnp.concatenate([u, d_rim[None], rho[None]])
 
 
 def _register_diagonal() -> None:
     from pbds.scenes.fast_tree import DIAGONAL_WEIGHTS
 
-    for c in (GatedToggleWeight, MovingToggleWeight, ScaledToggleWeight, GatedBarrierWeight):
+    for c in (GatedToggleWeight, MovingToggleWeight, ScaledToggleWeight):
         if c not in DIAGONAL_WEIGHTS:
             DIAGONAL_WEIGHTS.append(c)
 
@@ -680,9 +605,7 @@ def build_policy(
         tasks.Obstacle(box_map, D.box_barrier, weight=cw(D.beta_box), name="arm_vs_boxes"),
         tasks.Task(
             cup_map,
-            metric=MovingBarrierMetric(
-                jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])
-            ),
+            metric=MovingBarrierMetric(jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])),
             weight=MovingToggleWeight(jnp.asarray(D.beta_mug), jnp.asarray(D.constraint_weight)),
             name="arm_vs_mug",
         ),
@@ -729,46 +652,24 @@ def build_policy(
             name="grasp_completion",
         ),
     ]
-    if D.floor_height > 0:
-        children.append(
-            tasks.Task(
-                mug_map("floor", D.floor_height),
-                metric=ToggledBarrierMetric(
-                    jnp.asarray(D.floor_barrier[0]), jnp.asarray(D.floor_barrier[1])
-                ),
-                weight=GatedBarrierWeight(
-                    gate=jnp.asarray(1.0),
-                    beta=jnp.asarray(D.floor_beta),
-                    beta_d=jnp.asarray(D.floor_toggle),
-                    width=jnp.asarray(D.floor_width),
-                    scale=jnp.asarray(D.constraint_weight),
-                    group="above",
-                ),
-                name="approach_floor",
-            )
-        )
     q_mid = (lo + hi) / 2
 
     def posture(q):
         return 0.5 * D.posture_gain * jnp.sum((q - q_mid) ** 2)
 
     root = [
-        tasks.Damping(
-            maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"
-        ),
+        tasks.Damping(maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"),
         tasks.JointLimit(lo, hi, D.joint_barrier, weight=cw(D.beta_joint), name="joint_limits"),
         Node(kin, children, name="kinematics"),
     ]
     if D.posture_gain > 0:
-        root.insert(
-            1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture")
-        )
+        root.insert(1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture"))
     policy = Policy(Euclidean(n), root)
     info = {
-        "box_pairs": len(pairs),
+        "box_pairs": int(len(pairs)),
         "box_pairs_unpruned": int(len(moving) * len(boxes)),
-        "mug_pairs": len(moving),
-        "self_pairs": len(sc),
+        "mug_pairs": int(len(moving)),
+        "self_pairs": int(len(sc)),
         "joint_limits": 2 * n,
         "num_tasks": int(sum(t.batch or 1 for t in policy.tasks)),
     }
@@ -810,16 +711,12 @@ def set_inputs(
             return replace(x, base=mug_base, azimuth=azimuth)
         if isinstance(x, SphereCupDistances):
             return replace(x, base=mug_base, velocity=mug_velocity)
-        if isinstance(x, (GatedToggleWeight, GatedBarrierWeight)) and x.group != "always":
+        if isinstance(x, GatedToggleWeight) and x.group != "always":
             return replace(x, gate=on_above if x.group == "above" else 1.0 - on_above)
         return x
 
     return jax.tree_util.tree_map(
-        visit,
-        policy,
-        is_leaf=lambda x: isinstance(
-            x, (HandMugMap, SphereCupDistances, GatedToggleWeight, GatedBarrierWeight)
-        ),
+        visit, policy, is_leaf=lambda x: isinstance(x, (HandMugMap, SphereCupDistances, GatedToggleWeight))
     )
 
 

@@ -2,23 +2,30 @@ r"""Robust constraint weighting and the safe rollout mode.
 
 Which mode to pick
 ------------------
-- ``pbds.rollout`` (fixed-step RK4, 4 policy calls per step) is the default and is safe when
-  ``dt`` respects :func:`fixed_step_bound` for the scene: the barrier's stiffness
-  ``lambda = 2 |Gamma(x)| |xdot|`` times ``dt`` must stay inside RK4's stability interval
-  (``lambda dt < 2.78``) and a step must not cross the remaining clearance. With the
-  stiffness-bounded weight below this holds for all distances in ordinary scenes at
-  ``dt <= 0.02``; fast starts close to an obstacle (say 0.1 away at 5 m/s) and huge gains
-  need far smaller steps.
-- :func:`rollout` here (adaptive Dormand-Prince 5(4) with error control and a barrier guard,
-  on the same output grid) is the mode to pick for anything run unattended, for fast
-  approaches, moving obstacles, extreme barrier parameters or gains, and whenever ``dt`` is
-  chosen for the caller's convenience rather than from the bound. It costs 8 policy calls
-  per output sample in free space (7 stages plus the sample's diagnostics; 1.6-2x the
-  default's 5) and more only where the dynamics need it: near an active barrier the step
-  shrinks to what the error tolerance and the guard require (measured in
-  ``pbds.bench.robustness``). A step is never accepted if it is non-finite or if it shrinks
-  any constraint distance to less than ``guard`` times its value at the start of the step,
-  so no accepted state lies inside an obstacle.
+- ``pbds.rollout`` (fixed-step RK4, 5 policy evaluations per sample) is the default. It is
+  safe when ``dt`` resolves the barrier's stiffness ``lambda = 2 |Gamma(x)| |xdot|``
+  (RK4 is stable for ``lambda dt < 2.78``) and no step crosses the remaining clearance; see
+  :func:`fixed_step_bound`. With the stiffness-bounded weight below, a robot pressed into a
+  notch, pocket or wedge stays integrable at every dt that resolves ``2 sqrt(G_ref w_o p)``
+  (p the attractor's push, e.g. dt <= 0.03 for a goal 15 away with Phi = d^2). Fast
+  approaches (say 5 cm at 8 m/s: dt < 1e-3), starts or disturbances close to a surface with
+  a push, very stiff barriers (small a, large b), huge gains and moving obstacles are not
+  covered by any fixed step chosen in advance: measured on the 1,008 scenes of
+  ``pbds.bench.robustness`` at dt = 0.02, the fixed step leaves 31 runs non-finite, 3 runs
+  inside an obstacle and 59 above the speed bound.
+- :func:`rollout` here is the mode to pick for anything run unattended and whenever dt was
+  chosen for the output rather than from the bound: same interface and output grid, inside
+  adaptive Dormand-Prince 5(4) with error control and a barrier guard. A sub-step is never
+  accepted if it is non-finite or shrinks any constraint distance below ``guard`` times its
+  value at the sub-step's start, so no accepted state lies inside an obstacle. Cost: 7 stage
+  evaluations plus the sample's diagnostics (energy, distances) per sub-step, against RK4's
+  4 + 1 per sample; in free space one sub-step per sample (1.6x the default), more only
+  where the dynamics need it. On the same 1,008 scenes: 1.13 sub-steps per sample on average
+  (at most 394 in one sample interval), 187 s against 68 s for the fixed step (both
+  including compilation), and zero failures.
+- A start inside an obstacle raises ``ConstraintViolationError``; an ill-posed policy
+  ((A2) fails) raises ``IllPosedPolicyError`` at the first such sample, before any NaN it
+  leads to; an exhausted sub-step budget raises ``NonFiniteError`` (``on_error="raise"``).
 
 The policy fix (why the paper's weight blows up in notches)
 -----------------------------------------------------------
@@ -32,13 +39,25 @@ tasks' weight along the normal) gives ``xdot ~ -sqrt(2 w_o p / a) x^((b+1)/2)``,
 :func:`lyapunov`), but their stiffness along that solution, ``2 G |xdot| ~ sqrt(2 a w_o p)
 x^(-3/2)``, grows without bound, so every fixed step size eventually leaves RK4's stability
 interval: the notch blow-up happens at a clearance proportional to ``dt^(2/3)``, i.e. at every
-dt, only later for smaller dt.
+dt, only later for smaller dt. Measured (two unit circles 1.6 apart, a 74-degree notch, the
+goal 5.6 behind it, start 3.4 in front): blow-up at t = 6.2, 8.4, 9.0, 11.1 s for dt = 2e-3,
+1e-3, 5e-4, 2.5e-4, at clearances 0.0144, 0.0094, 0.0061, 0.0039 (ratio 0.65 per halving;
+2^(-2/3) = 0.63);
+followed by this module's adaptive integrator the continuous solution reaches 4.8e-3,
+1.1e-3, 5.0e-4 at t = 10, 20, 30 s (the 1/t^2 law) at a cost of 700,000 sub-steps for 30 s.
+In the wider notches tried (normals' inner product 0.28 and 0.68 instead of -0.28) RK4
+parks at a discrete pseudo-equilibrium at clearance ~ dt^(2/3) (0.032 at dt = 0.01, 0.011
+at 0.002) that the continuous dynamics do not have: they creep on as above.
 
 :class:`BarrierWeight` weights an active constraint by ``w = 1 + G(x) / G_ref`` (capped at
 ``max_weight`` for conditioning) instead of 1: the same as eq. 13 where ``G << G_ref`` (far
 from the surface, where the paper's behaviour is kept), growing in proportion to the
 barrier's own Christoffel symbol near it. The creep stiffness is then bounded at every
-distance by ``2 sqrt(G_ref w_o p)``. The weighted kinetic energy
+distance by ``2 sqrt(G_ref w_o p)``, and the creep itself slows to ``x ~ t^(-1/b)`` (same
+notch: clearance 0.060, 0.041, 0.033 at t = 10, 20, 30 s, 716 sub-steps for 30 s; fixed-step
+RK4 stable at every dt tried from 0.002 to 0.05). Fig. 5c and the
+local-minima benchmark keep their results (50/50 and 200/200 plus the four traps). The
+weighted kinetic energy
 
     E = sum_i 1/2 w_i |ydot_i|^2 + sum_i Phi_i
 
@@ -66,6 +85,7 @@ from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.maps.base import Map
 from pbds.policy import Node, _leaf_chart_jet, push_jet, validate_state
 from pbds.rollout import Trajectory, _check_start, _finish, _scheme, _steps, task_values
+from pbds.tasks import components as _components
 from pbds.tasks.components import BarrierMetric, Weight
 from pbds.tasks.task import Task
 
@@ -89,8 +109,10 @@ STIFFNESS_REF = 30.0
 """Default G_ref: the barrier's weight is 1 + G(x)/G_ref, G = a / (2 x^(b+1)) = -Gamma.
 
 For the (2, 2) barrier w = 2 at x = 0.32 and w = 1.03 at x = 1. Chosen so that the paper's
-Fig. 5c and the local-minima benchmark keep their results while the creep stiffness
-2 sqrt(G_ref w_o p) allows dt = 0.02 for pushes p up to ~45 (numbers in docs of the bench)."""
+Fig. 5c and the local-minima benchmark keep their results (G_ref = 3 and 10 cost Fig. 5c its
+acceptance or changed routes markedly, 100 halves the admissible step) while the creep
+stiffness 2 sqrt(G_ref w_o p) admits dt = 0.02 for pushes p up to ~80 (a goal ~40 away with
+Phi = d^2)."""
 
 MAX_WEIGHT = 1e8
 """Cap of the constraint weight: keeps sum J^T W J well inside the rcond limits (1e-10)."""
@@ -106,66 +128,74 @@ def stiffness_reference(a: float, b: float, stiffness: float = STIFFNESS_REF) ->
     return float(max(stiffness, b / (2.0 * a ** (1.0 / b))))
 
 
-@pytree
-class BarrierWeight(Weight):
-    """Eq. 13's toggle times ``min(1 + G(x) / g_ref, max_weight)``, G = a / (2 x^(b+1)).
+if hasattr(_components, "BarrierWeight"):  # the engine's default weight (same class)
+    BarrierWeight = _components.BarrierWeight
+else:  # until the engine adopts it: the same definition here
 
-    ``smooth=False``: on while xdot < 0 and x < beta (eq. 13). ``smooth=True``: the C1 toggle
-    of ``tasks.SmoothToggleWeight`` (widths ``v_width``, ``x_width``). See the module
-    docstring for why the factor is there.
-    """
+    @pytree
+    class BarrierWeight(Weight):
+        """Eq. 13's toggle times ``min(1 + G(x) / g_ref, max_weight)``, G = a / (2 x^(b+1)).
 
-    a: Array
-    b: Array
-    beta: Array
-    g_ref: Array
-    max_weight: Array
-    v_width: Array
-    x_width: Array
-    smooth: bool = static(default=False)
-    x_min: float = static(default=1e-12)
-    coords: str = static(default="embedding")
+        ``smooth=False``: on while xdot < 0 and x < beta (eq. 13). ``smooth=True``: the C1 toggle
+        of ``tasks.SmoothToggleWeight`` (widths ``v_width``, ``x_width``). See the module
+        docstring for why the factor is there.
+        """
 
-    def factor(self, x: Array) -> Array:
-        """The distance-dependent factor ``min(1 + G(x)/g_ref, max_weight)``."""
-        x = jnp.maximum(x, self.x_min)
-        G = 0.5 * self.a / x ** (self.b + 1.0)
-        return jnp.minimum(1.0 + G / self.g_ref, self.max_weight)
+        a: Array
+        b: Array
+        beta: Array
+        g_ref: Array
+        max_weight: Array
+        v_width: Array
+        x_width: Array
+        smooth: bool = static(default=False)
+        x_min: float = static(default=1e-12)
+        coords: str = static(default="embedding")
 
-    def toggle(self, y: Array, ydot: Array) -> Array:
-        if not self.smooth:
-            return jnp.where((ydot[0] < 0.0) & (y[0] < self.beta), 1.0, 0.0)
+        def factor(self, x: Array) -> Array:
+            """The distance-dependent factor ``min(1 + G(x)/g_ref, max_weight)``."""
+            x = jnp.maximum(x, self.x_min)
+            G = 0.5 * self.a / x ** (self.b + 1.0)
+            ratio = jnp.where(jnp.isinf(self.g_ref), 0.0, G / self.g_ref)  # g_ref = inf: eq. 13
+            return jnp.minimum(1.0 + ratio, self.max_weight)
 
-        def step(t):
-            t = jnp.clip(t, 0.0, 1.0)
-            return t * t * (3.0 - 2.0 * t)
+        def toggle(self, y: Array, ydot: Array) -> Array:
+            if not self.smooth:
+                return jnp.where((ydot[0] < 0.0) & (y[0] < self.beta), 1.0, 0.0)
 
-        finite = jnp.isfinite(self.beta)
-        sx = jnp.where(finite, step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0)
-        return step(-ydot[0] / self.v_width) * sx
+            def step(t):
+                t = jnp.clip(t, 0.0, 1.0)
+                return t * t * (3.0 - 2.0 * t)
 
-    def __call__(self, y: Array, ydot: Array) -> Array:
-        on = self.toggle(y, ydot)
-        # where() keeps the (possibly huge) factor out of switched-off tasks entirely
-        return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)
+            finite = jnp.isfinite(self.beta)
+            sx = jnp.where(
+                finite, step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
+            )
+            return step(-ydot[0] / self.v_width) * sx
+
+        def __call__(self, y: Array, ydot: Array) -> Array:
+            on = self.toggle(y, ydot)
+            # where() keeps the (possibly huge) factor out of switched-off tasks entirely
+            return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)
 
 
 def Obstacle(
     map: Map,
     barrier: tuple[float, float] = (2.0, 2.0),
     beta: float = np.inf,
-    weight: str = "toggle",
+    weight: str | Weight = "toggle",
     smooth_width: tuple[float, float] = (0.05, 0.1),
+    name: str = "obstacle",
     stiffness: float = STIFFNESS_REF,
     max_weight: float = MAX_WEIGHT,
-    name: str = "obstacle",
 ) -> Task:
     """``tasks.Obstacle`` with the stiffness-bounded weight (the proposed engine default).
 
     Same metric (eq. 12, log form), zero potential and dissipation, and the toggle of eq. 13
     (``weight="toggle"``) or its C1 variant (``"smooth"``), multiplied by
     ``min(1 + G(x) / G_ref, max_weight)`` with ``G_ref = stiffness_reference(a, b, stiffness)``.
-    ``stiffness=np.inf`` recovers the paper's weight exactly.
+    ``stiffness=np.inf`` recovers the paper's weight exactly; a ``Weight`` instance as
+    ``weight`` is used as given (as ``tasks.Obstacle`` does).
     """
     if map.codomain.dim != 1:
         raise DomainError("Obstacle needs a distance map (1-D task manifold)")
@@ -173,6 +203,8 @@ def Obstacle(
     metric = BarrierMetric(a, b)  # validates a, b
     if not beta > 0:
         raise DomainError(f"activation distance beta must be > 0, got {beta}")
+    if isinstance(weight, Weight):
+        return Task(map, metric, None, None, weight, name)
     if weight not in ("toggle", "smooth"):
         raise DomainError(f"weight must be 'toggle' or 'smooth', got {weight!r}")
     vw, xw = (float(v) for v in smooth_width)
@@ -210,8 +242,10 @@ def fixed_step_bound(
       ``speed * a^(-1/b) (2 (b + 1))^((b+1)/b) e^(-(b+1)/b)`` otherwise, and a step must not
       cross the clearance: ``dt < clearance / speed``.
 
-    Returns ``min(RK4_STABILITY / lambda_max, clearance / (2 speed))``. A rough guide, not a
-    guarantee (several barriers couple); the safe :func:`rollout` needs no such choice.
+    A start at rest close to a surface with a push is an approach too (``speed`` = what one
+    step gains, push * dt). Returns ``min(RK4_STABILITY / lambda_max, clearance / (2 speed))``.
+    A rough guide, not a guarantee (several barriers couple, the weights share the normal);
+    the safe :func:`rollout` needs no such choice.
     """
     a, b = (float(v) for v in barrier)
     bounds = []
@@ -372,7 +406,7 @@ def _dp5_step(policy, chart, q, qd, t, h):
     return y1[:m], y1[m:], err, conds[0]
 
 
-@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9, 10))
+@functools.partial(jax.jit, static_argnums=(3, 10))
 def _safe_core(
     policy: Any,
     x0: Array,
@@ -499,7 +533,7 @@ def _safe_core(
     return (*bx[:6], *bs, *bx[6:])
 
 
-_SAFE_DEFAULTS = {"rtol": 1e-8, "atol": 1e-10, "guard": 0.5, "max_substeps": 20_000}
+_SAFE_DEFAULTS = {"rtol": 1e-6, "atol": 1e-8, "guard": 0.5, "max_substeps": 20_000}
 
 
 def _scheme_index(M: Any, charts: Any) -> int:
@@ -594,14 +628,14 @@ def rollout(
     return (traj, stats) if return_stats else traj
 
 
-@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9))
+@functools.partial(jax.jit, static_argnums=(3,))
 def _safe_batch(policy, X0, V0, n, dt, fixed, rtol, atol, guard, max_substeps):
     return jax.vmap(
         lambda a, b: _safe_core(policy, a, b, n, dt, fixed, rtol, atol, guard, max_substeps)
     )(X0, V0)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 6, 7, 8, 9))
+@functools.partial(jax.jit, static_argnums=(3,))
 def _safe_policies(policies, X0, V0, n, dt, fixed, rtol, atol, guard, max_substeps):
     return jax.vmap(
         lambda p, a, b: _safe_core(p, a, b, n, dt, fixed, rtol, atol, guard, max_substeps)

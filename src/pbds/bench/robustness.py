@@ -1,18 +1,20 @@
 """Robustness stress suite: generated adversarial scenes, rolled out, counted per class.
 
-Scenes: ``pbds.bench.stress_scenes`` (9 classes on R^2 and S^2; ``n_per_class`` of each,
-``quick`` 8). Every scene is rolled out in three configurations:
+Scenes: ``pbds.bench.stress_scenes`` (9 classes on R^2 and S^2; ``n_per_class`` = 56 of
+each, 1,008 scenes; ``quick``: 7 of each, 126 scenes). Every scene is rolled out in three
+configurations:
 
 - ``recommended``: the stiffness-bounded constraint weight (``pbds.safe.Obstacle``, the
   proposed default) and the safe rollout mode (``pbds.safe.rollout``): what the docs
   recommend for unattended use, and what the acceptance counts are about;
 - ``fixed-step``: the same policy with the default fixed-step RK4 (``pbds.rollout``);
-- ``paper``: eq. 13's weight (``tasks.Obstacle`` as the paper writes it) with fixed-step RK4.
+- ``paper``: eq. 13's weight (w = 1 while approaching: ``pbds.safe.Obstacle(...,
+  stiffness=np.inf)``, identical to today's ``tasks.Obstacle``) with fixed-step RK4.
 
-All at the scene's dt (0.02) and duration (40 s; 50 s for extreme gains, 10 s for the
-degenerate class). Time-varying scenes (moving obstacles) use the same RK4 scheme with time
-as ``pbds.rollout`` (which has no time argument). Scenes of one structure are stacked into
-one pytree and rolled out in one vmapped scan.
+All at the scene's dt (0.02) and duration (40 s; 10 s for the degenerate class).
+Time-varying scenes (moving obstacles) use the same RK4 scheme with time as ``pbds.rollout``
+(which has no time argument). Scenes of one structure are stacked into one pytree and rolled
+out in vmapped scans, in chunks of ``CONFIG["chunk"]``.
 
 Counts per class and configuration:
 
@@ -27,7 +29,8 @@ Counts per class and configuration:
 - ``goal_or_rest``: the last sample within ``goal_tolerance`` of the goal, or at rest
   (speed below ``rest_speed``); ``unsettled`` counts the others;
 - ``ill_posed``: rollouts in which (A2) failed (rcond <= the policy's limit) - expected for
-  every ``degenerate`` scene, where the default rollout raises IllPosedPolicyError;
+  every ``degenerate`` scene, where a rollout must raise IllPosedPolicyError - and
+  ``flag_first``: those flagged no later than their first non-finite sample;
 - for the safe mode, the sub-steps per sample (mean and max) and wall time.
 """
 
@@ -52,12 +55,13 @@ __all__ = ["CONFIG", "CONFIGURATIONS", "evaluate", "format_table", "run", "run_s
 
 CONFIGURATIONS = ("recommended", "fixed-step", "paper")
 CONFIG: dict[str, Any] = {
-    "n_per_class": 60,
-    "quick_per_class": 8,
+    "n_per_class": 56,
+    "quick_per_class": 7,
     "goal_tolerance": 0.05,
     "rest_speed": 1e-2,
     "moving_bound_factor": 2.0,
     "safe_options": dict(safe._SAFE_DEFAULTS),
+    "chunk": 32,
 }
 
 
@@ -132,31 +136,45 @@ def run_scenes(
         groups.setdefault(_group_key(s), []).append(i)
     records: dict[str, list[Any]] = {c: [None] * len(scenes) for c in configurations}
     timing: dict[str, float] = dict.fromkeys(configurations, 0.0)
-    for key, idx in groups.items():
+    chunk = int(CONFIG["chunk"])
+    for key, idx_all in groups.items():
         _, moving, _, duration, dt = key
-        sub = [scenes[i] for i in idx]
-        X0 = jnp.asarray(np.stack([s.start for s in sub]))
-        V0 = jnp.asarray(np.stack([s.v0 for s in sub]))
         n = max(1, round(duration / dt))
-        for conf in configurations:
-            form = "paper" if conf == "paper" else "fixed"
-            stacked = _stack([ss.build_policy(s, form) for s in sub])
-            E0 = np.asarray(_energies(stacked, X0, V0))
-            t0 = time.perf_counter()
-            stats = None
-            if conf == "recommended":
-                traj, stats = safe.rollout_policies(
-                    stacked, X0, V0, duration, dt, on_error="return", return_stats=True, **opts
-                )
-                outs = (traj.x, traj.v, traj.rcond)
-            else:
-                o = _fixed_step(stacked, X0, V0, n, float(dt), bool(moving))
-                outs = (np.asarray(o[0]), np.asarray(o[1]), np.asarray(o[5]))
-            timing[conf] += time.perf_counter() - t0
-            x, v, rc = (np.asarray(a) for a in outs)
-            for j, i in enumerate(idx):
-                st = None if stats is None else {k: a[j] for k, a in stats.items()}
-                records[conf][i] = evaluate(scenes[i], x[j], v[j], rc[j], float(E0[j]), st)
+        # fixed-size chunks (the last one padded with repeats): one compilation per structure,
+        # and a vmapped safe rollout only waits for the slowest of its chunk
+        size = -(-len(idx_all) // -(-len(idx_all) // chunk))  # equal chunks of <= chunk
+        for lo in range(0, len(idx_all), size):
+            idx = idx_all[lo : lo + size]
+            sub = [scenes[i] for i in idx]
+            sub += [sub[0]] * (size - len(sub))
+            X0 = jnp.asarray(np.stack([s.start for s in sub]))
+            V0 = jnp.asarray(np.stack([s.v0 for s in sub]))
+            for conf in configurations:
+                form = "paper" if conf == "paper" else "fixed"
+                stacked = _stack([ss.build_policy(s, form) for s in sub])
+                E0 = np.asarray(_energies(stacked, X0, V0))
+                t0 = time.perf_counter()
+                stats = None
+                if conf == "recommended":
+                    traj, stats = safe.rollout_policies(
+                        stacked,
+                        X0,
+                        V0,
+                        duration,
+                        dt,
+                        on_error="return",
+                        return_stats=True,
+                        **opts,
+                    )
+                    outs = (traj.x, traj.v, traj.rcond)
+                else:
+                    o = _fixed_step(stacked, X0, V0, n, float(dt), bool(moving))
+                    outs = (np.asarray(o[0]), np.asarray(o[1]), np.asarray(o[5]))
+                timing[conf] += time.perf_counter() - t0
+                x, v, rc = (np.asarray(a) for a in outs)
+                for j, i in enumerate(idx):
+                    st = None if stats is None else {k: a[j] for k, a in stats.items()}
+                    records[conf][i] = evaluate(scenes[i], x[j], v[j], rc[j], float(E0[j]), st)
     return {"records": records, "timing": timing}
 
 
@@ -196,7 +214,11 @@ def evaluate(
     final_speed = float(speed[last])
     goal = (not nonfinite) and err < CONFIG["goal_tolerance"]
     rest = (not nonfinite) and final_speed < CONFIG["rest_speed"]
-    ill_posed = bool(np.any(rcond <= 1e-10))
+    flagged = rcond <= 1e-10
+    ill_posed = bool(np.any(flagged))
+    n = len(x)
+    k_flag = int(np.argmax(flagged)) if ill_posed else n
+    k_nan = int(np.argmax(~finite)) if nonfinite else n
     # without a damping task neither the speed bound nor convergence is claimed
     applies = not scene.degenerate
     rec = {
@@ -217,7 +239,9 @@ def evaluate(
         "final_error": err,
         "final_speed": final_speed,
         "ill_posed": ill_posed,
-        "silent_failure": nonfinite and not ill_posed,
+        # (A2) detected no later than the first non-finite sample: the error a rollout with
+        # on_error="raise" reports names the cause
+        "flag_first": ill_posed and k_flag <= k_nan,
     }
     if stats is not None:
         rec["substeps_mean"] = float(np.mean(stats["accepted"] + stats["rejected"]))
@@ -241,7 +265,7 @@ def summarize(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "unsettled": sum(r["goal_or_rest"] is False for r in records),
         "claims": sum(r["goal_or_rest"] is not None for r in records),
         "ill_posed": sum(r["ill_posed"] for r in records),
-        "silent_failure": sum(r["silent_failure"] for r in records),
+        "flag_first": sum(r["flag_first"] for r in records),
     }
     ratios = [
         r["max_speed"] / r["speed_bound"]
@@ -331,16 +355,16 @@ def format_table(result: dict[str, Any]) -> str:
             "recommended": "Recommended: stiffness-bounded weight + safe rollout "
             "(`pbds.safe.Obstacle`, `pbds.safe.rollout`)",
             "fixed-step": "Stiffness-bounded weight + default fixed-step RK4 (`pbds.rollout`)",
-            "paper": "Paper's eq. 13 weight (`tasks.Obstacle`) + default fixed-step RK4",
+            "paper": "Paper's eq. 13 weight (w = 1 while approaching) + default fixed-step RK4",
         }[conf]
         s = result["summary"][conf]
         extra = "recommended" == conf and "substeps_mean" in s["all"]
         head = (
             "| class | scenes | NaN/inf | inside (runs / samples) | min clearance |"
             " over speed bound | max speed / bound | goal | rest | goal or rest |"
-            " (A2) flagged | silent failure |"
+            " (A2) flagged (before any NaN) |"
         )
-        sep = "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        sep = "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
         if extra:
             head += " sub-steps per sample (mean / max) |"
             sep += "---:|"
@@ -360,8 +384,7 @@ def format_table(result: dict[str, Any]) -> str:
                 str(r["goal"]) if claims else na,
                 str(r["rest"]) if claims else na,
                 f"{r['goal_or_rest']} / {r['claims']}" if claims else na,
-                str(r["ill_posed"]),
-                str(r["silent_failure"]),
+                f"{r['ill_posed']} ({r['flag_first']})",
             ]
             if extra:
                 cells.append(f"{r['substeps_mean']:.2f} / {r['substeps_max']}")
@@ -374,9 +397,9 @@ def format_table(result: dict[str, Any]) -> str:
         "derived); plus 2 x the fastest obstacle's speed with moving obstacles (empirical). "
         "Goal: within 0.05 at the end; rest: final speed < 0.01 (goal or rest counted over the "
         "scenes that claim it). The degenerate class violates (A2) on purpose (no damping "
-        "task): every run must be flagged (the default rollout raises IllPosedPolicyError) and "
-        "none may fail silently (NaN without the flag); speed bound and convergence are not "
-        "claimed there.",
+        "task, start at rest): every run must be flagged before any NaN, so that a rollout "
+        "raises IllPosedPolicyError; speed bound and convergence are not claimed there. "
+        "Elsewhere a flag only follows a blow-up (inf in the summed metric).",
     ]
     return "\n".join(lines)
 

@@ -24,7 +24,7 @@ Classes (``CLASSES``), each on ``"R2"`` and ``"S2"``:
   uniform) and ``b`` in 1.2..6.
 - ``extreme_gain``: a layout of the classes above with attractor gain k in 0.1..100 (Phi =
   k y^2) and damping gain in 1..min(300, 10 k) (log uniform; the bound keeps the overdamped
-  time constant below 5 s so that the 50 s of these scenes suffice to settle).
+  time constant below 5 s so that the scenes' 40 s suffice to settle).
 - ``many_constraints``: 12-24 overlapping circles forming a closed cage around the start
   (goal outside: the robot must come to rest against many active constraints) or a long wall
   between start and goal.
@@ -32,12 +32,19 @@ Classes (``CLASSES``), each on ``"R2"`` and ``"S2"``:
   attractor alone has rank 1); the expected outcome is a loud ``IllPosedPolicyError``, never
   a silent NaN.
 
-Planar layouts are in metres (circle radii 0.5-1.5). On S^2 the same layouts are drawn in
-the tangent plane at a random point, scaled by ``S2_SCALE`` and wrapped onto the sphere by
-the exponential map; circles become balls centred on the sphere (ambient distance), walls
-become thin slabs through the centre of the sphere, moving circles move along great circles.
+Planar layouts are in metres (circle radii 0.3-1.5), randomly rotated and shifted. On S^2
+the same layouts are drawn in the tangent plane at a random point, scaled by ``S2_SCALE``
+and wrapped onto the sphere by the exponential map; circles become balls centred on the
+sphere (ambient distance), walls thin slabs centred on the sphere with the radial direction
+in their plane, moving circles move along great circles.
 Distances of ``fast_approach`` (clearance, speed) are absolute on both manifolds.
-All constraints use beta = infinity (the speed bound of ``pbds.safe.speed_bound`` needs it).
+Families have fixed sizes (``K_CIRCLES``, ``K_BOXES``, ``K_MOVING``) so that scenes stack into
+one pytree; unused members are parked 1000 away (on S^2: moving balls of radius 1e-3 at the
+centre of the sphere). Every constraint has beta = ``BETA`` = 100: beyond every scene's
+extent, so that it acts as beta = infinity on the real obstacles (the speed bound of
+``pbds.safe.speed_bound`` needs that: no constraint switches on at x = beta) while the parked
+ones stay off (with beta = infinity a parked obstacle would switch on whenever the robot
+moves towards it and add a unit-weight row to the least squares).
 """
 
 from __future__ import annotations
@@ -53,7 +60,7 @@ import numpy as np
 from pbds import manifolds, maps, tasks
 from pbds._pytree import pytree, static
 from pbds.policy import Policy, pinv_solve, push_jet
-from pbds.tasks.components import BarrierMetric, Potential, ToggleWeight
+from pbds.tasks.components import Potential
 
 __all__ = [
     "CLASSES",
@@ -89,6 +96,7 @@ K_MOVING = 2
 DEFAULT_BARRIER = (2.0, 2.0)
 DEFAULT_GAIN = 1.0
 DEFAULT_DAMPING = 3.0
+BETA = 100.0
 _FAR = 1000.0
 
 
@@ -537,11 +545,10 @@ def _draw(cls, manifold, rng, name, key) -> StressScene:
             params["barrier"] = (float(10 ** rng.uniform(-3, 2)), float(rng.uniform(1.2, 6.0)))
         elif cls == "extreme_gain":
             # attractor gain k in 0.1..100, damping in 1..min(300, 10 k) (log uniform): the
-            # overdamped time constant damping / (2 k) stays <= 5 s, so 50 s suffice to settle
+            # overdamped time constant damping / (2 k) stays <= 5 s, so 40 s suffice to settle
             k = float(10 ** rng.uniform(-1, 2))
             params["gain"] = k
             params["damping"] = float(10 ** rng.uniform(0, np.log10(min(300.0, max(10 * k, 1.0)))))
-            params["duration"] = 50.0
         elif cls == "degenerate":
             # from rest: every constraint is off at t = 0, the attractor alone has rank 1
             params["degenerate"] = True
@@ -602,19 +609,23 @@ class ScaledSquare(Potential):
 
 def _obstacle(map_, barrier, formulation: str):
     if formulation == "paper":
-        return tasks.Obstacle(map_, barrier=barrier, beta=np.inf)
+        from pbds.safe import Obstacle
+
+        # exactly eq. 13 (w = 1 while approaching), independent of the engine's default
+        return Obstacle(map_, barrier=barrier, beta=BETA, stiffness=np.inf)
     if formulation == "fixed":
         from pbds.safe import Obstacle
 
-        return Obstacle(map_, barrier=barrier, beta=np.inf)
+        return Obstacle(map_, barrier=barrier, beta=BETA)
     raise ValueError(f"formulation must be 'paper' or 'fixed', got {formulation!r}")
 
 
 def build_policy(scene: StressScene, formulation: str = "fixed") -> Any:
     """The scene's policy: attractor Phi = k y^2 on the (smoothed) goal distance, damping on
     the whole manifold (absent for ``degenerate``), one constraint task per family (circles,
-    walls, moving circles); ``formulation="paper"`` uses eq. 13's weight (``tasks.Obstacle``),
-    ``"fixed"`` the stiffness-bounded weight (``pbds.safe.Obstacle``)."""
+    walls, moving circles); ``formulation="paper"`` uses eq. 13's weight,
+    ``"fixed"`` the stiffness-bounded weight (``pbds.safe.Obstacle``); both with beta =
+    ``BETA``."""
     M = manifolds.Euclidean(2) if scene.manifold == "R2" else manifolds.Sphere(2)
     ts: list[Any] = [
         tasks.Attractor(
@@ -753,6 +764,3 @@ class MovingObstaclePolicy:
 
     def chart_lyapunov(self, chart, q, qd):
         return self.base.chart_lyapunov(chart, q, qd)
-
-
-_ = (BarrierMetric, ToggleWeight)  # re-exported component types used by the weight classes

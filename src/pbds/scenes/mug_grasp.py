@@ -14,38 +14,45 @@ the obstacles, the mug motion and one compiled policy:
 - ``scene.evaluate(traj)``: the success figures of the scene file (exact geometry of our
   spheres against the boxes, the table and the open mug).
 
-The state machine (Appx. A-I) is explicit state, ``MugState(mode)``: mode 0 uses the
-above-mug attractor; it switches to mode 1 (axis alignment, grasp-angle alignment, grasp
-completion) once the mug moves no faster than ``mug_speed_threshold`` (0.02 m/s) and the hand
-centre is within ``switch_distance`` of the above-mug goal; mode 1 falls back to mode 0
-whenever the mug moves faster than the threshold again.
+The state machine (Appx. A-I) is explicit functional state, ``MugState`` (one array, carried
+through ``acceleration`` and the rollout scan, so rollouts stay jittable and vmap-able):
+mode 0 uses the above-mug attractor (and the approach floor); it switches to mode 1 (grasp
+completion) once the mug moves no faster than ``mug_speed_threshold`` (0.02 m/s), the hand
+centre is within ``switch_distance`` (2 cm) of the above-mug goal and the approach and
+closing directions are within ``switch_angle`` (10 deg) of their goals; mode 1 falls back to
+mode 0 whenever the mug moves faster than the threshold again. The state also holds the
+grasp azimuth (the rim point to grasp, chosen by ``GraspSelector`` from the mug position and
+the obstacles; re-chosen in mode 0 as the mug moves, frozen in mode 1).
+
+Control period ``dt`` = 0.01 s. Integration: classical RK4 per period, the mode held over the
+period (the policy is piecewise smooth in time between mode switches). Its barriers are
+resolved at this step: at dt = 0.005 the five scenarios succeed with the same final figures
+and minimum clearances within 1 mm.
 """
 
 from __future__ import annotations
 
-import collections
 import dataclasses
-import functools
 import time
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pbds import geometry
 from pbds.errors import ConstraintViolationError, DomainError, NonFiniteError, ShapeError
-from pbds.scenes.fast_tree import fast_terms
-from pbds.scenes.mug_motion import SplineMug, as_mug_motion
-from pbds.scenes.mug_tasks import (
-    GraspSelector,
-    MugDesign,
-    build_policy,
-    flatten_policy,
-    grasp_azimuth,
-    set_inputs,
+from pbds.scenes.mug_core import MugState, _core, trace_counts
+from pbds.scenes.mug_data import (
+    DT,
+    MUG_HEIGHT,
+    MUG_RADIUS,
+    SCENARIOS,
+    _scenario_motion,
+    scene_boxes,
 )
+from pbds.scenes.mug_motion import as_mug_motion
+from pbds.scenes.mug_tasks import MugDesign, flatten_policy, set_inputs
 
 __all__ = [
     "MUG_HEIGHT",
@@ -60,99 +67,6 @@ __all__ = [
 ]
 
 Array = jax.Array
-INCH, FOOT = 0.0254, 0.3048
-MUG_RADIUS = 0.04
-MUG_HEIGHT = 0.105
-DT = 0.01
-"""Control period of the scene [s]: the state machine and the mug input update at 100 Hz."""
-
-#: number of times each compiled function was traced (for no-retrace tests)
-trace_counts: collections.Counter[str] = collections.Counter()
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rx(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def scene_boxes() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
-    """Table and boxes 1-6 of the scene file: (name, centre (3,), R_world_box, half extents)."""
-    table_size = np.array([9.0, 12.0, 1.0]) * FOOT
-    table_corner = np.array([0.0, 0.0, -1.0]) * FOOT
-    small = np.array([5.25, 10.5, 5.0]) * INCH
-    large = np.array([10.75, 10.5, 5.0]) * INCH
-    h, w = 5.0 * INCH, 10.5 * INCH
-    boxes = [
-        ("table", table_corner + table_size / 2, np.eye(3), table_size),
-        ("box1", (0.2, 0.5, h / 2), _rz(np.pi / 4), small),
-        ("box2", (0.2, 0.5, 3 * h / 2), _rz(-np.pi / 8), small),
-        ("box3", (0.5, 0.2, w / 2), _rz(-np.pi / 10) @ _rx(np.pi / 2), small),
-        ("box4", (0.6, 0.7, w / 2), _rz(-np.pi / 3) @ _rx(np.pi / 2), small),
-        ("box5", (0.8, 0.4, h / 2), _rz(2 * np.pi / 10), large),
-        ("box6", (0.8, 0.4, 3 * h / 2), _rz(np.pi / 10), large),
-    ]
-    return [(n, np.asarray(c, float), np.asarray(R, float), np.asarray(s) / 2) for n, c, R, s in boxes]
-
-
-def _scenario_motion(k: int) -> tuple[Any, float]:
-    if k == 1:
-        return SplineMug.fixed((0.5, 0.5, 0.0)), 4.0
-    if k == 2:
-        return SplineMug.fixed((0.1, 0.2, 0.0)), 7.0
-    if k == 3:
-        m = SplineMug.warped(
-            (0.5, 5.0), (0.1, 0.2, 0.0), 0.1 * np.array([1.0, -0.5, 0.0]), (0.5, 0.55, 0.0),
-            (0.5, 5.0), (0.5, 5.0),
-        )
-        return m, 10.0
-    if k == 4:
-        m = SplineMug.warped(
-            (0.05, 5.0), (0.9, 0.35, 10 * INCH), 0.1 * np.array([-1.3, 0.5, 0.7]),
-            (0.45, 0.5, 0.0), (0.5, 5.0), (0.05, 5.0),
-        )
-        return m, 10.0
-    if k == 5:
-        m = SplineMug.warped(
-            (0.1, 5.0), (0.9, 0.9, 0.0), 0.1 * np.array([-1.0, -1.0, 3.0]), (0.1, 0.2, 0.0),
-            (0.3, 7.0), (0.1, 5.0),
-        )
-        return m, 15.0
-    raise DomainError(f"mug_grasp scenario must be 1..5, got {k!r}")
-
-
-SCENARIOS = (1, 2, 3, 4, 5)
-
-
-class MugState(NamedTuple):
-    """State of the two-state machine, packed in one array ``data`` (6,) (one argument of a
-    compiled call): ``mode`` 0 (above-mug attractor) or 1 (grasp), the grasp ``azimuth``
-    (unit (2,) horizontal vector from the mug axis to the grasp point, re-chosen in mode 0
-    whenever the mug has moved 2 mm since ``chosen_at``, frozen in mode 1) and
-    ``chosen_at`` (3,), the mug position of that choice."""
-
-    data: Any
-
-    @classmethod
-    def make(cls, mode: Any, azimuth: Any, chosen_at: Any) -> MugState:
-        m = jnp.reshape(jnp.asarray(mode, jnp.float64), (1,))
-        return cls(jnp.concatenate([m, jnp.asarray(azimuth), jnp.asarray(chosen_at)]))
-
-    @property
-    def mode(self) -> Any:
-        return jnp.asarray(self.data)[0].astype(jnp.int32)
-
-    @property
-    def azimuth(self) -> Any:
-        return jnp.asarray(self.data)[1:3]
-
-    @property
-    def chosen_at(self) -> Any:
-        return jnp.asarray(self.data)[3:6]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +92,12 @@ def _validate_boxes(obstacles: Any) -> list[tuple[str, np.ndarray, np.ndarray, n
     out = []
     for i, ob in enumerate(obstacles):
         if isinstance(ob, dict):
-            ob = (ob.get("name", f"box{i}"), ob["centre"], ob.get("R", np.eye(3)), ob["half_extents"])
+            ob = (
+                ob.get("name", f"box{i}"),
+                ob["centre"],
+                ob.get("R", np.eye(3)),
+                ob["half_extents"],
+            )
         if len(ob) != 4:
             raise DomainError(f"obstacle {i}: expected (name, centre, R_world_box, half_extents)")
         name, c, R, h = ob
@@ -193,199 +112,15 @@ def _validate_boxes(obstacles: Any) -> list[tuple[str, np.ndarray, np.ndarray, n
         if not (np.all(np.isfinite(c)) and np.all(np.isfinite(R)) and np.all(np.isfinite(h))):
             raise NonFiniteError(f"obstacle {name!r} has non-finite data")
         if np.any(h <= 0):
-            raise DomainError(f"obstacle {name!r}: box sizes must be positive, got half extents {h}")
+            raise DomainError(
+                f"obstacle {name!r}: box sizes must be positive, got half extents {h}"
+            )
         if not np.allclose(R.T @ R, np.eye(3), atol=1e-8) or np.linalg.det(R) < 0:
             raise DomainError(f"obstacle {name!r}: R_world_box is not a rotation")
         out.append((str(name), c, R, h))
     if not out:
         raise DomainError("the scene needs at least one obstacle box (the table)")
     return out
-
-
-# -- compiled core (one per design / obstacle set, shared by every mug motion) -------------
-@functools.lru_cache(maxsize=8)
-def _panda():
-    from pbds.robots import Panda
-
-    return Panda()
-
-
-class _Core:
-    """The policy tree and its compiled functions for one design and obstacle set."""
-
-    def __init__(self, design: MugDesign, boxes: tuple, mug_radius: float, mug_height: float):
-        self.fast = True  # evaluate the tree with pbds.scenes.fast_tree (same result)
-        self.design = design
-        self.robot = _panda()
-        self.boxes = [(n, np.asarray(c), np.asarray(R), np.asarray(h)) for n, c, R, h in boxes]
-        self.mug_radius = mug_radius
-        self.mug_height = mug_height
-        self.policy, self.info = build_policy(
-            design, self.robot, self.boxes, mug_radius, mug_height
-        )
-        self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
-        self.layout = self.policy.children[-1].map.layout
-        self.selector = GraspSelector(
-            self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
-        )
-        self.accel = jax.jit(self._accel)
-        self._rollouts: dict[int, Callable] = {}
-        self.figures = jax.jit(self._figures)
-
-    # the state machine (Appx. A-I)
-    def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState) -> MugState:
-        """New state from the mug position p and velocity v and the hand frame (position,
-        z axis, y axis)."""
-        D = self.design
-        hand, z_ax, y_ax = frame
-        speed = jnp.sqrt(v @ v)
-        mode = jnp.asarray(state.mode, jnp.int32)
-        slow = speed <= D.mug_speed_threshold
-        # Grasp azimuth: re-chosen in mode 0 once the mug has moved 2 mm since the last choice.
-        p_last = jnp.asarray(state.chosen_at)
-        redo = (mode == 0) & (jnp.sum((p - p_last) ** 2) > 0.002**2)
-        chosen = jax.lax.cond(
-            redo,
-            lambda: self.selector.choose(p, self.robot_base, state.azimuth, moving=~slow),
-            lambda: jnp.asarray(state.azimuth, jnp.float64),
-        )
-        chosen_at = jnp.where(redo, p, p_last)
-        goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
-        goal = goal + self.mug_radius * jnp.concatenate([chosen, jnp.zeros(1)])
-        near = jnp.linalg.norm(hand - goal) < D.switch_distance
-        cos_max = np.cos(np.radians(D.switch_angle))
-        aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ chosen) >= cos_max)
-        go = slow & near & aligned
-        new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
-        return MugState.make(new, chosen, chosen_at)
-
-    def _kinematics(self, q: Array, qd: Array) -> tuple:
-        node = self.policy.children[-1]
-        return node.map.jet((q, qd, jnp.zeros_like(q), None))
-
-    @staticmethod
-    def _frame(kin_jet: tuple, layout: Any) -> tuple:
-        y = kin_jet[0]
-        return y[layout.position], y[layout.z_axis], y[layout.y_axis]
-
-    def policy_accel(
-        self, p: Array, v: Array, state: MugState, q: Array, qd: Array, kin_jet: Any = None
-    ) -> Array:
-        """qdd of the policy with the mug at p moving at v, in state ``state``."""
-        pol = set_inputs(self.policy, p, state.mode, state.azimuth, v)
-        if self.fast:
-            pushed = {} if kin_jet is None else {"kinematics": kin_jet}
-            P, r = fast_terms(pol, q, qd, pushed)
-        else:
-            P, r = pol.chart_terms(0, q, qd)
-        # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
-        L = jnp.linalg.cholesky(P)
-        return jax.scipy.linalg.cho_solve((L, True), r)
-
-    def step_state(self, p: Array, v: Array, q: Array, qd: Array, state: MugState):
-        """(new state, kinematics jet) at (q, qd) with the mug at p moving at v."""
-        jet = self._kinematics(q, qd)
-        return self._mode_update(p, v, self._frame(jet, self.layout), state), jet
-
-    def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
-        trace_counts["acceleration"] += 1
-        p, v = mug.position(t), mug.velocity(t)
-        state, jet = self.step_state(p, v, q, qd, state)
-        return self.policy_accel(p, v, state, q, qd, jet), state
-
-    def rollout_fn(self, n: int) -> Callable:
-        if n not in self._rollouts:
-            self._rollouts[n] = jax.jit(functools.partial(self._rollout, n=n))
-        return self._rollouts[n]
-
-    def _rollout(self, mug: Any, q0: Array, qd0: Array, state0: MugState, dt: Array, *, n: int):
-        trace_counts["rollout"] += 1
-        c = jnp.array([0.0, 0.5, 0.5, 1.0])
-        wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
-
-        def step(carry, k):
-            q, qd, state = carry
-            t = k * dt
-            state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state)
-
-            def stage(sc, cw):
-                kq, kv, sq, sv = sc
-                ci, wi = cw
-                qs = q + ci * dt * kq
-                qds = qd + ci * dt * kv
-                ts = t + ci * dt
-                a = self.policy_accel(mug.position(ts), mug.velocity(ts), state, qs, qds)
-                return (qds, a, sq + wi * qds, sv + wi * a), a
-
-            z = jnp.zeros_like(q)
-            (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
-            q1 = q + dt * sq
-            qd1 = qd + dt * sv
-            return (q1, qd1, state), (q, qd, acc[0], state.mode, mug.position(t), state.azimuth)
-
-        init = (q0, qd0, jax.tree.map(jnp.asarray, state0))
-        _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
-        return outs
-
-    # success figures per sample (exact geometry)
-    def _figures(self, q: Array, mug_p: Array) -> dict[str, Array]:
-        rob = self.robot
-        moving = np.asarray(rob.moving_spheres)
-        radii = jnp.asarray(rob.sphere_radii)
-        lo, hi = rob.joint_limits
-        pairs = rob.self_collision_pairs
-        R, H = self.mug_radius, self.mug_height
-
-        def one(qk, pk):
-            c, _ = rob.collision_spheres(qk)
-            cm, rm = c[moving], radii[moving]
-            per_box = []
-            for _, bc, bR, bh in self.boxes:
-                d = jax.vmap(lambda x, bc=bc, bR=bR, bh=bh: geometry.box_distance(x, bc, bR, bh))(cm)
-                per_box.append(d - rm)
-            box = jnp.min(jnp.stack(per_box))
-            cup = jax.vmap(
-                lambda x: geometry.cup_distance(x, pk, jnp.array([0.0, 0.0, 1.0]), R, H)
-            )(cm) - rm
-            sd = jnp.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=-1)
-            self_c = jnp.min(sd - radii[pairs[:, 0]] - radii[pairs[:, 1]])
-            margin = jnp.min(jnp.minimum(qk - lo, hi - qk))
-            T = rob.hand_pose(qk)
-            hand, y_ax, z_ax = T[:3, 3], T[:3, 1], T[:3, 2]
-            w = hand - (pk + jnp.array([0.0, 0.0, H]))
-            rho = jnp.sqrt(w[0] ** 2 + w[1] ** 2)
-            rim = jnp.sqrt((rho - R) ** 2 + w[2] ** 2)
-            approach = jnp.degrees(jnp.arccos(jnp.clip(-z_ax[2], -1.0, 1.0)))
-            radial = jnp.array([w[0], w[1], 0.0]) / jnp.maximum(rho, 1e-12)
-            closing = jnp.degrees(jnp.arccos(jnp.clip(jnp.abs(y_ax @ radial), 0.0, 1.0)))
-            return {
-                "obstacle_clearance": jnp.minimum(box, jnp.min(cup)),
-                "box_clearance": box,
-                "mug_clearance": jnp.min(cup),
-                "self_clearance": self_c,
-                "joint_margin": margin,
-                "rim_distance": rim,
-                "approach_angle": approach,
-                "closing_angle": closing,
-                "hand": hand,
-            }
-
-        return jax.vmap(one)(q, mug_p)
-
-
-_CORES: dict[Any, _Core] = {}
-
-
-def _core(design: MugDesign, boxes: list, mug_radius: float, mug_height: float) -> _Core:
-    key = (
-        design,
-        tuple((n, c.tobytes(), R.tobytes(), h.tobytes()) for n, c, R, h in boxes),
-        float(mug_radius),
-        float(mug_height),
-    )
-    if key not in _CORES:
-        _CORES[key] = _Core(design, tuple(boxes), float(mug_radius), float(mug_height))
-    return _CORES[key]
 
 
 # -- the scene -------------------------------------------------------------------------------
@@ -439,6 +174,7 @@ class MugGraspScene:
             raise NonFiniteError(f"qd0 is not finite: {qd}")
         self.qd0 = qd
         self._lo, self._hi = lo, hi
+        self._initial_state: MugState | None = None
         self._check_start()
 
     # -- inputs ------------------------------------------------------------------------------
@@ -475,17 +211,39 @@ class MugGraspScene:
 
     @property
     def initial_state(self) -> MugState:
-        p0 = jnp.asarray(self.mug_position(0.0))
-        az = self._core.selector.choose(p0, self._core.robot_base)
-        return MugState.make(0, az, p0)
+        """Mode 0, the grasp azimuth chosen for the mug's position at t = 0 (on the host)."""
+        if self._initial_state is None:
+            p0 = self.mug_position(0.0)
+            az = self._core.selector.choose(p0, self._core.robot_base, xp=np)
+            self._initial_state = MugState(
+                np.concatenate([[0.0], az, p0, [0.0]]).astype(np.float64)
+            )
+        return self._initial_state
 
     def _check_start(self) -> None:
-        f = self.evaluate_states(self.q0[None], np.array([0.0]))
-        bad = {
-            k: float(f[k][0])
-            for k in ("obstacle_clearance", "self_clearance")
-            if not f[k][0] > 0
-        }
+        """Reject a start in collision (NumPy, so that building compiles nothing big)."""
+        c, r = (np.asarray(a) for a in self.robot.collision_spheres(self.q0))
+        mov = np.asarray(self.robot.moving_spheres)
+        cm, rm = c[mov], r[mov]
+        worst = np.inf
+        for _, bc, bR, bh in self.obstacle_boxes:
+            q = np.abs((cm - bc) @ bR) - bh
+            qmax = q.max(axis=1)
+            d = np.where(qmax > 0, np.linalg.norm(np.maximum(q, 0.0), axis=1), qmax)
+            worst = min(worst, float(np.min(d - rm)))
+        p = cm - self.mug_position(0.0)
+        rho = np.linalg.norm(p[:, :2], axis=1)
+        z = p[:, 2]
+        d_wall = np.hypot(rho - self.mug_radius, z - np.clip(z, 0.0, self.mug_height))
+        d_disc = np.hypot(np.maximum(rho - self.mug_radius, 0.0), z)
+        worst = min(worst, float(np.min(np.minimum(d_wall, d_disc) - rm)))
+        P = self.robot.self_collision_pairs
+        ds = np.linalg.norm(c[P[:, 0]] - c[P[:, 1]], axis=1) - r[P[:, 0]] - r[P[:, 1]]
+        bad = {}
+        if not worst > 0:
+            bad["obstacle_clearance"] = worst
+        if not np.min(ds) > 0:
+            bad["self_clearance"] = float(np.min(ds))
         if bad:
             raise ConstraintViolationError(f"the start configuration is in collision: {bad}")
 
@@ -499,6 +257,25 @@ class MugGraspScene:
         if not ((q >= self._lo) & (q <= self._hi)).all():
             self.robot.validate_configuration(q)  # raises the detailed error
         return self._core.accel(self._mug, q, qd, t, state)
+
+    def batched_acceleration(
+        self, q: Any, qd: Any, t: Any, state: MugState, chunk: int = 64
+    ) -> tuple[Array, MugState]:
+        """B policy evaluations at once: q, qd (B, 7), t a scalar or (B,), state one
+        ``MugState`` (shared) or B of them (data (B, 7)). Returns (qdd (B, 7), states).
+        Validates shapes and joint limits like ``acceleration``."""
+        q = np.asarray(q, dtype=np.float64)
+        qd = np.asarray(qd, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 7 or qd.shape != q.shape:
+            raise ShapeError(f"q and qd must have shape (B, 7), got {q.shape} and {qd.shape}")
+        if not ((q >= self._lo) & (q <= self._hi)).all():
+            for row in q:
+                self.robot.validate_configuration(row)
+        B = q.shape[0]
+        t = np.broadcast_to(np.asarray(t, dtype=np.float64), (B,))
+        data = np.asarray(state.data, dtype=np.float64)
+        data = np.broadcast_to(data, (B, data.shape[-1]))
+        return self._core.batched(self._mug, q, qd, t, MugState(data), chunk=int(chunk))
 
     def acceleration_fn(self) -> Callable:
         """The pure jitted ``(mug, q, qd, t, state) -> (qdd, state)`` (no validation; vmap-able:
@@ -636,7 +413,13 @@ def mug_grasp(
             raise DomainError("a custom mug_position needs a duration")
         motion, T = mug_position, float(duration)
     return MugGraspScene(
-        motion, T, q0=q0, qd0=qd0, dt=dt, design=design, obstacles=obstacles,
+        motion,
+        T,
+        q0=q0,
+        qd0=qd0,
+        dt=dt,
+        design=design,
+        obstacles=obstacles,
         scenario=None if scenario is None else int(scenario),
     )
 

@@ -78,7 +78,7 @@ class SplineMug:
         return p1 + p1dot * u + c * u * u
 
     def velocity(self, t: Any, xp: Any = jnp) -> Any:
-        p1, p1dot, c, s1, s_min, s_max, k, _ = self._parts()
+        _, p1dot, c, s1, s_min, s_max, k, _ = self._parts()
         s = self._s(t, xp)
         ds = k * (s - s_min) * (s_max - s) / (s_max - s_min)
         return (p1dot + 2.0 * c * (s - s1)) * ds

@@ -1,33 +1,40 @@
-"""Tasks of the mug-grasping policy (Appx. A-I): maps, weights and the task tree.
+"""Tasks of the mug-grasping policy (Appx. A-I): maps, design parameters and the task tree.
 
 The policy lives on M = R^7 (all Panda joints have limits). Its tree (Appx. B)::
 
     root q in R^7
-    |- joint damping            R^7     F = -diag(25, 25, 18, 18, 16, 14, 18) qd
-    |- joint limits             R_+ x14 (family; both sides of every joint)
-    '- kinematics node          ArmKinematics: every sphere centre, hand centre, hand z, hand y
-       |- arm spheres vs boxes  R_+ family (table + 6 boxes x moving spheres, pruned exactly)
-       |- arm spheres vs mug    R_+ family (open cup surface, see MUG_SPHERES_RULE)
-       |- self-collision        R_+ family (the robot's 360 pairs)
-       |- hand-position damping R^3     F = -40 v
-       |- around-mug damping    S^2 x R (direction of the hand from the rim centre, distance)
-       |- along-rim damping     S^1 x R (angle of the hand about the mug axis, rim distance)
-       |- above-mug attractor   R^2     (distance to the circle h above the rim, rim distance)
-       |- axis alignment        R^2     (1 - cos(angle of hand z to -mug axis), rim distance)
-       |- grasp-angle alignment R^2     (sin^2(angle of hand y to the radial), rim distance)
-       '- grasp completion      R^2     (distance of the hand centre to the rim, rim distance)
+    |- joint damping            R^7       F = -diag(25, 25, 18, 18, 16, 14, 18) qd, weight I
+    |- posture                  R^7       weak pull to mid-range (null space; posture_gain)
+    |- joint limits             R_+ x14   family, both sides of every joint (eq. 12-13)
+    '- kinematics node          ArmKinematics: 46 sphere centres, hand centre, hand z, hand y
+       |- arm vs boxes          R_+ x219  table + 6 boxes x 40 moving spheres, pruned exactly
+       |- arm vs mug            R^2 x40   open cup surface, moving-obstacle barrier
+       |- self-collision        R_+ x360  the robot's sphere pairs
+       |- hand damping          R^3       F = -40 v
+       |- around-mug damping    S^2 x R   direction of the hand from the rim centre | distance
+       |- along-rim damping     S^1 x R^2 hand azimuth about the mug axis | rim dist., radius
+       |- above-mug attractor   R^3 x R   hand - (point above the grasp point) | rim distance
+       |- axis alignment        R^3 x R   hand z (pulled to -mug axis) | rim distance
+       |- grasp-angle alignment R^3 x R   hand y in the grasp-azimuth frame (to +-radial) | rim
+       |- grasp completion      R^3 x R   hand - grasp point on the rim | rim distance
+       '- approach floor        R^2       height above the approach cone | radial distance
 
 Distance toggles (Appx. A-III): every mug task maps to (its task variable, a distance); its
-weight is a smooth step of that distance times a *gate* set by the two-state machine (the
-above-mug attractor in mode 0, the three grasp attractors in mode 1). Mug position and gates
-are pytree leaves replaced at every call (``set_inputs``), so one compiled policy serves a
-moving mug.
+weight is a smooth step of that distance (``GatedToggleWeight``), times a *gate* set by the
+two-state machine: the above-mug attractor and the approach floor in mode 0, the grasp
+completion in mode 1; the two alignment attractors are distance-toggled only, i.e. active in
+both modes (the paper's grouping puts them in mode 1 only; aligning during the approach keeps
+the wrist from swinging into the clutter and lets the switch wait for an aligned hand).
+Mug position and velocity, the gates and the grasp azimuth are pytree leaves replaced at
+every call (``set_inputs``), so one compiled policy serves a moving mug.
 
-Attractor potentials are non-conflicting by construction: the position attractor acts on the
-hand centre's distance to a circle (a function of the hand position only), the two alignment
-attractors on the hand orientation (the grasp-angle one also sees the hand's azimuth about
-the mug, which the along-rim damping holds); all are smooth at their goals (no J-dot q-dot
-blow-up: every distance carries a small smoothing length).
+Attractors are non-conflicting by construction: the two position attractors act on the hand
+centre only (one at a time), the two alignment attractors on the hand's orientation only (the
+grasp azimuth is an input, not a function of the hand position); all are smooth at their
+goals (no J-dot q-dot blow-up: every norm carries a small smoothing length). Their weights
+are raised (``*_weight``) for priority in the least-squares fusion and they carry their own
+critical damping; the constraint tasks' toggles are scaled by ``constraint_weight`` so that
+the constraints keep priority over the raised attractors.
 """
 
 from __future__ import annotations
@@ -52,17 +59,33 @@ from pbds.maps.robot import (
     SpherePairDistances,
 )
 from pbds.policy import Node, Policy
-from pbds.tasks.components import LinearDamping, Metric, Weight
+from pbds.scenes.mug_azimuth import GraspSelector, grasp_azimuth
+from pbds.scenes.mug_components import (
+    GatedBarrierWeight,
+    GatedToggleWeight,
+    MovingBarrierMetric,
+    MovingToggleWeight,
+    ScaledToggleWeight,
+    ToggledBarrierMetric,
+    axis_potential,
+    closing_potential,
+    gated_weight,
+    register_diagonal_weights,
+    soft_quadratic_norm,
+)
+from pbds.tasks.components import LinearDamping
 
 __all__ = [
     "MUG_SPHERES_RULE",
+    "GatedBarrierWeight",
     "GatedToggleWeight",
     "GraspSelector",
+    "HandMugMap",
     "MovingBarrierMetric",
     "MovingToggleWeight",
-    "ScaledToggleWeight",
-    "HandMugMap",
     "MugDesign",
+    "ScaledToggleWeight",
+    "ToggledBarrierMetric",
     "build_policy",
     "flatten_policy",
     "grasp_azimuth",
@@ -127,6 +150,12 @@ class MugDesign:
     angle_weight: float = 10.0
     angle_damping: float = 18.0
     posture_gain: float = 1.0
+    # approach floor (mode 0): the hand stays above rim + floor_height near the mug
+    floor_height: float = 0.06
+    floor_barrier: tuple[float, float] = (1.8e-3, 2.0)
+    floor_beta: float = 0.1
+    floor_toggle: float = 0.25
+    floor_width: float = 0.05
     reach: float = 0.72
     preferred_reach: float = 0.45
     grasp_beta: float = 0.35
@@ -144,286 +173,20 @@ class MugDesign:
                 raise DomainError(f"MugDesign.{f.name} must be finite and >= 0, got {v}")
         if len(self.joint_damping) != 7:
             raise DomainError("MugDesign.joint_damping needs 7 gains")
-        for name in ("box_barrier", "mug_barrier", "self_barrier", "joint_barrier"):
+        for name in (
+            "box_barrier",
+            "mug_barrier",
+            "self_barrier",
+            "joint_barrier",
+            "floor_barrier",
+        ):
             a, b = getattr(self, name)
             if not (a > 0 and b > 1):
                 raise DomainError(f"MugDesign.{name} needs a > 0 and b > 1 (eq. 12)")
 
 
-def soft_quadratic(k: float, delta: float):
-    """Phi(d) = k delta^2 (sqrt(1 + (d / delta)^2) - 1): k d^2 / 2 near 0, k delta d far."""
-
-    def phi(y):
-        d = y[0]
-        return k * delta**2 * (jnp.sqrt(1.0 + (d / delta) ** 2) - 1.0)
-
-    return phi
-
-
-def soft_quadratic_norm(k: float, delta: float, eps: float):
-    """soft_quadratic of the smoothed norm sqrt(|y[:-1]|^2 + eps^2) (toggle coordinate last)."""
-    phi = soft_quadratic(k, delta)
-
-    def fn(y):
-        return phi(geometry.smooth_norm(y[:-1], eps)[None])
-
-    return fn
-
-
-def axis_potential(k: float):
-    """Phi(z) = k (1 + z_3) = k/2 |z + e_3|^2 on unit z: 0 when z points straight down."""
-
-    def phi(y):
-        return k * (1.0 + y[2])
-
-    return phi
-
-
-def closing_potential(k: float):
-    """Phi(y) = k/2 (1 - y_1^2) on unit y: 0 when y is +-radial (y_1 = +-1)."""
-
-    def phi(y):
-        return 0.5 * k * (1.0 - y[0] ** 2)
-
-    return phi
-
-
-# -- weights -------------------------------------------------------------------------------
-def _step(t: Array) -> Array:
-    t = jnp.clip(t, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
-@pytree
-class GatedToggleWeight(Weight):
-    """w = gate * s((beta - d) / width) * (length + l)^power * diag(mask), embedding coords.
-
-    ``d = y[toggle]`` is the toggle distance, ``l = y[scaled]`` (default: the toggle) a length of a distance-toggled task (Appx. A-III), s the
-    C1 smooth step (1 below beta - width, 0 above beta; 1 everywhere when beta is inf);
-    ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
-    mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
-    task spaces to hand-space units (power 2 on S^2/S^1, so their weight is about that of a
-    hand velocity). ``mask`` holds the weight of each coordinate (the toggle coordinate
-    itself carries none; a scale > 1 gives a task priority in the least-squares fusion).
-    """
-
-    gate: Array
-    beta: Array
-    width: Array
-    length: Array
-    mask: Array
-    toggle: int = static()
-    scaled: int = static(default=-1)
-    power: int = static(default=0)
-    group: str = static(default="always")
-    coords: str = static(default="embedding")
-
-    def __call__(self, y: Array, ydot: Array) -> Array:
-        d = y[self.toggle]
-        finite = jnp.isfinite(self.beta)
-        s = jnp.where(finite, _step((jnp.where(finite, self.beta, 0.0) - d) / self.width), 1.0)
-        w = self.gate * s
-        if self.power:
-            ell = d if self.scaled < 0 else y[self.scaled]
-            w = w * (self.length + ell) ** self.power
-        return w * jnp.diag(self.mask)
-
-
-def _weight(
-    n: int,
-    toggle: int,
-    beta: float,
-    width: float,
-    group: str,
-    *,
-    length=0.0,
-    power=0,
-    scale=1.0,
-    scaled=-1,
-):
-    mask = np.full(n, float(scale))
-    mask[toggle] = 0.0
-    if scaled >= 0:
-        mask[scaled] = 0.0
-    return GatedToggleWeight(
-        gate=jnp.asarray(1.0),
-        beta=jnp.asarray(float(beta)),
-        width=jnp.asarray(float(width)),
-        length=jnp.asarray(float(length)),
-        mask=jnp.asarray(mask),
-        toggle=int(toggle),
-        scaled=int(scaled),
-        power=int(power),
-        group=group,
-    )
-
-
-# -- moving-obstacle barrier ----------------------------------------------------------------
-@pytree
-class MovingBarrierMetric(Metric):
-    """Eq. 12 for a distance to a *moving* obstacle, on R^2 = (x, s) (``SphereCupDistances``
-    with ``moving=True``: s = dx/dt due to the obstacle's own motion).
-
-    The barrier acts on the obstacle-relative rate xdot_rel = xdot + s: Gamma(ydot, ydot) =
-    (-a / (2 x^(b+1)) xdot_rel^2, 0), i.e. eq. 12's geodesic term evaluated with the relative
-    velocity (the time-varying task map's extra terms -n . a_obstacle and the change of n
-    along the obstacle's motion are neglected). A static arm approached by the obstacle is
-    thus pushed away (xdot_rel = s < 0), which a metric on x alone cannot do: its geodesic
-    term vanishes at rest. The s coordinate carries unit metric and no weight. Distances are
-    floored at ``x_min`` (0.1 mm) so that a violated constraint stays finite.
-    """
-
-    a: Array
-    b: Array
-    x_min: float = static(default=1e-4)
-    coords: str = static(default="embedding")
-
-    def _l(self, y: Array) -> Array:
-        x = jnp.maximum(y[0], self.x_min)
-        return self.a / (self.b * x**self.b)
-
-    def matrix(self, y: Array) -> Array:
-        return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
-
-    def solve(self, y: Array, f: Array) -> Array:
-        return f * jnp.stack([jnp.exp(-self._l(y)), jnp.ones(())])
-
-    def geodesic(self, y: Array, ydot: Array) -> Array:
-        x = jnp.maximum(y[0], self.x_min)
-        rel = ydot[0] + y[1]
-        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * rel**2, jnp.zeros(())])
-
-    def kinetic(self, y: Array, ydot: Array) -> Array:
-        rel = ydot[0] + y[1]
-        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * rel**2
-
-
-@pytree
-class MovingToggleWeight(Weight):
-    """Eq. 13 on the obstacle-relative rate: w = diag(scale, 0) while xdot + s < 0 and
-    x < beta, else 0."""
-
-    beta: Array
-    scale: Array
-    coords: str = static(default="embedding")
-
-    def __call__(self, y: Array, ydot: Array) -> Array:
-        on = ((ydot[0] + y[1]) < 0.0) & (y[0] < self.beta)
-        return jnp.diag(jnp.stack([jnp.where(on, self.scale, 0.0), jnp.zeros(())]))
-
-
-@pytree
-class ScaledToggleWeight(Weight):
-    """Eq. 13 times a constant: w = scale while xdot < 0 and x < beta, else 0.
-
-    The scale gives the constraint tasks priority in the least-squares fusion over the
-    attractors (whose weights are raised for precision); eq. 13 itself is scale 1.
-    """
-
-    beta: Array
-    scale: Array
-    coords: str = static(default="embedding")
-
-    def __call__(self, y: Array, ydot: Array) -> Array:
-        on = (ydot[0] < 0.0) & (y[0] < self.beta)
-        return jnp.where(on, self.scale, 0.0).reshape(1, 1)
-
-
-# -- grasp azimuth ---------------------------------------------------------------------------
-class GraspSelector:
-    """Chooses the grasp azimuth phi around the rim (the rim point where the hand closes).
-
-    Candidates: ``n`` azimuths evenly spaced around the rim, each with both closing signs.
-    For each, the hand (its own spheres, both fingers' and link 7's) is placed at the grasp
-    pose (hand centre on the rim, approach axis down, closing direction radial) and its
-    clearance to every box is computed. Candidates clearing by at least ``clearance_ok`` are
-    feasible; among them the one whose grasp point lies nearest ``preferred_reach`` from the
-    robot base (horizontally) wins (the Panda's most comfortable top grasps: near mugs are
-    grasped on their far side, far mugs on their near side), else the one with the most
-    clearance. A pure function of the mug position (evaluated at every call in mode 0,
-    frozen in mode 1).
-    """
-
-    def __init__(
-        self,
-        robot: Any,
-        boxes: list,
-        mug_radius: float,
-        mug_height: float,
-        n: int = 24,
-        clearance_ok: float = 0.03,
-        preferred_reach: float = 0.45,
-    ) -> None:
-        fk = robot.forward(np.zeros(robot.dof))
-        k_hc = robot.frame_names.index("hand_centre")
-        T_hc = np.asarray(fk.T_world_frame)[k_hc]
-        c = np.asarray(fk.sphere_centres)
-        link = robot.sphere_link
-        sel = np.flatnonzero(link == robot.frame_links[k_hc])
-        T_inv = np.linalg.inv(T_hc)
-        self.local = (T_inv[:3, :3] @ c[sel].T).T + T_inv[:3, 3]  # in the hand-centre frame
-        self.radii = np.asarray(robot.sphere_radii)[sel]
-        self.box_c = np.stack([b[1] for b in boxes])
-        self.box_R = np.stack([b[2] for b in boxes])
-        self.box_h = np.stack([b[3] for b in boxes])
-        self.n = int(n)
-        self.clearance_ok = float(clearance_ok)
-        self.preferred_reach = float(preferred_reach)
-        self.hysteresis = 0.1
-        self.mug_radius = float(mug_radius)
-        self.mug_height = float(mug_height)
-
-    def clearances(self, mug_base: Array, azimuths: Array) -> Array:
-        """(n,) hand-box clearance at the grasp pose for unit azimuths (n, 2), best sign."""
-
-        def one(u, sign):
-            y = jnp.concatenate([sign * u, jnp.zeros(1)])
-            z = jnp.array([0.0, 0.0, -1.0])
-            x = jnp.cross(y, z)
-            R = jnp.stack([x, y, z], axis=1)
-            g = mug_base + jnp.concatenate([self.mug_radius * u, jnp.array([self.mug_height])])
-            pts = g + self.local @ R.T  # (M, 3)
-            p = jnp.einsum("bji,bmj->bmi", self.box_R, pts[None] - self.box_c[:, None])
-            q = jnp.abs(p) - self.box_h[:, None]
-            qmax = jnp.max(q, axis=-1)
-            outside = jnp.sqrt(jnp.sum(jnp.maximum(q, 0.0) ** 2, axis=-1))
-            d = jnp.where(qmax > 0.0, outside, qmax) - self.radii[None]
-            return jnp.min(d)
-
-        plus = jax.vmap(lambda u: one(u, 1.0))(azimuths)
-        minus = jax.vmap(lambda u: one(u, -1.0))(azimuths)
-        return jnp.maximum(plus, minus)
-
-    def choose(
-        self,
-        mug_base: Array,
-        robot_base: Any = (0.0, 0.0),
-        previous: Array | None = None,
-        moving: Any = False,
-    ) -> Array:
-        """The chosen unit azimuth (2,); ``previous`` (if given) is kept unless another
-        candidate scores ``hysteresis`` higher while the mug moves (no flicker between
-        near-equal choices), 1/20 of that at rest."""
-        far = grasp_azimuth(mug_base, robot_base)
-        ang = np.arange(self.n) * (2 * np.pi / self.n)
-        c, s_ = np.cos(ang), np.sin(ang)
-        cand = jnp.stack([c * far[0] - s_ * far[1], s_ * far[0] + c * far[1]], axis=1)
-        bonus = jnp.zeros(self.n)
-        if previous is not None:
-            cand = jnp.concatenate([jnp.asarray(previous)[None], cand])
-            h = jnp.where(moving, self.hysteresis, 0.05 * self.hysteresis)
-            bonus = jnp.concatenate([jnp.full(1, h), bonus])
-        clear = self.clearances(mug_base, cand)
-        feasible = clear >= self.clearance_ok
-        g = mug_base[:2] - jnp.asarray(robot_base)[:2] + self.mug_radius * cand
-        reach = jnp.sqrt(jnp.sum(g * g, axis=1))
-        pref = 1.0 / (1.0 + jnp.abs(reach - self.preferred_reach) / 0.05)
-        score = jnp.where(feasible, 1.0 + pref + bonus, clear / self.clearance_ok)
-        return cand[jnp.argmax(score)]
-
-
 # -- mug maps ------------------------------------------------------------------------------
-_KINDS = ("above", "rim", "axis", "angle", "around", "along")
+_KINDS = ("above", "rim", "axis", "angle", "around", "along", "floor")
 
 
 @pytree
@@ -451,6 +214,11 @@ class HandMugMap(Map):
     - ``"around"``: (w / |w|, |w|) in S^2 x R;
     - ``"along"``: ((w_x, w_y) / rho, d_rim, rho) in S^1 x R^2 (rho scales the weight, so the
       damping stays bounded where the hand passes over the mug axis);
+    - ``"floor"``: (x, rho - R) in R^2 with x = w_z - h + relu_eps(rho - R): the hand's
+      height above the approach cone (apex plane h = ``offset`` above the rim over the rim
+      circle, widening at 45 degrees outside it; relu_eps the smoothed ramp), and its
+      horizontal distance outside the rim circle (the toggle): in mode 0 the hand comes
+      down onto the mug from above, never from the side under the rim level;
 
     with d_rim the (smoothed) distance of the hand centre to the rim circle.
     """
@@ -475,6 +243,8 @@ class HandMugMap(Map):
             return Product(Sphere(2), Euclidean(1))
         if self.kind == "along":
             return Product(Sphere(1), Euclidean(2))
+        if self.kind == "floor":
+            return Euclidean(2)
         return Euclidean(4)
 
     @property
@@ -509,20 +279,17 @@ class HandMugMap(Map):
             c, sn = self.azimuth[0], self.azimuth[1]
             yr = jnp.stack([c * y[0] + sn * y[1], -sn * y[0] + c * y[1], y[2]])
             return jnp.concatenate([yr, d_rim[None]])
+        if k == "floor":
+            e = rho - R
+            ramp = 0.5 * (e + geometry.smooth_norm(e[None], eps))
+            return jnp.stack([w[2] - self.offset + ramp, e])
         if k == "around":
             n = geometry.safe_norm(w)
             u = w / jnp.where(n > 0, n, 1.0)
             return jnp.concatenate([u, n[None]])
-        u = w[:2] / rho
+        n = geometry.safe_norm(w[:2])  # exact: the point lies on S^1
+        u = jnp.where(n > 0, w[:2] / jnp.where(n > 0, n, 1.0), jnp.array([1.0, 0.0]))
         return jnp.concatenate([u, d_rim[None], rho[None]])
-
-
-def _register_diagonal() -> None:
-    from pbds.scenes.fast_tree import DIAGONAL_WEIGHTS
-
-    for c in (GatedToggleWeight, MovingToggleWeight, ScaledToggleWeight):
-        if c not in DIAGONAL_WEIGHTS:
-            DIAGONAL_WEIGHTS.append(c)
 
 
 # -- the tree ------------------------------------------------------------------------------
@@ -535,17 +302,20 @@ def _link_shoulder_prune(robot: Any, boxes: list[tuple], moving: np.ndarray, bet
     dist(S, B) - |c| - r. Pairs with that bound >= beta are never active (the toggle weight of
     eq. 13 is zero for x >= beta) and are dropped; every other pair is kept.
     """
-    T = np.asarray(robot.link_poses(np.zeros(robot.dof)))
+    # Link frame origins at any q (a revolute joint does not move its own origin).
+    O = np.asarray(robot.T_parent_joint)
+    T1 = np.asarray(robot.T_world_base) @ O[0]
+    S1, S2 = T1[:3, 3], (T1 @ O[1])[:3, 3]
     links = robot.sphere_link
     centres = np.asarray(robot.sphere_centres_link)
     radii = np.asarray(robot.sphere_radii)
-    S1, S2 = T[1, :3, 3], T[2, :3, 3]
     keep = []
     for s in moving:
         lk = int(links[s])
         for b, (_, c, Rb, h) in enumerate(boxes):
             if lk in (1, 2) and np.allclose(S1, S2):
-                d_s = float(geometry.box_distance(S1, c, Rb, h))
+                q = np.abs(np.asarray(Rb).T @ (S1 - c)) - h
+                d_s = np.linalg.norm(np.maximum(q, 0.0)) if q.max() > 0 else q.max()
                 if d_s - np.linalg.norm(centres[s]) - radii[s] >= beta:
                     continue
             keep.append((int(s), b))
@@ -563,7 +333,7 @@ def build_policy(
 ) -> tuple[Policy, dict[str, Any]]:
     """The mug policy as a task tree, and a dict describing it (families and sizes)."""
     D = design
-    _register_diagonal()
+    register_diagonal_weights()
     lo, hi = robot.joint_limits
     n = robot.dof
     kin = ArmKinematics(robot, None, "hand_centre", analytic=analytic)
@@ -605,7 +375,9 @@ def build_policy(
         tasks.Obstacle(box_map, D.box_barrier, weight=cw(D.beta_box), name="arm_vs_boxes"),
         tasks.Task(
             cup_map,
-            metric=MovingBarrierMetric(jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])),
+            metric=MovingBarrierMetric(
+                jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])
+            ),
             weight=MovingToggleWeight(jnp.asarray(D.beta_mug), jnp.asarray(D.constraint_weight)),
             name="arm_vs_mug",
         ),
@@ -614,76 +386,88 @@ def build_policy(
         tasks.Damping(
             mug_map("around"),
             gain=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.around_gain),
-            weight=_weight(4, 3, D.around_beta, D.around_width, "always", power=2),
+            weight=gated_weight(4, 3, D.around_beta, D.around_width, "always", power=2),
             name="around_mug_damping",
         ),
         tasks.Damping(
             mug_map("along"),
             gain=LinearDamping(np.array([1.0, 1.0, 0.0, 0.0]) * D.along_gain),
-            weight=_weight(4, 2, D.along_beta, D.along_width, "always", power=2, scaled=3),
+            weight=gated_weight(4, 2, D.along_beta, D.along_width, "always", power=2, scaled=3),
             name="along_rim_damping",
         ),
         tasks.Attractor(
             mug_map("above", D.above_height, D.reach),
             potential=soft_quadratic_norm(D.above_gain, D.above_delta, D.smoothing),
-            weight=_weight(4, 3, np.inf, 1.0, "above", scale=D.above_weight),
+            weight=gated_weight(4, 3, np.inf, 1.0, "above", scale=D.above_weight),
             dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.above_damping),
             name="above_mug",
         ),
         tasks.Attractor(
             mug_map("axis"),
             potential=axis_potential(D.axis_gain),
-            weight=_weight(4, 3, np.inf, 1.0, "always", scale=D.axis_weight),
+            weight=gated_weight(4, 3, np.inf, 1.0, "always", scale=D.axis_weight),
             dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.axis_damping),
             name="axis_alignment",
         ),
         tasks.Attractor(
             mug_map("angle"),
             potential=closing_potential(D.angle_gain),
-            weight=_weight(4, 3, *g, "always", scale=D.angle_weight),
+            weight=gated_weight(4, 3, *g, "always", scale=D.angle_weight),
             dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.angle_damping),
             name="grasp_angle_alignment",
         ),
         tasks.Attractor(
             mug_map("rim"),
             potential=soft_quadratic_norm(D.rim_gain, D.rim_delta, D.smoothing),
-            weight=_weight(4, 3, *g, "grasp", scale=D.rim_weight),
+            weight=gated_weight(4, 3, *g, "grasp", scale=D.rim_weight),
             dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.rim_damping),
             name="grasp_completion",
         ),
     ]
+    if D.floor_height > 0:
+        children.append(
+            tasks.Task(
+                mug_map("floor", D.floor_height),
+                metric=ToggledBarrierMetric(
+                    jnp.asarray(D.floor_barrier[0]), jnp.asarray(D.floor_barrier[1])
+                ),
+                weight=GatedBarrierWeight(
+                    gate=jnp.asarray(1.0),
+                    beta=jnp.asarray(D.floor_beta),
+                    beta_d=jnp.asarray(D.floor_toggle),
+                    width=jnp.asarray(D.floor_width),
+                    scale=jnp.asarray(D.constraint_weight),
+                    group="above",
+                ),
+                name="approach_floor",
+            )
+        )
     q_mid = (lo + hi) / 2
 
     def posture(q):
         return 0.5 * D.posture_gain * jnp.sum((q - q_mid) ** 2)
 
     root = [
-        tasks.Damping(maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"),
+        tasks.Damping(
+            maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"
+        ),
         tasks.JointLimit(lo, hi, D.joint_barrier, weight=cw(D.beta_joint), name="joint_limits"),
         Node(kin, children, name="kinematics"),
     ]
     if D.posture_gain > 0:
-        root.insert(1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture"))
+        root.insert(
+            1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture")
+        )
     policy = Policy(Euclidean(n), root)
     info = {
-        "box_pairs": int(len(pairs)),
+        "box_pairs": len(pairs),
         "box_pairs_unpruned": int(len(moving) * len(boxes)),
-        "mug_pairs": int(len(moving)),
-        "self_pairs": int(len(sc)),
+        "mug_pairs": len(moving),
+        "self_pairs": len(sc),
         "joint_limits": 2 * n,
         "num_tasks": int(sum(t.batch or 1 for t in policy.tasks)),
     }
     return policy, info
-
-
-def grasp_azimuth(mug_base: Array, robot_base: Any = (0.0, 0.0)) -> Array:
-    """Unit (2,) horizontal direction from the robot base to the mug: the grasp point is the
-    rim point on the far side of the mug (a top grasp reached over the mug, the widest reach;
-    the rim point nearest the base needs the elbow folded to its limit for mugs close to the
-    base)."""
-    d = mug_base[:2] - jnp.asarray(robot_base)[:2]
-    n = jnp.sqrt(d @ d)
-    return jnp.where(n > 1e-9, d / jnp.where(n > 1e-9, n, 1.0), jnp.array([1.0, 0.0]))
 
 
 def set_inputs(
@@ -711,12 +495,16 @@ def set_inputs(
             return replace(x, base=mug_base, azimuth=azimuth)
         if isinstance(x, SphereCupDistances):
             return replace(x, base=mug_base, velocity=mug_velocity)
-        if isinstance(x, GatedToggleWeight) and x.group != "always":
+        if isinstance(x, (GatedToggleWeight, GatedBarrierWeight)) and x.group != "always":
             return replace(x, gate=on_above if x.group == "above" else 1.0 - on_above)
         return x
 
     return jax.tree_util.tree_map(
-        visit, policy, is_leaf=lambda x: isinstance(x, (HandMugMap, SphereCupDistances, GatedToggleWeight))
+        visit,
+        policy,
+        is_leaf=lambda x: isinstance(
+            x, (HandMugMap, SphereCupDistances, GatedToggleWeight, GatedBarrierWeight)
+        ),
     )
 
 

@@ -1,0 +1,270 @@
+"""Task components of the mug policy: attractor potentials, distance-toggled and gated
+weights (Appx. A-III), and the barrier metrics for a moving obstacle and a toggled floor.
+
+All are pytrees with array leaves, so the state machine can replace gates and parameters on
+traced values (``pbds.scenes.mug_tasks.set_inputs``).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import geometry
+from pbds._pytree import pytree, static
+from pbds.tasks.components import Metric, Weight
+
+__all__ = [
+    "GatedBarrierWeight",
+    "GatedToggleWeight",
+    "MovingBarrierMetric",
+    "MovingToggleWeight",
+    "ScaledToggleWeight",
+    "ToggledBarrierMetric",
+    "axis_potential",
+    "closing_potential",
+    "gated_weight",
+    "register_diagonal_weights",
+    "soft_quadratic",
+    "soft_quadratic_norm",
+]
+
+Array = jax.Array
+
+
+def soft_quadratic(k: float, delta: float):
+    """Phi(d) = k delta^2 (sqrt(1 + (d / delta)^2) - 1): k d^2 / 2 near 0, k delta d far."""
+
+    def phi(y):
+        d = y[0]
+        return k * delta**2 * (jnp.sqrt(1.0 + (d / delta) ** 2) - 1.0)
+
+    return phi
+
+
+def soft_quadratic_norm(k: float, delta: float, eps: float):
+    """soft_quadratic of the smoothed norm sqrt(|y[:-1]|^2 + eps^2) (toggle coordinate last)."""
+    phi = soft_quadratic(k, delta)
+
+    def fn(y):
+        return phi(geometry.smooth_norm(y[:-1], eps)[None])
+
+    return fn
+
+
+def axis_potential(k: float):
+    """Phi(z) = k (1 + z_3) = k/2 |z + e_3|^2 on unit z: 0 when z points straight down."""
+
+    def phi(y):
+        return k * (1.0 + y[2])
+
+    return phi
+
+
+def closing_potential(k: float):
+    """Phi(y) = k/2 (1 - y_1^2) on unit y: 0 when y is +-radial (y_1 = +-1)."""
+
+    def phi(y):
+        return 0.5 * k * (1.0 - y[0] ** 2)
+
+    return phi
+
+
+# -- weights -------------------------------------------------------------------------------
+def _step(t: Array) -> Array:
+    t = jnp.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+@pytree
+class GatedToggleWeight(Weight):
+    """w = gate * s((beta - d) / width) * (length + l)^power * diag(mask), embedding coords.
+
+    ``d = y[toggle]`` is the toggle distance of a distance-toggled task (Appx. A-III),
+    ``l = y[scaled]`` (default: the toggle) a length, s the C1 smooth step (1 below
+    beta - width, 0 above beta; 1 everywhere when beta is inf);
+    ``gate`` (0 or 1) is set by the state machine for the tasks of ``group`` ("above" in
+    mode 0, "grasp" in mode 1, "always" never gated); ``(length + d)^power`` rescales angular
+    task spaces to hand-space units (power 2 on S^2/S^1, so their weight is about that of a
+    hand velocity). ``mask`` holds the weight of each coordinate (the toggle coordinate
+    itself carries none; a scale > 1 gives a task priority in the least-squares fusion).
+    """
+
+    gate: Array
+    beta: Array
+    width: Array
+    length: Array
+    mask: Array
+    toggle: int = static()
+    scaled: int = static(default=-1)
+    power: int = static(default=0)
+    group: str = static(default="always")
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        d = y[self.toggle]
+        finite = jnp.isfinite(self.beta)
+        s = jnp.where(finite, _step((jnp.where(finite, self.beta, 0.0) - d) / self.width), 1.0)
+        w = self.gate * s
+        if self.power:
+            ell = d if self.scaled < 0 else y[self.scaled]
+            w = w * (self.length + ell) ** self.power
+        return w * jnp.diag(self.mask)
+
+
+def gated_weight(
+    n: int,
+    toggle: int,
+    beta: float,
+    width: float,
+    group: str,
+    *,
+    length=0.0,
+    power=0,
+    scale=1.0,
+    scaled=-1,
+):
+    mask = np.full(n, float(scale))
+    mask[toggle] = 0.0
+    if scaled >= 0:
+        mask[scaled] = 0.0
+    return GatedToggleWeight(
+        gate=jnp.asarray(1.0),
+        beta=jnp.asarray(float(beta)),
+        width=jnp.asarray(float(width)),
+        length=jnp.asarray(float(length)),
+        mask=jnp.asarray(mask),
+        toggle=int(toggle),
+        scaled=int(scaled),
+        power=int(power),
+        group=group,
+    )
+
+
+# -- moving-obstacle barrier ----------------------------------------------------------------
+@pytree
+class MovingBarrierMetric(Metric):
+    """Eq. 12 for a distance to a *moving* obstacle, on R^2 = (x, s) (``SphereCupDistances``
+    with ``moving=True``: s = dx/dt due to the obstacle's own motion).
+
+    The barrier acts on the obstacle-relative rate xdot_rel = xdot + s: Gamma(ydot, ydot) =
+    (-a / (2 x^(b+1)) xdot_rel^2, 0), i.e. eq. 12's geodesic term evaluated with the relative
+    velocity (the time-varying task map's extra terms -n . a_obstacle and the change of n
+    along the obstacle's motion are neglected). A static arm approached by the obstacle is
+    thus pushed away (xdot_rel = s < 0), which a metric on x alone cannot do: its geodesic
+    term vanishes at rest. The s coordinate carries unit metric and no weight. Distances are
+    floored at ``x_min`` (0.1 mm) so that a violated constraint stays finite.
+    """
+
+    a: Array
+    b: Array
+    x_min: float = static(default=1e-4)
+    coords: str = static(default="embedding")
+
+    def _l(self, y: Array) -> Array:
+        x = jnp.maximum(y[0], self.x_min)
+        return self.a / (self.b * x**self.b)
+
+    def matrix(self, y: Array) -> Array:
+        return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
+
+    def solve(self, y: Array, f: Array) -> Array:
+        return f * jnp.stack([jnp.exp(-self._l(y)), jnp.ones(())])
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        x = jnp.maximum(y[0], self.x_min)
+        rel = ydot[0] + y[1]
+        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * rel**2, jnp.zeros(())])
+
+    def kinetic(self, y: Array, ydot: Array) -> Array:
+        rel = ydot[0] + y[1]
+        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * rel**2
+
+
+@pytree
+class MovingToggleWeight(Weight):
+    """Eq. 13 on the obstacle-relative rate: w = diag(scale, 0) while xdot + s < 0 and
+    x < beta, else 0."""
+
+    beta: Array
+    scale: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = ((ydot[0] + y[1]) < 0.0) & (y[0] < self.beta)
+        return jnp.diag(jnp.stack([jnp.where(on, self.scale, 0.0), jnp.zeros(())]))
+
+
+@pytree
+class ScaledToggleWeight(Weight):
+    """Eq. 13 times a constant: w = scale while xdot < 0 and x < beta, else 0.
+
+    The scale gives the constraint tasks priority in the least-squares fusion over the
+    attractors (whose weights are raised for precision); eq. 13 itself is scale 1.
+    """
+
+    beta: Array
+    scale: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = (ydot[0] < 0.0) & (y[0] < self.beta)
+        return jnp.where(on, self.scale, 0.0).reshape(1, 1)
+
+
+@pytree
+class ToggledBarrierMetric(Metric):
+    """Eq. 12 on the first coordinate of (x, d) in R^2, unit metric on the toggle distance d:
+    Gamma(ydot, ydot) = (-a / (2 x^(b+1)) xdot^2, 0) (x floored at ``x_min``)."""
+
+    a: Array
+    b: Array
+    x_min: float = static(default=1e-4)
+    coords: str = static(default="embedding")
+
+    def _l(self, y: Array) -> Array:
+        x = jnp.maximum(y[0], self.x_min)
+        return self.a / (self.b * x**self.b)
+
+    def matrix(self, y: Array) -> Array:
+        return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
+
+    def solve(self, y: Array, f: Array) -> Array:
+        return f * jnp.stack([jnp.exp(-self._l(y)), jnp.ones(())])
+
+    def geodesic(self, y: Array, ydot: Array) -> Array:
+        x = jnp.maximum(y[0], self.x_min)
+        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * ydot[0] ** 2, jnp.zeros(())])
+
+    def kinetic(self, y: Array, ydot: Array) -> Array:
+        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * ydot[0] ** 2
+
+
+@pytree
+class GatedBarrierWeight(Weight):
+    """w = diag(gate * scale * s((beta_d - d) / width), 0) while xdot < 0 and 0 < x < beta
+    (eq. 13 on x, distance-toggled by d, gated by the state machine's ``group``; off where
+    the constraint is already violated, x <= 0, which the toggle may enter)."""
+
+    gate: Array
+    beta: Array
+    beta_d: Array
+    width: Array
+    scale: Array
+    group: str = static(default="above")
+    coords: str = static(default="embedding")
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = (ydot[0] < 0.0) & (y[0] < self.beta) & (y[0] > 0.0)
+        s = _step((self.beta_d - y[1]) / self.width)
+        w = jnp.where(on, self.gate * self.scale * s, 0.0)
+        return jnp.diag(jnp.stack([w, jnp.zeros(())]))
+
+
+def register_diagonal_weights() -> None:
+    from pbds.scenes.fast_tree import DIAGONAL_WEIGHTS
+
+    for c in (GatedToggleWeight, MovingToggleWeight, ScaledToggleWeight, GatedBarrierWeight):
+        if c not in DIAGONAL_WEIGHTS:
+            DIAGONAL_WEIGHTS.append(c)

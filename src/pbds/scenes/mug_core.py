@@ -1,0 +1,268 @@
+"""The compiled core of the mug scene: the state machine, one policy evaluation, the rollout
+scan and the success figures, for one design and obstacle set (shared by every mug motion:
+the motion and the state are arguments, the policy's constants are folded)."""
+
+from __future__ import annotations
+
+import collections
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import geometry
+from pbds.scenes.fast_tree import fast_terms
+from pbds.scenes.mug_azimuth import GraspSelector
+from pbds.scenes.mug_tasks import MugDesign, build_policy, set_inputs
+
+__all__ = ["MugState", "trace_counts"]
+
+Array = jax.Array
+
+#: number of times each compiled function was traced (for no-retrace tests)
+trace_counts: collections.Counter[str] = collections.Counter()
+
+
+class MugState(NamedTuple):
+    """State of the two-state machine, packed in one array ``data`` (7,) (one argument of a
+    compiled call): ``mode`` 0 (above-mug attractor) or 1 (grasp), the grasp ``azimuth``
+    (unit (2,) horizontal vector from the mug axis to the grasp point; in mode 0 re-chosen
+    when the mug has moved 2 mm since ``chosen_at`` and at least 50 ms have passed since
+    ``chosen_time``; frozen in mode 1), ``chosen_at`` (3,) the mug position and
+    ``chosen_time`` the time of that choice."""
+
+    data: Any
+
+    @classmethod
+    def make(cls, mode: Any, azimuth: Any, chosen_at: Any, chosen_time: Any = 0.0) -> MugState:
+        m = jnp.reshape(jnp.asarray(mode, jnp.float64), (1,))
+        tc = jnp.reshape(jnp.asarray(chosen_time, jnp.float64), (1,))
+        return cls(jnp.concatenate([m, jnp.asarray(azimuth), jnp.asarray(chosen_at), tc]))
+
+    @property
+    def mode(self) -> Any:
+        return jnp.asarray(self.data)[0].astype(jnp.int32)
+
+    @property
+    def azimuth(self) -> Any:
+        return jnp.asarray(self.data)[1:3]
+
+    @property
+    def chosen_at(self) -> Any:
+        return jnp.asarray(self.data)[3:6]
+
+    @property
+    def chosen_time(self) -> Any:
+        return jnp.asarray(self.data)[6]
+
+
+# -- compiled core (one per design / obstacle set, shared by every mug motion) -------------
+@functools.lru_cache(maxsize=8)
+def _panda():
+    from pbds.robots import Panda
+
+    return Panda()
+
+
+class _Core:
+    """The policy tree and its compiled functions for one design and obstacle set."""
+
+    def __init__(self, design: MugDesign, boxes: tuple, mug_radius: float, mug_height: float):
+        self.fast = True  # evaluate the tree with pbds.scenes.fast_tree (same result)
+        self.design = design
+        self.robot = _panda()
+        self.boxes = [(n, np.asarray(c), np.asarray(R), np.asarray(h)) for n, c, R, h in boxes]
+        self.mug_radius = mug_radius
+        self.mug_height = mug_height
+        self.policy, self.info = build_policy(
+            design, self.robot, self.boxes, mug_radius, mug_height
+        )
+        self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
+        self.layout = self.policy.children[-1].map.layout
+        self.selector = GraspSelector(
+            self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
+        )
+        self.accel = jax.jit(self._accel)
+        self.batched = jax.jit(self._batched, static_argnames=("chunk",))
+        self._rollouts: dict[int, Callable] = {}
+        self.figures = jax.jit(self._figures)
+
+    # the state machine (Appx. A-I)
+    def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState, t: Array) -> MugState:
+        """New state at time t from the mug position p and velocity v and the hand frame
+        (position, z axis, y axis)."""
+        D = self.design
+        hand, z_ax, y_ax = frame
+        speed = jnp.sqrt(v @ v)
+        mode = jnp.asarray(state.mode, jnp.int32)
+        slow = speed <= D.mug_speed_threshold
+        # Grasp azimuth: re-chosen in mode 0 once the mug has moved 2 mm since the last choice.
+        p_last = jnp.asarray(state.chosen_at)
+        moved = jnp.sum((p - p_last) ** 2) > 0.002**2
+        redo = (mode == 0) & moved & (t - state.chosen_time >= 0.05)
+
+        def choose(args):
+            # The barrier keeps XLA from hoisting the (costly) selection out of the branch.
+            p_, az_, slow_ = jax.lax.optimization_barrier(args)
+            return self.selector.choose(p_, self.robot_base, az_, moving=~slow_)
+
+        chosen = jax.lax.cond(
+            redo, choose, lambda args: jnp.asarray(args[1], jnp.float64), (p, state.azimuth, slow)
+        )
+        chosen_at = jnp.where(redo, p, p_last)
+        chosen_time = jnp.where(redo, t, state.chosen_time)
+        goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
+        goal = goal + self.mug_radius * jnp.concatenate([chosen, jnp.zeros(1)])
+        near = jnp.linalg.norm(hand - goal) < D.switch_distance
+        cos_max = np.cos(np.radians(D.switch_angle))
+        aligned = (-z_ax[2] >= cos_max) & (jnp.abs(y_ax[:2] @ chosen) >= cos_max)
+        go = slow & near & aligned
+        new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
+        return MugState.make(new, chosen, chosen_at, chosen_time)
+
+    def _kinematics(self, q: Array, qd: Array) -> tuple:
+        node = self.policy.children[-1]
+        return node.map.jet((q, qd, jnp.zeros_like(q), None))
+
+    @staticmethod
+    def _frame(kin_jet: tuple, layout: Any) -> tuple:
+        y = kin_jet[0]
+        return y[layout.position], y[layout.z_axis], y[layout.y_axis]
+
+    def policy_accel(
+        self, p: Array, v: Array, state: MugState, q: Array, qd: Array, kin_jet: Any = None
+    ) -> Array:
+        """qdd of the policy with the mug at p moving at v, in state ``state``."""
+        pol = set_inputs(self.policy, p, state.mode, state.azimuth, v)
+        if self.fast:
+            pushed = {} if kin_jet is None else {"kinematics": kin_jet}
+            P, r = fast_terms(pol, q, qd, pushed)
+        else:
+            P, r = pol.chart_terms(0, q, qd)
+        # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
+        L = jnp.linalg.cholesky(P)
+        return jax.scipy.linalg.cho_solve((L, True), r)
+
+    def step_state(self, p: Array, v: Array, q: Array, qd: Array, state: MugState, t: Array):
+        """(new state, kinematics jet) at (q, qd, t) with the mug at p moving at v."""
+        jet = self._kinematics(q, qd)
+        return self._mode_update(p, v, self._frame(jet, self.layout), state, t), jet
+
+    def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
+        trace_counts["acceleration"] += 1
+        p, v = mug.position(t), mug.velocity(t)
+        state, jet = self.step_state(p, v, q, qd, state, t)
+        return self.policy_accel(p, v, state, q, qd, jet), state
+
+    def _batched(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState, chunk: int):
+        """B evaluations, vmapped over chunks of ``chunk`` states and looped over the chunks
+        (``lax.map``): the working set of a chunk stays in cache (one vmap over 1024 states
+        is memory-bound: 3x slower per state than the chunked form)."""
+        trace_counts["batched"] += 1
+
+        def one(args):
+            return self._accel(mug, *args)
+
+        return jax.lax.map(one, (q, qd, t, state), batch_size=chunk)
+
+    def rollout_fn(self, n: int) -> Callable:
+        if n not in self._rollouts:
+            self._rollouts[n] = jax.jit(functools.partial(self._rollout, n=n))
+        return self._rollouts[n]
+
+    def _rollout(self, mug: Any, q0: Array, qd0: Array, state0: MugState, dt: Array, *, n: int):
+        trace_counts["rollout"] += 1
+        c = jnp.array([0.0, 0.5, 0.5, 1.0])
+        wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
+
+        def step(carry, k):
+            q, qd, state = carry
+            t = k * dt
+            state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state, t)
+
+            def stage(sc, cw):
+                kq, kv, sq, sv = sc
+                ci, wi = cw
+                qs = q + ci * dt * kq
+                qds = qd + ci * dt * kv
+                ts = t + ci * dt
+                a = self.policy_accel(mug.position(ts), mug.velocity(ts), state, qs, qds)
+                return (qds, a, sq + wi * qds, sv + wi * a), a
+
+            z = jnp.zeros_like(q)
+            (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
+            q1 = q + dt * sq
+            qd1 = qd + dt * sv
+            return (q1, qd1, state), (q, qd, acc[0], state.mode, mug.position(t), state.azimuth)
+
+        init = (q0, qd0, jax.tree.map(jnp.asarray, state0))
+        _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
+        return outs
+
+    # success figures per sample (exact geometry)
+    def _figures(self, q: Array, mug_p: Array) -> dict[str, Array]:
+        rob = self.robot
+        moving = np.asarray(rob.moving_spheres)
+        radii = jnp.asarray(rob.sphere_radii)
+        lo, hi = rob.joint_limits
+        pairs = rob.self_collision_pairs
+        R, H = self.mug_radius, self.mug_height
+
+        def one(qk, pk):
+            c, _ = rob.collision_spheres(qk)
+            cm, rm = c[moving], radii[moving]
+            per_box = []
+            for _, bc, bR, bh in self.boxes:
+                d = jax.vmap(lambda x, bc=bc, bR=bR, bh=bh: geometry.box_distance(x, bc, bR, bh))(
+                    cm
+                )
+                per_box.append(d - rm)
+            box = jnp.min(jnp.stack(per_box))
+            cup = (
+                jax.vmap(lambda x: geometry.cup_distance(x, pk, jnp.array([0.0, 0.0, 1.0]), R, H))(
+                    cm
+                )
+                - rm
+            )
+            sd = jnp.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=-1)
+            self_c = jnp.min(sd - radii[pairs[:, 0]] - radii[pairs[:, 1]])
+            margin = jnp.min(jnp.minimum(qk - lo, hi - qk))
+            T = rob.hand_pose(qk)
+            hand, y_ax, z_ax = T[:3, 3], T[:3, 1], T[:3, 2]
+            w = hand - (pk + jnp.array([0.0, 0.0, H]))
+            rho = jnp.sqrt(w[0] ** 2 + w[1] ** 2)
+            rim = jnp.sqrt((rho - R) ** 2 + w[2] ** 2)
+            approach = jnp.degrees(jnp.arccos(jnp.clip(-z_ax[2], -1.0, 1.0)))
+            radial = jnp.array([w[0], w[1], 0.0]) / jnp.maximum(rho, 1e-12)
+            closing = jnp.degrees(jnp.arccos(jnp.clip(jnp.abs(y_ax @ radial), 0.0, 1.0)))
+            return {
+                "obstacle_clearance": jnp.minimum(box, jnp.min(cup)),
+                "box_clearance": box,
+                "mug_clearance": jnp.min(cup),
+                "self_clearance": self_c,
+                "joint_margin": margin,
+                "rim_distance": rim,
+                "approach_angle": approach,
+                "closing_angle": closing,
+                "hand": hand,
+            }
+
+        return jax.vmap(one)(q, mug_p)
+
+
+_CORES: dict[Any, _Core] = {}
+
+
+def _core(design: MugDesign, boxes: list, mug_radius: float, mug_height: float) -> _Core:
+    key = (
+        design,
+        tuple((n, c.tobytes(), R.tobytes(), h.tobytes()) for n, c, R, h in boxes),
+        float(mug_radius),
+        float(mug_height),
+    )
+    if key not in _CORES:
+        _CORES[key] = _Core(design, tuple(boxes), float(mug_radius), float(mug_height))
+    return _CORES[key]

@@ -155,6 +155,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Composable geometric motion policies (Pullback Bundle Dynamical Systems).",
     )
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bars (they are drawn on stderr only when it is a terminal)",
+    )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -184,6 +189,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.no_progress:
+        from pbds import progress
+
+        progress.set_enabled(False)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from pbds import progress
+
 __all__ = ["THRESHOLDS", "format_table", "run"]
 
 THRESHOLDS = {
@@ -53,9 +55,12 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    bar = progress.bar(4 if page else 3, f"mug scenario {scenario}")
+    bar.stage("build, compile, roll out")
     scene = scenes.mug_grasp(scenario)
     traj = scene.rollout()
     t1 = time.perf_counter()
+    bar.stage("evaluate")
     series = scene.series(traj)
     figures = scene.evaluate(traj)
     stem = f"mug_scenario{scenario}"
@@ -71,9 +76,12 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
         mug=traj.mug,
         **{k: v for k, v in series.items() if k not in ("t", "mode")},
     )
+    bar.stage("plot")
     files = [str(npz), str(_plot(series, out / f"{stem}.png", scenario, figures))]
     if page:
+        bar.stage("3D page")
         files.append(str(_page(scene, traj, series, out / f"{stem}.html", scenario)))
+    bar.close()
     rows = [(k, _fmt(k, v)) for k, v in figures.items()]
     return {
         "scenario": scenario,

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import pbds
-from pbds import manifolds, maps, tasks
+from pbds import manifolds, maps, progress, tasks
 from pbds.manifolds import so3_exp
 
 __all__ = ["format_table", "run_consistency", "run_planar", "run_so3", "run_sphere"]
@@ -87,7 +87,10 @@ def run_sphere(out_dir: str | Path, n: int = 50) -> dict[str, Any]:
     axis = START / np.linalg.norm(START)
     angles = 2 * np.pi * np.arange(n) / n
     V0 = np.array([v0 * np.cos(a) + np.cross(axis, v0) * np.sin(a) for a in angles])
+    bar = progress.bar(2, "sphere demo")
+    bar.stage(f"{n} rollouts")
     traj = pbds.rollout_batch(sphere_policy(), np.tile(START, (n, 1)), V0, 18.0, 0.05)
+    bar.stage("PNG and GIF")
     centres, radii = obstacles_5c()
     png, gif = plot_sphere_fan(
         traj.x,
@@ -101,6 +104,7 @@ def run_sphere(out_dir: str | Path, n: int = 50) -> dict[str, Any]:
     clearance = np.linalg.norm(traj.x[:, :, None] - centres, axis=-1) - radii
     final = np.linalg.norm(traj.x[:, -1] - GOAL, axis=1)
     np.savez(out / "sphere_fan.npz", t=traj.t[0], x=traj.x, v=traj.v)
+    bar.close()
     rows = [
         ("trajectories", str(n)),
         ("worst distance to goal at T = 18 s", f"{final.max():.2e}"),
@@ -141,7 +145,9 @@ def run_planar(out_dir: str | Path, grid: int = 6) -> dict[str, Any]:
     s = np.linspace(-3.5, 3.5, grid)
     starts = np.array([[a, b] for a in s for b in s])
     files, rows = [], []
+    bar = progress.bar(2, "planar demo")
     for kind in ("circles", "boxes"):
+        bar.stage(kind)
         policy = planar_policy(kind)
         obstacle_map = policy.tasks[-1].map
         dist = jax.jit(jax.vmap(lambda x, f=obstacle_map: jnp.min(f(x))))
@@ -168,6 +174,7 @@ def run_planar(out_dir: str | Path, grid: int = 6) -> dict[str, Any]:
             (f"{kind}: starts / reached goal (5 cm)", f"{len(X0)} / {(final < 0.05).sum()}")
         )
         rows.append((f"{kind}: smallest clearance", f"{clear:.3f}"))
+    bar.close()
     return {"files": files, "rows": rows}
 
 

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pbds import progress
 from pbds.errors import DomainError, NonFiniteError, PBDSError
 from pbds.sim.model import SimModel, build_scene_model
 
@@ -244,13 +245,15 @@ class Simulator:
         state: Any = None,
         warmup: bool = True,
         abort_on_error: bool = True,
+        show_progress: bool = True,
     ) -> SimRecord:
         """Simulate ``duration`` (default ``scene.duration``) seconds; see :class:`SimRecord`.
 
         When the policy raises a :class:`pbds.PBDSError` (e.g. the measured state left the
         joint limits) or returns a non-finite acceleration, the run stops there: the record
         is cut at that step and ``aborted`` says why (``abort_on_error=False`` raises
-        :class:`SimulationAborted` instead)."""
+        :class:`SimulationAborted` instead). ``show_progress``: a bar on stderr when it is a
+        terminal (see :mod:`pbds.progress`), updated outside the timed part of each step."""
         import mujoco
 
         scene, sim = self.scene, self.sim
@@ -316,6 +319,9 @@ class Simulator:
         zeros = np.zeros(7)
         tau_lim = self.torque_limits
         saturated = np.zeros(n, dtype=bool)
+        bar = progress.bar(n, f"simulating {duration:.2f} s at {rate:.0f} Hz")
+        bar.on = bar.on and show_progress
+        tick = bar.update
         wall0 = perf()
 
         for k in range(n):
@@ -379,7 +385,9 @@ class Simulator:
             t_step[k] = (t1 - t0) + (t3 - t2)
             c_pol[k] = u2 - u1
             c_step[k] = (u1 - u0) + (u3 - u2)
+            tick()
         wall = perf() - wall0
+        bar.close()
         if aborted is None:
             d.mocap_pos[mocap] = mug_all[-1]
             mujoco.mj_forward(m, d)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pbds import progress
 from pbds.sim.loop import SimRecord
 from pbds.sim.model import SimModel
 
@@ -286,13 +287,16 @@ def render_video(
             "no ffmpeg executable: install Debian's ffmpeg or pip install imageio-ffmpeg"
         )
     last: list[np.ndarray] = []
+    n_frames = len(np.arange(0.0, record.n_steps / record.rate, 1.0 / fps)) + 1
 
     def frames():
-        for f in render_frames(
-            sim, record, fps=fps, width=width, height=height, camera=camera, shadows=shadows
-        ):
-            last[:] = [f]
-            yield f
+        with progress.bar(n_frames, f"rendering {path}") as bar:
+            for f in render_frames(
+                sim, record, fps=fps, width=width, height=height, camera=camera, shadows=shadows
+            ):
+                last[:] = [f]
+                bar.update()
+                yield f
 
     write_mp4(frames(), path, fps=fps)
     if snapshot and last:

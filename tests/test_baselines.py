@@ -39,7 +39,10 @@ def _rmp_tasks(barrier=(1.0, 2.0)):
             metric=GDSMetric(_velocity_metric),
             potential=lambda y: 0.5 * jnp.sum((y - C_TASK) ** 2),
         ),
-        tasks.Obstacle(maps.DistanceToSphere(OBS_C, OBS_R), barrier=barrier, beta=np.inf),
+        # eq. 13's weight (the RMP written out below; RMPflow folds a weight into its metric)
+        tasks.Obstacle(
+            maps.DistanceToSphere(OBS_C, OBS_R), barrier=barrier, beta=np.inf, stiffness=np.inf
+        ),
     ]
 
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import pbds
 from helpers import GOAL_5A, START_5A, obstacles_5c, policy_5a, rotate, v0_5a
-from pbds import manifolds, maps, safe, tasks
+from pbds import energy, manifolds, maps, safe, tasks
 from pbds.errors import ConstraintViolationError, DomainError, IllPosedPolicyError
 
 R2 = manifolds.Euclidean(2)
@@ -35,7 +35,7 @@ def notch_policy(stiffness=safe.STIFFNESS_REF, goal=(5.0, 0.0), damping=3.0):
         [
             tasks.Attractor(maps.DistanceToPoint(np.asarray(goal)), potential=_square),
             tasks.Damping(maps.Identity(R2), gain=damping),
-            safe.Obstacle(maps.DistanceToSphere(CENTRES, RADII), stiffness=stiffness),
+            tasks.Obstacle(maps.DistanceToSphere(CENTRES, RADII), stiffness=stiffness),
         ],
     )
 
@@ -44,12 +44,12 @@ def clearance(x):
     return np.min(np.linalg.norm(x[..., None, :] - CENTRES, axis=-1) - RADII, axis=-1)
 
 
-E_batch = jax.jit(jax.vmap(safe._embedding_lyapunov, in_axes=(None, 0, 0)))
+E_batch = jax.jit(jax.vmap(energy.embedding_lyapunov, in_axes=(None, 0, 0)))
 
 
 # -- the weight -----------------------------------------------------------------------------------
 def test_weight_is_eq13_far_away_and_grows_with_gamma_near():
-    w = safe.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0)).weight
+    w = tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0)).weight
     y, approach, recede = jnp.array([10.0]), jnp.array([-1.0]), jnp.array([1.0])
     assert float(w(y, recede)[0, 0]) == 0.0
     assert abs(float(w(y, approach)[0, 0]) - 1.0) < 1e-4
@@ -59,19 +59,28 @@ def test_weight_is_eq13_far_away_and_grows_with_gamma_near():
         np.testing.assert_allclose(got, 1.0 + G / safe.STIFFNESS_REF, rtol=1e-12)
     assert float(w(jnp.array([1e-9]), approach)[0, 0]) == safe.MAX_WEIGHT
     assert float(w(jnp.array([-1.0]), approach)[0, 0]) == safe.MAX_WEIGHT  # inside: finite
-    paper = safe.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), stiffness=np.inf).weight
-    ref = tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0)).weight
+    # the engine's default is the stiffness-bounded weight; stiffness=inf is eq. 13 exactly
+    assert isinstance(w, tasks.BarrierWeight)
+    assert isinstance(tasks.JointLimit(-np.ones(2), np.ones(2)).weight, tasks.BarrierWeight)
+    paper = tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), stiffness=np.inf).weight
+    assert type(paper) is tasks.ToggleWeight
+    inf_ref = tasks.BarrierWeight(*(jnp.asarray(v) for v in (2.0, 2.0, np.inf, np.inf, 1e8, 1, 1)))
     for x in (1e-12, 1e-3, 0.5, 3.0):
         for xd in (-1.0, 0.0, 1.0):
             a = (jnp.array([x]), jnp.array([xd]))
             assert float(paper(*a)[0, 0]) == float(tasks.ToggleWeight(jnp.inf)(*a)[0, 0])
-            if ref.__class__ is tasks.ToggleWeight:  # today's engine default
-                assert float(paper(*a)[0, 0]) == float(ref(*a)[0, 0])
+            assert float(inf_ref(*a)[0, 0]) == float(paper(*a)[0, 0])
+    with pytest.raises(DomainError):
+        tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), stiffness=0.0)
+    with pytest.raises(DomainError):
+        tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), stiffness=np.nan)
+    with pytest.raises(DomainError):
+        tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), barrier=(1.0,))
 
 
 def test_smooth_variant_is_the_smooth_toggle_times_the_factor():
     m = maps.DistanceToSphere(CENTRES[0], 1.0)
-    w = safe.Obstacle(m, weight="smooth", beta=2.0).weight
+    w = tasks.Obstacle(m, weight="smooth", beta=2.0).weight
     s = tasks.SmoothToggleWeight(jnp.asarray(2.0), jnp.asarray(0.05), jnp.asarray(0.1))
     for x, xd in [(0.05, -0.01), (1.95, -1.0), (0.3, -0.2), (0.3, 0.1)]:
         y, u = jnp.array([x]), jnp.array([xd])
@@ -90,7 +99,7 @@ def test_weight_keeps_the_energy_dissipative(log_a, b, log_s):
     # dE/dt has the barrier term 1/2 xdot^3 w (dlog w/dx - dlog g/dx): <= 0 while approaching
     # iff dlog w/dx >= dlog g/dx = -a / x^(b+1); stiffness_reference() guarantees it.
     a = 10.0**log_a
-    ob = safe.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), (a, b), stiffness=10.0**log_s)
+    ob = tasks.Obstacle(maps.DistanceToSphere(CENTRES[0], 1.0), (a, b), stiffness=10.0**log_s)
     w = ob.weight
     xs = jnp.logspace(-4, 2, 400)
     dlogw = jax.vmap(jax.grad(lambda x: jnp.log(w.factor(x))))(xs)
@@ -242,7 +251,7 @@ def test_fig5c_in_the_safe_mode(stiffness):
         [
             tasks.Attractor(maps.DistanceToPoint(GOAL_5A), potential=_square),
             tasks.Damping(maps.Identity(S2), gain=4.0),
-            safe.Obstacle(maps.DistanceToSphere(c, r), barrier=(2.0, 2.0), stiffness=stiffness),
+            tasks.Obstacle(maps.DistanceToSphere(c, r), barrier=(2.0, 2.0), stiffness=stiffness),
         ],
     )
     V0 = np.array([rotate(START_5A, k * np.pi / 25, v0_5a()) for k in range(50)])

@@ -57,18 +57,8 @@ distance by ``2 sqrt(G_ref w_o p)``, and the creep itself slows to ``x ~ t^(-1/b
 notch: clearance 0.060, 0.041, 0.033 at t = 10, 20, 30 s, 716 sub-steps for 30 s; fixed-step
 RK4 stable at every dt tried from 0.002 to 0.05). Fig. 5c and the
 local-minima benchmark keep their results (50/50 and 200/200 plus the four traps). The
-weighted kinetic energy
-
-    E = sum_i 1/2 w_i |ydot_i|^2 + sum_i Phi_i
-
-(the eq. 9 form with each task's weight in place of its metric) satisfies, along solutions,
-``dE/dt = sum_i <F_D,i, ydot_i> + sum_barriers 1/2 xdot^3 w (d log w/dx - d log g/dx)``,
-which is <= 0 whenever ``d log w/dx >= d log g/dx`` on each barrier: true for w = 1 and for
-``w = 1 + G/G_ref`` as long as ``G_ref >= b / (2 a^(1/b))`` (enforced by
-:func:`stiffness_reference`); a barrier switches on and off only at ``xdot = 0`` (beta =
-infinity), where its term of E vanishes, so E never jumps. With a Damping task on the
-whole manifold (identity metric and weight), ``E >= |v|^2 / 2``, hence the speed bound
-``|v(t)| <= sqrt(2 E(0))`` (:func:`speed_bound`).
+weighted energy E of ``pbds.energy`` is non-increasing with either weight, which gives the
+speed bound ``sqrt(2 E(0))`` (:func:`speed_bound`) the stress suite checks.
 """
 
 from __future__ import annotations
@@ -80,144 +70,34 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pbds._pytree import pytree, static
+from pbds.energy import chart_lyapunov, embedding_lyapunov, lyapunov, speed_bound
 from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
-from pbds.maps.base import Map
-from pbds.policy import Node, _leaf_chart_jet, push_jet, validate_state
+from pbds.policy import Node, Policy, PolicyBase, validate_state
 from pbds.rollout import Trajectory, _check_start, _finish, _scheme, _steps, task_values
-from pbds.tasks import components as _components
-from pbds.tasks.components import BarrierMetric, Weight
+from pbds.tasks.components import MAX_WEIGHT, STIFFNESS_REF, BarrierWeight, stiffness_reference
 from pbds.tasks.task import Task
 
 __all__ = [
     "MAX_WEIGHT",
     "STIFFNESS_REF",
     "BarrierWeight",
-    "Obstacle",
+    "TimeVaryingPolicy",
+    "chart_lyapunov",
+    "embedding_lyapunov",
     "fixed_step_bound",
     "lyapunov",
     "rollout",
     "rollout_batch",
     "rollout_policies",
     "speed_bound",
+    "static_barrier_distances",
     "stiffness_reference",
 ]
 
 Array = jax.Array
 
-STIFFNESS_REF = 30.0
-"""Default G_ref: the barrier's weight is 1 + G(x)/G_ref, G = a / (2 x^(b+1)) = -Gamma.
-
-For the (2, 2) barrier w = 2 at x = 0.32 and w = 1.03 at x = 1. Chosen so that the paper's
-Fig. 5c and the local-minima benchmark keep their results (G_ref = 3 and 10 cost Fig. 5c its
-acceptance or changed routes markedly, 100 halves the admissible step) while the creep
-stiffness 2 sqrt(G_ref w_o p) admits dt = 0.02 for pushes p up to ~80 (a goal ~40 away with
-Phi = d^2)."""
-
-MAX_WEIGHT = 1e8
-"""Cap of the constraint weight: keeps sum J^T W J well inside the rcond limits (1e-10)."""
-
 RK4_STABILITY = 2.785
 """Classical RK4 is stable for lambda dt in (-2.785, 0] on the real axis."""
-
-
-def stiffness_reference(a: float, b: float, stiffness: float = STIFFNESS_REF) -> float:
-    """The G_ref actually used: ``max(stiffness, b / (2 a^(1/b)))`` (keeps E dissipative)."""
-    if not (stiffness > 0 and np.isfinite(stiffness)):
-        raise DomainError(f"stiffness must be a positive finite number, got {stiffness}")
-    return float(max(stiffness, b / (2.0 * a ** (1.0 / b))))
-
-
-if hasattr(_components, "BarrierWeight"):  # the engine's default weight (same class)
-    BarrierWeight = _components.BarrierWeight
-else:  # until the engine adopts it: the same definition here
-
-    @pytree
-    class BarrierWeight(Weight):
-        """Eq. 13's toggle times ``min(1 + G(x) / g_ref, max_weight)``, G = a / (2 x^(b+1)).
-
-        ``smooth=False``: on while xdot < 0 and x < beta (eq. 13). ``smooth=True``: the C1 toggle
-        of ``tasks.SmoothToggleWeight`` (widths ``v_width``, ``x_width``). See the module
-        docstring for why the factor is there.
-        """
-
-        a: Array
-        b: Array
-        beta: Array
-        g_ref: Array
-        max_weight: Array
-        v_width: Array
-        x_width: Array
-        smooth: bool = static(default=False)
-        x_min: float = static(default=1e-12)
-        coords: str = static(default="embedding")
-
-        def factor(self, x: Array) -> Array:
-            """The distance-dependent factor ``min(1 + G(x)/g_ref, max_weight)``."""
-            x = jnp.maximum(x, self.x_min)
-            G = 0.5 * self.a / x ** (self.b + 1.0)
-            ratio = jnp.where(jnp.isinf(self.g_ref), 0.0, G / self.g_ref)  # g_ref = inf: eq. 13
-            return jnp.minimum(1.0 + ratio, self.max_weight)
-
-        def toggle(self, y: Array, ydot: Array) -> Array:
-            if not self.smooth:
-                return jnp.where((ydot[0] < 0.0) & (y[0] < self.beta), 1.0, 0.0)
-
-            def step(t):
-                t = jnp.clip(t, 0.0, 1.0)
-                return t * t * (3.0 - 2.0 * t)
-
-            finite = jnp.isfinite(self.beta)
-            sx = jnp.where(
-                finite, step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
-            )
-            return step(-ydot[0] / self.v_width) * sx
-
-        def __call__(self, y: Array, ydot: Array) -> Array:
-            on = self.toggle(y, ydot)
-            # where() keeps the (possibly huge) factor out of switched-off tasks entirely
-            return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)
-
-
-def Obstacle(
-    map: Map,
-    barrier: tuple[float, float] = (2.0, 2.0),
-    beta: float = np.inf,
-    weight: str | Weight = "toggle",
-    smooth_width: tuple[float, float] = (0.05, 0.1),
-    name: str = "obstacle",
-    stiffness: float = STIFFNESS_REF,
-    max_weight: float = MAX_WEIGHT,
-) -> Task:
-    """``tasks.Obstacle`` with the stiffness-bounded weight (the proposed engine default).
-
-    Same metric (eq. 12, log form), zero potential and dissipation, and the toggle of eq. 13
-    (``weight="toggle"``) or its C1 variant (``"smooth"``), multiplied by
-    ``min(1 + G(x) / G_ref, max_weight)`` with ``G_ref = stiffness_reference(a, b, stiffness)``.
-    ``stiffness=np.inf`` recovers the paper's weight exactly; a ``Weight`` instance as
-    ``weight`` is used as given (as ``tasks.Obstacle`` does).
-    """
-    if map.codomain.dim != 1:
-        raise DomainError("Obstacle needs a distance map (1-D task manifold)")
-    a, b = (float(v) for v in barrier)
-    metric = BarrierMetric(a, b)  # validates a, b
-    if not beta > 0:
-        raise DomainError(f"activation distance beta must be > 0, got {beta}")
-    if isinstance(weight, Weight):
-        return Task(map, metric, None, None, weight, name)
-    if weight not in ("toggle", "smooth"):
-        raise DomainError(f"weight must be 'toggle' or 'smooth', got {weight!r}")
-    vw, xw = (float(v) for v in smooth_width)
-    if vw <= 0 or xw <= 0:
-        raise DomainError("smooth_width entries must be > 0")
-    if not max_weight >= 1:
-        raise DomainError(f"max_weight must be >= 1, got {max_weight}")
-    g_ref = np.inf if stiffness == np.inf else stiffness_reference(a, b, stiffness)
-    w = BarrierWeight(
-        *(jnp.asarray(float(v)) for v in (a, b, beta, g_ref, max_weight, vw, xw)),
-        smooth=weight == "smooth",
-    )
-    return Task(map, metric, None, None, w, name)
 
 
 def fixed_step_bound(
@@ -267,68 +147,6 @@ def fixed_step_bound(
     return float(min(bounds)) if bounds else float("inf")
 
 
-# -- the weighted energy E and the speed bound ------------------------------------------------
-def _task_energy(task: Task, jet: Any) -> tuple[Array, Array]:
-    def one(jet_):
-        c, (y, u, _, _) = _leaf_chart_jet(task, jet_, None)
-        W, _ = task.terms(c, y, u)
-        kin = 0.5 * u @ W @ u
-        return kin, task.energy(c, y, u)[1]
-
-    y, u, k, J = push_jet(task.map, jet)
-    if task.batch is None:
-        return one((y, u, k, J))
-    kin, pot = jax.vmap(one)((y, u, k, J))
-    return jnp.sum(kin), jnp.sum(pot)
-
-
-def chart_lyapunov(policy: Any, chart: Any, q: Array, qd: Array) -> Array:
-    """E = sum_i 1/2 ydot_i^T W_i ydot_i + Phi_i at chart state (q, qd) (module docstring)."""
-    total = jnp.zeros(())
-
-    def visit(children, jet):
-        nonlocal total
-        for child in children:
-            if isinstance(child, Node):
-                visit(child.children, push_jet(child.map, jet))
-                continue
-            kin, pot = _task_energy(child, jet)
-            total = total + kin + pot
-
-    visit(policy.children, policy.root_jet(chart, q, qd))
-    return total
-
-
-@jax.jit
-def _embedding_lyapunov(policy: Any, x: Array, v: Array) -> Array:
-    M = policy.manifold
-    c = M.choose_chart(x)
-    q, qd = M.tangent_to_chart(c, x, v)
-    return chart_lyapunov(policy, c, q, qd)
-
-
-def lyapunov(policy: Any, x: Any, v: Any) -> float:
-    """The weighted energy E of the module docstring at (x, v), embedding coordinates.
-
-    Non-increasing along solutions when every non-constraint task's weight equals its
-    metric (the defaults of ``Attractor`` and ``Damping``) and every constraint uses eq. 13
-    or :class:`BarrierWeight` with beta = infinity. Stacked policies: vmap ``_embedding_lyapunov``.
-    """
-    x, v = validate_state(policy.manifold, x, v)
-    return float(_embedding_lyapunov(policy, x, v))
-
-
-def speed_bound(policy: Any, x0: Any, v0: Any) -> float:
-    """``sqrt(2 E(0))``: a bound on |v(t)| for all t >= 0 (continuous time).
-
-    Valid when ``policy`` has a Damping task on the identity map with the identity metric
-    and weight (so that E >= |v|^2 / 2), every other task's weight is its metric, and
-    every constraint has beta = infinity (a constraint switched on at x = beta while
-    approaching adds 1/2 w(beta) xdot^2 to E at that moment).
-    """
-    return float(np.sqrt(2.0 * lyapunov(policy, x0, v0)))
-
-
 # -- the safe rollout ---------------------------------------------------------------------------
 # Dormand-Prince 5(4) tableau (rows of A padded to 7 columns).
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
@@ -350,11 +168,35 @@ _B4 = np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187
 _E = _B - _B4
 
 
-def _barrier_values(policy: Any, chart: Any, q: Array, t: Array) -> Array:
-    """Every constraint distance at chart point q (and time t for time-varying policies)."""
-    fn = getattr(policy, "chart_barrier_distances", None)
-    if fn is not None:
-        return fn(chart, q, t)
+class TimeVaryingPolicy:
+    """Base class of time-varying policies the safe rollout integrates (moving obstacles).
+
+    Subclasses provide ``manifold``, ``rcond``, ``chart_acceleration_at(chart, q, qd, t) ->
+    (qdd, rcond)``, ``chart_barrier_distances(chart, q, t)`` (every constraint distance,
+    flattened, for the barrier guard) and ``chart_lyapunov(chart, q, qd)`` (eq. 9's split, as
+    ``Policy.chart_lyapunov``). ``chart_acceleration`` (time 0) makes them usable wherever a
+    static policy is.
+    """
+
+    manifold: Any
+    rcond: float
+
+    def chart_acceleration_at(self, chart: Any, q: Array, qd: Array, t: Array):
+        raise NotImplementedError
+
+    def chart_barrier_distances(self, chart: Any, q: Array, t: Array) -> Array:
+        raise NotImplementedError
+
+    def chart_lyapunov(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
+        raise NotImplementedError
+
+    def chart_acceleration(self, chart: Any, q: Array, qd: Array):
+        return self.chart_acceleration_at(chart, q, qd, jnp.zeros(()))
+
+
+def static_barrier_distances(policy: Any, chart: Any, q: Array) -> Array:
+    """Every barrier-metric task's distance at chart point q of a static policy (jit-able;
+    a single +inf when there is none)."""
     M = policy.manifold
     x = q if M.is_euclidean else M.chart_to_embedding(chart, q)
     out: list[Array] = []
@@ -363,25 +205,30 @@ def _barrier_values(policy: Any, chart: Any, q: Array, t: Array) -> Array:
         for child in children:
             if isinstance(child, Node):
                 visit(child.children, child.map(y))
-            elif child.metric.is_barrier:
+            elif isinstance(child, Task) and child.metric.is_barrier:
                 out.append(jnp.reshape(child.map(y), (-1,)))
 
-    visit(policy.children, x)
+    visit(policy.children if isinstance(policy, PolicyBase) else (), x)
     return jnp.concatenate(out) if out else jnp.full((1,), jnp.inf)
 
 
+def _barrier_values(policy: Any, chart: Any, q: Array, t: Array) -> Array:
+    """Every constraint distance at chart point q (and time t for time-varying policies)."""
+    if isinstance(policy, TimeVaryingPolicy):
+        return policy.chart_barrier_distances(chart, q, t)
+    return static_barrier_distances(policy, chart, q)
+
+
 def _accel(policy: Any, chart: Any, q: Array, qd: Array, t: Array) -> tuple[Array, Array]:
-    fn = getattr(policy, "chart_acceleration_at", None)
-    if fn is not None:
-        return fn(chart, q, qd, t)
+    if isinstance(policy, TimeVaryingPolicy):
+        return policy.chart_acceleration_at(chart, q, qd, t)
     return policy.chart_acceleration(chart, q, qd)
 
 
 def _energy(policy: Any, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
-    fn = getattr(policy, "chart_lyapunov", None)
-    if fn is None:
-        return jnp.asarray(jnp.nan), jnp.asarray(-jnp.inf)
-    return fn(chart, q, qd)
+    if isinstance(policy, (Policy, TimeVaryingPolicy)):
+        return policy.chart_lyapunov(chart, q, qd)
+    return jnp.asarray(jnp.nan), jnp.asarray(-jnp.inf)
 
 
 def _dp5_step(policy, chart, q, qd, t, h):
@@ -448,7 +295,7 @@ def _safe_core(
         return c, q, qd
 
     def body(carry):
-        k, tl, c, q, qd, h, nacc, nrej, fail, buf = carry
+        k, tl, c, q, qd, h, nacc, nrej, fail, dmin, smax, buf = carry
         c, q, qd = rechart(c, q, qd)
         t = k * dt + tl
         rest = dt - tl
@@ -478,7 +325,13 @@ def _safe_core(
         )
         guarded = jnp.all((dist[1] > guard * dist[0]) | (dist[0] == jnp.inf))
         dead = ~(jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(qd))) | fail
-        ok = finite & (enorm <= 1.0) & guarded & ~last & ~dead
+        # (A2) fails at the sub-step's start: the policy is undefined there, stop loudly
+        ill = cond <= policy.rcond
+        ok = finite & (enorm <= 1.0) & guarded & ~last & ~dead & ~ill
+        # every accepted sub-step's endpoint: smallest constraint distance and largest speed
+        v1 = M.tangent_to_embedding(c, jnp.where(finite, q1, q), jnp.where(finite, qd1, qd))[1]
+        dmin = jnp.minimum(dmin, jnp.where(ok, jnp.min(dist[1]), jnp.inf))
+        smax = jnp.maximum(smax, jnp.where(ok, jnp.sqrt(jnp.sum(v1**2)), 0.0))
         fac = jnp.where(enorm > 0, 0.9 * jnp.where(finite, enorm, 1.0) ** -0.2, 5.0)
         fac = jnp.clip(fac, 0.2, 5.0)
         fac = jnp.where(finite & guarded, fac, 0.25)
@@ -488,10 +341,10 @@ def _safe_core(
         nacc1 = nacc + ok
         nrej1 = nrej + (~ok & ~last & ~dead)
         exhausted = (~ok & (hh <= h_min)) | (nacc1 + nrej1 >= max_substeps)
-        broke = ~dead & ~last & ~arrived & exhausted
+        broke = ~dead & ~last & ~arrived & (exhausted | ill)
         # an interval ends on arrival, on failure, or (dead state) at once
         done = arrived | broke | dead | last
-        stats = (nacc1, nrej1, broke | dead)
+        stats = (nacc1, nrej1, broke | dead, dmin, smax)
         bs = jax.tree.map(
             lambda b_, s_: b_.at[k].set(jnp.where(done & ~last, s_, b_[k])), buf[1], stats
         )
@@ -505,7 +358,9 @@ def _safe_core(
         zero = jnp.zeros((), jnp.int32)
         nacc = jnp.where(done, zero, nacc1)
         nrej = jnp.where(done, zero, nrej1)
-        return k, tl, c, q, qd, h_next, nacc, nrej, nan, (bx, bs)
+        dmin = jnp.where(done, jnp.inf, dmin)
+        smax = jnp.where(done, 0.0, smax)
+        return k, tl, c, q, qd, h_next, nacc, nrej, nan, dmin, smax, (bx, bs)
 
     def more(carry):
         return carry[0] < n
@@ -524,9 +379,16 @@ def _safe_core(
     if log:
         template = (*template, task_values(policy, x0))
     bx = jax.tree.map(lambda a: jnp.zeros((n, *jnp.shape(a)), jnp.asarray(a).dtype), template)
-    bs = (jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32), jnp.zeros(n, bool))
+    bs = (
+        jnp.zeros(n, jnp.int32),
+        jnp.zeros(n, jnp.int32),
+        jnp.zeros(n, bool),
+        jnp.full(n, jnp.inf),
+        jnp.zeros(n),
+    )
     zero = jnp.zeros((), jnp.int32)
-    init = (zero, jnp.zeros(()), c0, q0, qd0, dt, zero, zero, jnp.asarray(False), (bx, bs))
+    inf, nil = jnp.asarray(jnp.inf), jnp.zeros(())
+    init = (zero, nil, c0, q0, qd0, dt, zero, zero, jnp.asarray(False), inf, nil, (bx, bs))
     del m
     out = jax.lax.while_loop(more, body, init)
     bx, bs = out[-1]
@@ -558,7 +420,7 @@ def _finish_safe(policy: Any, main: Any, n: int, dt: float, on_error: str) -> Tr
     if on_error == "raise":
         x, v, cond = (np.asarray(main[i]) for i in (0, 1, 5))
         bad = ~(np.all(np.isfinite(x), axis=-1) & np.all(np.isfinite(v), axis=-1))
-        ill = cond <= getattr(policy, "rcond", 0.0)
+        ill = cond <= policy.rcond
         kb = int(np.argmax(bad.reshape(-1, n).any(0))) if bad.any() else n
         ki = int(np.argmax(ill.reshape(-1, n).any(0))) if ill.any() else n
         if ki < n and ki <= kb:
@@ -575,12 +437,9 @@ def _finish_safe(policy: Any, main: Any, n: int, dt: float, on_error: str) -> Tr
 
 
 def _split(outs):
-    main = outs[:6] if len(outs) == 9 else (*outs[:6], outs[9])
-    return main, {
-        "accepted": np.asarray(outs[6]),
-        "rejected": np.asarray(outs[7]),
-        "failed": np.asarray(outs[8]),
-    }
+    main = outs[:6] if len(outs) == 11 else (*outs[:6], outs[11])
+    names = ("accepted", "rejected", "failed", "min_distance", "max_speed")
+    return main, {k: np.asarray(outs[6 + i]) for i, k in enumerate(names)}
 
 
 def rollout(
@@ -609,11 +468,12 @@ def rollout(
     needs more than ``max_substeps`` attempts, or a step below 1e-12 dt, is reported as a
     failure: the state becomes NaN from there (``on_error="raise"`` raises NonFiniteError).
 
-    ``return_stats=True`` also returns ``{"accepted", "rejected", "failed"}`` per sample
-    interval; ``log_tasks=True`` fills ``Trajectory.task_values`` as ``pbds.rollout`` does.
-    Cost and when to use it: module docstring. Time-varying policies (an object with
-    ``chart_acceleration_at(chart, q, qd, t)`` and optionally
-    ``chart_barrier_distances(chart, q, t)``) are supported.
+    ``return_stats=True`` also returns, per sample interval, the sub-steps ``accepted`` and
+    ``rejected``, ``failed``, and over the endpoints of its accepted sub-steps the smallest
+    constraint distance ``min_distance`` and the largest speed ``max_speed`` (what happens
+    between samples); ``log_tasks=True`` fills ``Trajectory.task_values`` as ``pbds.rollout``
+    does. Cost and when to use it: module docstring. Time-varying policies: subclasses of
+    :class:`TimeVaryingPolicy`.
     """
     opts = _options(rtol, atol, guard, max_substeps)
     M = policy.manifold

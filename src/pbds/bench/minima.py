@@ -82,14 +82,21 @@ def _square(y):
     return y[0] ** 2
 
 
-def _pbds_tasks(centres: np.ndarray, radii: np.ndarray, goal: np.ndarray) -> list[tasks.Task]:
+def _pbds_tasks(
+    centres: np.ndarray, radii: np.ndarray, goal: np.ndarray, stiffness: float | None = None
+) -> list[tasks.Task]:
+    """The task list; ``stiffness`` None: the default weight of ``tasks.Obstacle``."""
     R2 = manifolds.Euclidean(2)
     p = CONFIG["pbds"]
+    extra = {} if stiffness is None else {"stiffness": stiffness}
     return [
         tasks.Attractor(maps.DistanceToPoint(goal), potential=_square),
         tasks.Damping(maps.Identity(R2), gain=p["damping_gain"]),
         tasks.Obstacle(
-            maps.DistanceToSphere(centres, radii), barrier=tuple(p["barrier"]), beta=p["beta"]
+            maps.DistanceToSphere(centres, radii),
+            barrier=tuple(p["barrier"]),
+            beta=p["beta"],
+            **extra,
         ),
     ]
 
@@ -109,7 +116,9 @@ def build_policy(method: str, scene: Scene2D, n_circles: int | None = None) -> A
     if method == "PBDS":
         return Policy(manifolds.Euclidean(2), _pbds_tasks(centres, radii, goal))
     if method == "RMPflow":
-        return RMPflow(manifolds.Euclidean(2), _pbds_tasks(centres, radii, goal))
+        # RMPflow as in the paper: the barrier metric times eq. 13's toggle (RMPflow folds a
+        # weight into its metric, so the stiffness-bounded factor would change its GDS)
+        return RMPflow(manifolds.Euclidean(2), _pbds_tasks(centres, radii, goal, np.inf))
     if method == "APF":
         return APF.circles(goal, centres, radii, **CONFIG["apf"])
     raise ValueError(f"unknown method {method!r}; choose from {METHODS}")

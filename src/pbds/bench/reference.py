@@ -44,14 +44,28 @@ class NumpySphereAttractor:
 
 class NumpyPlanarPBDS:
     """The planar PBDS scene (goal distance attractor, damping, circle obstacles with the
-    barrier metric of eq. 12 and the toggle of eq. 13) in NumPy, vectorised over circles."""
+    barrier metric of eq. 12 and the default weight of ``tasks.Obstacle``: eq. 13's toggle
+    times min(1 + G/G_ref, 1e8), G = a / (2 x^(b+1)); ``stiffness=np.inf`` for eq. 13 alone)
+    in NumPy, vectorised over circles."""
 
-    def __init__(self, goal, centres, radii, gain=3.0, barrier=(20.0, 2.0), beta=5.0, eps=1e-2):
+    def __init__(
+        self,
+        goal,
+        centres,
+        radii,
+        gain=3.0,
+        barrier=(20.0, 2.0),
+        beta=5.0,
+        eps=1e-2,
+        stiffness=30.0,
+    ):
         self.goal = np.asarray(goal, float)
         self.c = np.asarray(centres, float)
         self.r = np.asarray(radii, float)
         self.gain, self.beta, self.eps = float(gain), float(beta), float(eps)
         self.a, self.b = map(float, barrier)
+        s = float(stiffness)
+        self.g_ref = s if s == np.inf else max(s, self.b / (2.0 * self.a ** (1.0 / self.b)))
 
     def acceleration(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         P = np.eye(2)
@@ -72,9 +86,10 @@ class NumpyPlanarPBDS:
         if np.any(on):
             ucn, nn, xd, dd = uc[on], n[on], xdot[on], dist[on]
             jd = (v @ v - xd**2) / nn
-            gamma = -0.5 * self.a / dd ** (self.b + 1.0) * xd**2
-            P += ucn.T @ ucn
-            r += ucn.T @ (-gamma - jd)
+            G = 0.5 * self.a / dd ** (self.b + 1.0)
+            w = np.minimum(1.0 + G / self.g_ref, 1e8)
+            P += (ucn.T * w) @ ucn
+            r += ucn.T @ (w * (G * xd**2 - jd))
         return np.linalg.solve(P, r)
 
 

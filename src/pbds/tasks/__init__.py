@@ -1,7 +1,10 @@
 """Tasks and their components."""
 
 from pbds.tasks.components import (
+    MAX_WEIGHT,
+    STIFFNESS_REF,
     BarrierMetric,
+    BarrierWeight,
     ConstantMetric,
     ConstantWeight,
     Dissipation,
@@ -18,12 +21,16 @@ from pbds.tasks.components import (
     Weight,
     christoffel,
     geodesic_term,
+    stiffness_reference,
 )
 from pbds.tasks.task import Attractor, Damping, JointLimit, Obstacle, Task
 
 __all__ = [
+    "MAX_WEIGHT",
+    "STIFFNESS_REF",
     "Attractor",
     "BarrierMetric",
+    "BarrierWeight",
     "ConstantMetric",
     "ConstantWeight",
     "Damping",
@@ -44,4 +51,5 @@ __all__ = [
     "Weight",
     "christoffel",
     "geodesic_term",
+    "stiffness_reference",
 ]

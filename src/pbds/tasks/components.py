@@ -25,7 +25,10 @@ from pbds._pytree import pytree, static
 from pbds.errors import DomainError
 
 __all__ = [
+    "MAX_WEIGHT",
+    "STIFFNESS_REF",
     "BarrierMetric",
+    "BarrierWeight",
     "ConstantMetric",
     "ConstantWeight",
     "Dissipation",
@@ -42,6 +45,7 @@ __all__ = [
     "Weight",
     "christoffel",
     "geodesic_term",
+    "stiffness_reference",
 ]
 
 Array = jax.Array
@@ -353,3 +357,79 @@ class SmoothToggleWeight(Weight):
             finite, self._step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
         )
         return (sv * sx).reshape(1, 1)
+
+
+# -- the stiffness-bounded constraint weight (the default of ``tasks.Obstacle``) --------------
+STIFFNESS_REF = 30.0
+"""Default G_ref of :class:`BarrierWeight`: an active constraint weighs 1 + G(x)/G_ref.
+
+G = a / (2 x^(b+1)) = -Gamma of the barrier metric. For the (2, 2) barrier w = 2 at x = 0.32
+and w = 1.03 at x = 1. Chosen so that the paper's Fig. 5c and the local-minima benchmark keep
+their results (G_ref = 3 and 10 cost Fig. 5c its acceptance or changed routes markedly, 100
+halves the admissible step) while the creep stiffness 2 sqrt(G_ref w_o p) admits dt = 0.02 for
+pushes p up to ~80 (a goal ~40 away with Phi = d^2). See ``pbds.safe`` for the derivation."""
+
+MAX_WEIGHT = 1e8
+"""Cap of the constraint weight: keeps sum J^T W J well inside the rcond limits (1e-10)."""
+
+
+def stiffness_reference(a: float, b: float, stiffness: float = STIFFNESS_REF) -> float:
+    """The G_ref actually used: ``max(stiffness, b / (2 a^(1/b)))``.
+
+    Below ``b / (2 a^(1/b))`` the weight's log-derivative would exceed the metric's somewhere
+    and the weighted energy of ``pbds.energy`` would no longer be non-increasing.
+    """
+    if not (stiffness > 0 and np.isfinite(stiffness)):
+        raise DomainError(f"stiffness must be a positive finite number, got {stiffness}")
+    return float(max(stiffness, b / (2.0 * a ** (1.0 / b))))
+
+
+@pytree
+class BarrierWeight(Weight):
+    """Eq. 13's toggle times ``min(1 + G(x) / g_ref, max_weight)``, G = a / (2 x^(b+1)).
+
+    The default weight of ``tasks.Obstacle`` and ``tasks.JointLimit``. ``smooth=False``: on
+    while xdot < 0 and x < beta (eq. 13). ``smooth=True``: the C1 toggle of
+    :class:`SmoothToggleWeight` (widths ``v_width``, ``x_width``). ``g_ref = inf`` gives eq. 13
+    exactly. Why the factor: with eq. 13's unit weight a robot pressed into a concave corner
+    (a notch) creeps towards the surface with a stiffness that outgrows every fixed step (the
+    notch blow-up); weighting by the barrier's own Christoffel symbol bounds that stiffness by
+    ``2 sqrt(g_ref w_o p)`` (p the push along the normal, w_o the other tasks' weight there)
+    while leaving the weight ~1 far from the surface. Derivation and measurements:
+    ``pbds.safe``.
+    """
+
+    a: Array
+    b: Array
+    beta: Array
+    g_ref: Array
+    max_weight: Array
+    v_width: Array
+    x_width: Array
+    smooth: bool = static(default=False)
+    x_min: float = static(default=1e-12)
+    coords: Coords = static(default="embedding")
+
+    def factor(self, x: Array) -> Array:
+        """The distance-dependent factor ``min(1 + G(x)/g_ref, max_weight)``."""
+        x = jnp.maximum(x, self.x_min)
+        G = 0.5 * self.a / x ** (self.b + 1.0)
+        ratio = jnp.where(jnp.isinf(self.g_ref), 0.0, G / self.g_ref)  # g_ref = inf: eq. 13
+        return jnp.minimum(1.0 + ratio, self.max_weight)
+
+    def toggle(self, y: Array, ydot: Array) -> Array:
+        """The on/off part: eq. 13 (``smooth=False``) or its C1 variant."""
+        if not self.smooth:
+            return jnp.where((ydot[0] < 0.0) & (y[0] < self.beta), 1.0, 0.0)
+        finite = jnp.isfinite(self.beta)
+        sx = jnp.where(
+            finite,
+            SmoothToggleWeight._step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width),
+            1.0,
+        )
+        return SmoothToggleWeight._step(-ydot[0] / self.v_width) * sx
+
+    def __call__(self, y: Array, ydot: Array) -> Array:
+        on = self.toggle(y, ydot)
+        # where() keeps the (possibly huge) factor out of switched-off tasks entirely
+        return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)

@@ -21,7 +21,10 @@ from pbds.manifolds import Manifold
 from pbds.maps.base import Map
 from pbds.maps.library import JointLimitDistances
 from pbds.tasks.components import (
+    MAX_WEIGHT,
+    STIFFNESS_REF,
     BarrierMetric,
+    BarrierWeight,
     ConstantMetric,
     ConstantWeight,
     Dissipation,
@@ -37,6 +40,7 @@ from pbds.tasks.components import (
     ToggleWeight,
     Weight,
     geodesic_term,
+    stiffness_reference,
 )
 
 __all__ = ["Attractor", "Damping", "JointLimit", "Obstacle", "Task"]
@@ -288,31 +292,51 @@ def Obstacle(
     weight: str | Weight = "toggle",
     smooth_width: tuple[float, float] = (0.05, 0.1),
     name: str = "obstacle",
+    stiffness: float = STIFFNESS_REF,
+    max_weight: float = MAX_WEIGHT,
 ) -> Task:
     """Metric-based constraint on a distance map x > 0 (eq. 12-13).
 
-    g = exp(a / (b x^b)) with ``barrier=(a, b)``; weight ``"toggle"`` is eq. 13 (on while
-    xdot < 0 and x < beta), ``"smooth"`` its C1 variant with widths ``smooth_width =
-    (velocity width, distance width)``; zero potential and dissipation.
+    g = exp(a / (b x^b)) with ``barrier=(a, b)``, zero potential and dissipation. The weight
+    is eq. 13's toggle (``weight="toggle"``: on while xdot < 0 and x < beta) or its C1 variant
+    (``"smooth"``, widths ``smooth_width = (velocity width, distance width)``), multiplied by
+    the stiffness bound ``min(1 + G(x) / G_ref, max_weight)`` with G = a / (2 x^(b+1)) and
+    ``G_ref = stiffness_reference(a, b, stiffness)`` (:class:`BarrierWeight`): ~1 far from the
+    surface, growing with the barrier's Christoffel symbol near it, which keeps a robot pressed
+    into a notch or pocket integrable (see ``pbds.safe``). ``stiffness=np.inf`` gives the
+    paper's weight exactly (``ToggleWeight`` / ``SmoothToggleWeight``). A ``Weight`` instance
+    as ``weight`` is used as given.
     """
     if map.codomain.dim != 1:
         raise DomainError("Obstacle needs a distance map (1-D task manifold)")
-    a, b = barrier
+    try:
+        a, b = (float(v) for v in barrier)
+    except (TypeError, ValueError) as e:
+        raise DomainError(f"barrier must be a pair (a, b) of numbers, got {barrier!r}") from e
+    metric = BarrierMetric(a, b)  # validates a, b
     if not beta > 0:
         raise DomainError(f"activation distance beta must be > 0, got {beta}")
-    if isinstance(weight, str):
+    if isinstance(weight, Weight):
+        return Task(map, metric, None, None, weight, name)
+    if weight not in ("toggle", "smooth"):
+        raise DomainError(f"weight must be 'toggle', 'smooth' or a Weight, got {weight!r}")
+    vw, xw = (float(v) for v in smooth_width)
+    if weight == "smooth" and not (vw > 0 and xw > 0):
+        raise DomainError("smooth_width entries must be > 0")
+    if not max_weight >= 1:
+        raise DomainError(f"max_weight must be >= 1, got {max_weight}")
+    beta_ = jnp.asarray(float(beta))
+    if stiffness == np.inf:  # the paper's weight, exactly
         if weight == "toggle":
-            weight = ToggleWeight(jnp.asarray(float(beta)))
-        elif weight == "smooth":
-            vw, xw = smooth_width
-            if vw <= 0 or xw <= 0:
-                raise DomainError("smooth_width entries must be > 0")
-            weight = SmoothToggleWeight(
-                jnp.asarray(float(beta)), jnp.asarray(float(vw)), jnp.asarray(float(xw))
-            )
-        else:
-            raise DomainError(f"weight must be 'toggle', 'smooth' or a Weight, got {weight!r}")
-    return Task(map, BarrierMetric(a, b), None, None, weight, name)
+            return Task(map, metric, None, None, ToggleWeight(beta_), name)
+        w = SmoothToggleWeight(beta_, jnp.asarray(vw), jnp.asarray(xw))
+        return Task(map, metric, None, None, w, name)
+    g_ref = stiffness_reference(a, b, stiffness)  # validates stiffness
+    w = BarrierWeight(
+        *(jnp.asarray(float(v)) for v in (a, b, beta, g_ref, max_weight, vw, xw)),
+        smooth=weight == "smooth",
+    )
+    return Task(map, metric, None, None, w, name)
 
 
 def JointLimit(
@@ -322,6 +346,12 @@ def JointLimit(
     beta: float = np.inf,
     weight: str | Weight = "toggle",
     name: str = "joint_limits",
+    stiffness: float = STIFFNESS_REF,
 ) -> Task:
-    """Metric-based joint limits on both sides: a family of 2n distances q - lo, hi - q."""
-    return Obstacle(JointLimitDistances(lower, upper), barrier, beta, weight, name=name)
+    """Metric-based joint limits on both sides: a family of 2n distances q - lo, hi - q.
+
+    Weighted as ``Obstacle`` (stiffness-bounded by default; ``stiffness=np.inf`` for eq. 13).
+    """
+    return Obstacle(
+        JointLimitDistances(lower, upper), barrier, beta, weight, name=name, stiffness=stiffness
+    )

@@ -1,10 +1,11 @@
 """The robustness stress suite (``pbds.bench.robustness``) and its scene generators.
 
-Unmarked: the quick suite (7 scenes per class and manifold, 126 scenes, 112 of them with a
-damping task) in the recommended configuration - stiffness-bounded weight and safe rollout -
-with zero NaN, zero samples inside an obstacle, speed below the bound and every rollout at
-the goal or at rest; the (A2)-violating class flagged every time, never a silent NaN.
-``slow``: the full suite (1,008 scenes) with the same assertions.
+The full suite runs unmarked (part of ``make test``): 1,008 scenes (56 per class and manifold,
+R^2 and S^2, seed 0) with the default policy (stiffness-bounded constraint weight) in the
+recommended mode (the safe rollout, samples every 0.05 s, statistics over every sub-step):
+zero NaN/inf, zero samples or sub-steps inside an obstacle, maximum speed below the bound
+and every rollout at the goal or at rest; the (A2)-violating class flagged every time before
+any NaN, never a silent NaN.
 """
 
 import dataclasses
@@ -16,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 
 import pbds
-from pbds import safe
+from pbds import energy
 from pbds.bench import robustness
 from pbds.bench import stress_scenes as ss
 from pbds.errors import IllPosedPolicyError
@@ -41,16 +42,19 @@ def _check(result, min_scenes):
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
+def full(tmp_path_factory):
     out = tmp_path_factory.mktemp("robustness")
-    return robustness.run(out_dir=out, quick=True, configurations=("recommended",))
+    return robustness.run(out_dir=out, configurations=("recommended",))
 
 
-def test_quick_suite_is_safe(quick):
-    assert quick["n_scenes"] == 126
-    _check(quick, 100)
+def test_full_suite_is_safe(full):
+    assert full["n_scenes"] == 1008 >= 1000
+    s = full["summary"]["recommended"]
+    for c in ss.CLASSES:
+        assert s[c]["n"] == 112, c  # 56 on R^2 and 56 on S^2
+    _check(full, 896)
     # every class and variant is represented on both manifolds
-    recs = quick["records"]["recommended"]
+    recs = full["records"]["recommended"]
     assert {(r["cls"], r["manifold"]) for r in recs} == {
         (c, m) for c in ss.CLASSES for m in ss.MANIFOLDS
     }
@@ -58,14 +62,14 @@ def test_quick_suite_is_safe(quick):
     assert {"symmetric", "slightly-asymmetric", "asymmetric", "cage", "wall"} <= variants
 
 
-def test_table_and_files(quick):
-    text = robustness.format_table(quick)
-    assert text.startswith("Robustness stress suite: 126 scenes")
+def test_table_and_files(full):
+    text = robustness.format_table(full)
+    assert text.startswith("Robustness stress suite: 1008 scenes")
     assert "| class | scenes | NaN/inf |" in text
     for c in [*ss.CLASSES, "all"]:
         assert f"| {c} |" in text or f"| **{c}** |" in text
     for key in ("json", "md"):
-        with open(quick["files"][key]) as fh:
+        with open(full["files"][key]) as fh:
             assert fh.read(30)
 
 
@@ -126,7 +130,7 @@ def test_still_moving_obstacle_matches_a_static_one():
     still = dataclasses.replace(scene, moving_p1=np.zeros_like(scene.moving_p1))
     ps = ss.build_policy(still, "fixed")
     ball = pbds.maps.DistanceToSphere(still.moving_p0, still.moving_radii)
-    static = pbds.Policy(ps.manifold, [*ps.base.children, safe.Obstacle(ball, beta=ss.BETA)])
+    static = pbds.Policy(ps.manifold, [*ps.base.children, pbds.tasks.Obstacle(ball, beta=ss.BETA)])
     moving_acc = jax.jit(lambda p, x, v, t: p.chart_acceleration_at(0, x, v, t)[0])
     static_acc = jax.jit(lambda p, x, v: p.chart_acceleration(0, x, v)[0])
     rng = np.random.default_rng(0)
@@ -149,15 +153,29 @@ def test_still_moving_obstacle_matches_a_static_one():
 def test_speed_bound_holds_for_energy_zero_start():
     scene = ss.make("pocket", "R2", 0, 0)
     p = ss.build_policy(scene, "fixed")
-    e = safe.lyapunov(p, scene.start, np.zeros(2))
+    e = energy.lyapunov(p, scene.start, np.zeros(2))
     np.testing.assert_allclose(
         e, scene.gain * (np.linalg.norm(scene.start - scene.goal) ** 2 + 1e-4)
     )
     assert robustness.speed_bound(scene, e) == pytest.approx(np.sqrt(2 * e))
 
 
-@pytest.mark.slow
-def test_full_suite_is_safe(tmp_path):
-    result = robustness.run(out_dir=tmp_path, configurations=("recommended",))
-    assert result["n_scenes"] >= 1000
-    _check(result, 900)
+def test_parked_moving_balls_change_nothing():
+    # static scenes are wrapped with K_MOVING parked balls so that they stack with moving ones
+    scene = ss.make("notch", "S2", 0, 1)
+    plain = ss.build_policy(scene, "fixed")
+    wrapped = ss.build_policy(scene, "fixed", moving_slots=ss.K_MOVING)
+    assert isinstance(wrapped, ss.MovingObstaclePolicy)
+    acc = jax.jit(lambda p, x, v: p.embedding_acceleration(x, v)[0])
+    acc_w = jax.jit(
+        lambda p, x, v: p.base.manifold.tangent_to_embedding(
+            0, *p.base.manifold.tangent_to_chart(0, x, v),
+            p.chart_acceleration_at(0, *p.base.manifold.tangent_to_chart(0, x, v), 2.0)[0],
+        )[2]
+    )  # fmt: skip
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        v = rng.normal(size=3)
+        x = jnp.asarray(scene.start)
+        v = jnp.asarray(v - (v @ scene.start) * scene.start)
+        np.testing.assert_allclose(acc_w(wrapped, x, v), acc(plain, x, v), rtol=1e-12, atol=1e-12)

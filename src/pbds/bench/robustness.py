@@ -49,6 +49,7 @@ import numpy as np
 
 from pbds import safe
 from pbds.bench import stress_scenes as ss
+from pbds.energy import embedding_lyapunov
 from pbds.rollout import _rollout_core
 
 __all__ = ["CONFIG", "CONFIGURATIONS", "evaluate", "format_table", "run", "run_scenes"]
@@ -61,6 +62,7 @@ CONFIG: dict[str, Any] = {
     "rest_speed": 1e-2,
     "moving_bound_factor": 2.0,
     "safe_options": dict(safe._SAFE_DEFAULTS),
+    "safe_dt": 0.05,
     "chunk": 32,
 }
 
@@ -114,14 +116,23 @@ def _fixed_step(policies, X0, V0, n, dt, timed):
 @jax.jit
 def _energies(policies, X0, V0):
     def one(p, x, v):
-        base = getattr(p, "base", p)
-        return safe._embedding_lyapunov(base, x, v)
+        base = p.base if isinstance(p, ss.MovingObstaclePolicy) else p
+        return embedding_lyapunov(base, x, v)
 
     return jax.vmap(one)(policies, X0, V0)
 
 
 def _group_key(s: ss.StressScene) -> tuple:
-    return (s.manifold, s.moving, s.degenerate, s.duration, s.dt)
+    # static and moving scenes share one structure (static ones get parked moving balls), so
+    # that one compilation per manifold serves both; (A2)-violating scenes have no damping task
+    return (s.manifold, s.degenerate, s.duration, s.dt)
+
+
+def _chunks(idx: list[int], chunk: int) -> list[list[int]]:
+    """Equal chunks of at most ``chunk`` (one compiled shape per group)."""
+    k = -(-len(idx) // chunk)
+    size = -(-len(idx) // k)
+    return [idx[lo : lo + size] for lo in range(0, len(idx), size)]
 
 
 def run_scenes(
@@ -129,52 +140,49 @@ def run_scenes(
     configurations: Sequence[str] = CONFIGURATIONS,
     safe_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Roll every scene out in every configuration; per-scene records and timings."""
+    """Roll every scene out in every configuration; per-scene records and timings.
+
+    The recommended configuration samples every ``CONFIG["safe_dt"]`` (its sub-steps are
+    chosen by error control and the barrier guard, and the per-interval statistics cover
+    every accepted sub-step in between); the fixed-step ones integrate at the scene's dt.
+    """
     opts = {**CONFIG["safe_options"], **(safe_options or {})}
     groups: dict[tuple, list[int]] = {}
     for i, s in enumerate(scenes):
         groups.setdefault(_group_key(s), []).append(i)
     records: dict[str, list[Any]] = {c: [None] * len(scenes) for c in configurations}
     timing: dict[str, float] = dict.fromkeys(configurations, 0.0)
-    chunk = int(CONFIG["chunk"])
     for key, idx_all in groups.items():
-        _, moving, _, duration, dt = key
-        n = max(1, round(duration / dt))
-        # fixed-size chunks (the last one padded with repeats): one compilation per structure,
-        # and a vmapped safe rollout only waits for the slowest of its chunk
-        size = -(-len(idx_all) // -(-len(idx_all) // chunk))  # equal chunks of <= chunk
-        for lo in range(0, len(idx_all), size):
-            idx = idx_all[lo : lo + size]
+        _, degenerate, duration, dt = key
+        slots = 0 if degenerate else ss.K_MOVING
+        for idx in _chunks(idx_all, int(CONFIG["chunk"])):
+            size = -(-len(idx_all) // -(-len(idx_all) // int(CONFIG["chunk"])))
             sub = [scenes[i] for i in idx]
-            sub += [sub[0]] * (size - len(sub))
+            sub += [sub[0]] * (size - len(sub))  # pad the last chunk with repeats
             X0 = jnp.asarray(np.stack([s.start for s in sub]))
             V0 = jnp.asarray(np.stack([s.v0 for s in sub]))
             for conf in configurations:
                 form = "paper" if conf == "paper" else "fixed"
-                stacked = _stack([ss.build_policy(s, form) for s in sub])
+                stacked = _stack([ss.build_policy(s, form, slots) for s in sub])
                 E0 = np.asarray(_energies(stacked, X0, V0))
                 t0 = time.perf_counter()
                 stats = None
                 if conf == "recommended":
+                    sdt = float(CONFIG["safe_dt"])
                     traj, stats = safe.rollout_policies(
-                        stacked,
-                        X0,
-                        V0,
-                        duration,
-                        dt,
-                        on_error="return",
-                        return_stats=True,
-                        **opts,
+                        stacked, X0, V0, duration, sdt, on_error="return", return_stats=True, **opts
                     )
-                    outs = (traj.x, traj.v, traj.rcond)
+                    outs, step = (traj.x, traj.v, traj.rcond), sdt
                 else:
-                    o = _fixed_step(stacked, X0, V0, n, float(dt), bool(moving))
-                    outs = (np.asarray(o[0]), np.asarray(o[1]), np.asarray(o[5]))
+                    n = max(1, round(duration / dt))
+                    o = _fixed_step(stacked, X0, V0, n, float(dt), not degenerate)
+                    outs, step = (o[0], o[1], o[5]), float(dt)
                 timing[conf] += time.perf_counter() - t0
                 x, v, rc = (np.asarray(a) for a in outs)
                 for j, i in enumerate(idx):
                     st = None if stats is None else {k: a[j] for k, a in stats.items()}
-                    records[conf][i] = evaluate(scenes[i], x[j], v[j], rc[j], float(E0[j]), st)
+                    rec = evaluate(scenes[i], x[j], v[j], rc[j], float(E0[j]), st, step)
+                    records[conf][i] = rec
     return {"records": records, "timing": timing}
 
 
@@ -198,17 +206,28 @@ def evaluate(
     rcond: np.ndarray,
     E0: float,
     stats: dict[str, np.ndarray] | None = None,
+    dt: float | None = None,
 ) -> dict[str, Any]:
-    """Metrics of one rollout (samples x, v (N, d), rcond (N,))."""
+    """Metrics of one rollout (samples x, v (N, d) every ``dt``, default the scene's; rcond
+    (N,)). With the safe mode's ``stats``, the sub-steps between samples count too: a
+    sub-step endpoint inside an obstacle counts as an inside step, and the largest speed
+    over all accepted sub-steps is the run's maximum speed."""
     finite = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(v), axis=1)
     nonfinite = not bool(finite.all())
-    t = np.arange(len(x)) * scene.dt
+    t = np.arange(len(x)) * (scene.dt if dt is None else dt)
     xs = np.where(finite[:, None], x, scene.start)
     clr = scene.clearance(xs, t)
     inside_steps = int(np.sum(finite & (clr <= 0.0)))
     speed = np.linalg.norm(np.where(finite[:, None], v, 0.0), axis=1)
     bound = speed_bound(scene, E0)
     vmax = float(np.max(speed)) if finite.any() else float("nan")
+    sub_min = float("inf")
+    if stats is not None:
+        dmin = np.asarray(stats["min_distance"])
+        sub_min = float(np.min(dmin, initial=np.inf))
+        inside_steps += int(np.sum(dmin <= 0.0))
+        if finite.any():
+            vmax = max(vmax, float(np.max(stats["max_speed"], initial=0.0)))
     last = int(np.nonzero(finite)[0][-1]) if finite.any() else 0
     err = float(np.linalg.norm(x[last] - scene.goal)) if finite.any() else float("inf")
     final_speed = float(speed[last])
@@ -229,7 +248,7 @@ def evaluate(
         "nonfinite": nonfinite,
         "inside_steps": inside_steps,
         "inside": inside_steps > 0,
-        "min_clearance": float(np.min(clr[finite])) if finite.any() else float("nan"),
+        "min_clearance": float(min(np.min(clr[finite]), sub_min)) if finite.any() else float("nan"),
         "max_speed": vmax,
         "speed_bound": bound,
         "over_bound": applies and ((not nonfinite) and vmax > bound),

@@ -60,6 +60,7 @@ import numpy as np
 from pbds import manifolds, maps, tasks
 from pbds._pytree import pytree, static
 from pbds.policy import Policy, pinv_solve, push_jet
+from pbds.safe import TimeVaryingPolicy, static_barrier_distances
 from pbds.tasks.components import Potential
 
 __all__ = [
@@ -608,24 +609,23 @@ class ScaledSquare(Potential):
 
 
 def _obstacle(map_, barrier, formulation: str):
-    if formulation == "paper":
-        from pbds.safe import Obstacle
-
-        # exactly eq. 13 (w = 1 while approaching), independent of the engine's default
-        return Obstacle(map_, barrier=barrier, beta=BETA, stiffness=np.inf)
-    if formulation == "fixed":
-        from pbds.safe import Obstacle
-
-        return Obstacle(map_, barrier=barrier, beta=BETA)
+    if formulation == "paper":  # exactly eq. 13 (w = 1 while approaching)
+        return tasks.Obstacle(map_, barrier=barrier, beta=BETA, stiffness=np.inf)
+    if formulation == "fixed":  # the engine's default, the stiffness-bounded weight
+        return tasks.Obstacle(map_, barrier=barrier, beta=BETA)
     raise ValueError(f"formulation must be 'paper' or 'fixed', got {formulation!r}")
 
 
-def build_policy(scene: StressScene, formulation: str = "fixed") -> Any:
+def build_policy(scene: StressScene, formulation: str = "fixed", moving_slots: int = 0) -> Any:
     """The scene's policy: attractor Phi = k y^2 on the (smoothed) goal distance, damping on
     the whole manifold (absent for ``degenerate``), one constraint task per family (circles,
-    walls, moving circles); ``formulation="paper"`` uses eq. 13's weight,
-    ``"fixed"`` the stiffness-bounded weight (``pbds.safe.Obstacle``); both with beta =
-    ``BETA``."""
+    walls, moving circles); ``formulation="paper"`` uses eq. 13's weight, ``"fixed"`` the
+    stiffness-bounded weight (the default of ``tasks.Obstacle``); both with beta = ``BETA``.
+
+    ``moving_slots=K`` wraps a static scene's policy into a :class:`MovingObstaclePolicy` with
+    K still balls parked 1000 away (beyond ``BETA``: their weight is exactly 0, the
+    acceleration unchanged), so that static and moving scenes stack into one pytree.
+    """
     M = manifolds.Euclidean(2) if scene.manifold == "R2" else manifolds.Sphere(2)
     ts: list[Any] = [
         tasks.Attractor(
@@ -646,25 +646,26 @@ def build_policy(scene: StressScene, formulation: str = "fixed") -> Any:
         )
     )
     base = Policy(M, ts)
-    if not scene.moving:
+    if scene.moving:
+        p0, p1, om = scene.moving_p0, scene.moving_p1, scene.moving_omega
+        rad, tau = scene.moving_radii, scene.moving_tau
+    elif moving_slots:
+        k, d = int(moving_slots), scene.dim
+        p0 = _FAR * (np.ones((k, d)) + np.arange(k)[:, None] * np.eye(d)[0])
+        p1, om, rad, tau = np.zeros((k, d)), np.zeros(k), np.full(k, 0.5), np.ones(k)
+    else:
         return base
-    moving = _obstacle(
-        maps.DistanceToSphere(scene.moving_p0, scene.moving_radii), scene.barrier, formulation
-    )
+    moving = _obstacle(maps.DistanceToSphere(p0, rad), scene.barrier, formulation)
     return MovingObstaclePolicy(
         base,
         moving,
-        jnp.asarray(scene.moving_p0),
-        jnp.asarray(scene.moving_p1),
-        jnp.asarray(scene.moving_omega),
-        jnp.asarray(scene.moving_radii),
-        jnp.asarray(scene.moving_tau),
+        *(jnp.asarray(a) for a in (p0, p1, om, rad, tau)),
         circular=scene.manifold == "S2",
     )
 
 
 @pytree
-class MovingObstaclePolicy:
+class MovingObstaclePolicy(TimeVaryingPolicy):
     """A PBDS policy plus a family of moving balls (time-varying constraint tasks).
 
     Ball j has centre ``p0 + s p1`` (``circular=False``) or ``p0 cos(w s) + p1 sin(w s)``
@@ -675,7 +676,7 @@ class MovingObstaclePolicy:
     constraint ``Task`` whose map is only a template); the jet of d_j includes the ball's
     motion (ydot = n . (xdot - cdot), and the second-order term of t), obtained by pushing the
     augmented jet of (x, t) with tdot = 1 through d. Implements the time-varying protocol of
-    ``pbds.safe.rollout``: ``chart_acceleration_at``, ``chart_barrier_distances``.
+    ``pbds.safe.rollout`` (:class:`pbds.safe.TimeVaryingPolicy`).
     """
 
     base: Policy
@@ -749,13 +750,8 @@ class MovingObstaclePolicy:
         Pm, rm = self._moving_terms(chart, q, qd, jnp.asarray(t, jnp.float64))
         return pinv_solve(P + Pm, r + rm)
 
-    def chart_acceleration(self, chart, q, qd):
-        return self.chart_acceleration_at(chart, q, qd, jnp.zeros(()))
-
     def chart_barrier_distances(self, chart, q, t):
-        from pbds.safe import _barrier_values
-
-        static = _barrier_values(self.base, chart, q, t)
+        static = static_barrier_distances(self.base, chart, q)
         M = self.manifold
         x = q if M.is_euclidean else M.chart_to_embedding(chart, q)
         c = self.centres(t)

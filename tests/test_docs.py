@@ -17,7 +17,7 @@ def python_blocks(path):
     return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/tutorial.md"])
+@pytest.mark.parametrize("doc", ["README.md", "docs/tutorial.md", "docs/robot.md"])
 def test_code_blocks_run(doc, capsys):
     blocks = python_blocks(ROOT / doc)
     assert blocks, f"no python blocks in {doc}"

@@ -308,13 +308,7 @@ def test_video(tmp_path, standin) -> None:
 
 
 # --------------------------------------------------------------------------- mug scenarios
-SCENARIOS = [
-    1,
-    2,
-    pytest.param(3, marks=pytest.mark.slow),
-    pytest.param(4, marks=pytest.mark.slow),
-    pytest.param(5, marks=pytest.mark.slow),
-]
+SCENARIOS = [1, 2, 3, 4, 5]  # all in `make test` (issue 8's acceptance): ~4 min on one core
 
 
 def _simulate(scenario: int, ideal: bool = False):

@@ -95,8 +95,7 @@ def test_benchmark_small(tmp_path):
     assert (tmp_path / "minima.png").read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.slow
-def test_benchmark_acceptance(tmp_path):
+def test_benchmark_acceptance(tmp_path):  # ~30 s of CPU: part of `make test`
     res = minima.run(n_scenes=200, seed=0, out_dir=tmp_path, quick=True)
     s = res["summary"]["PBDS"]
     assert s["success_rate"] >= 0.99

@@ -87,7 +87,7 @@ def run_sphere(out_dir: str | Path, n: int = 50) -> dict[str, Any]:
     axis = START / np.linalg.norm(START)
     angles = 2 * np.pi * np.arange(n) / n
     V0 = np.array([v0 * np.cos(a) + np.cross(axis, v0) * np.sin(a) for a in angles])
-    bar = progress.bar(2, "sphere demo")
+    bar = progress.bar(3, "sphere demo")
     bar.stage(f"{n} rollouts")
     traj = pbds.rollout_batch(sphere_policy(), np.tile(START, (n, 1)), V0, 18.0, 0.05)
     bar.stage("PNG and GIF")
@@ -104,13 +104,27 @@ def run_sphere(out_dir: str | Path, n: int = 50) -> dict[str, Any]:
     clearance = np.linalg.norm(traj.x[:, :, None] - centres, axis=-1) - radii
     final = np.linalg.norm(traj.x[:, -1] - GOAL, axis=1)
     np.savez(out / "sphere_fan.npz", t=traj.t[0], x=traj.x, v=traj.v)
+    bar.stage("3D page")
+    page = _sphere_page(out / "sphere_fan.html", traj.t[0], traj.x, centres, radii)
     bar.close()
     rows = [
         ("trajectories", str(n)),
         ("worst distance to goal at T = 18 s", f"{final.max():.2e}"),
         ("smallest obstacle clearance", f"{clearance.min():.3f}"),
     ]
-    return {"files": [str(png), str(gif), str(out / "sphere_fan.npz")], "rows": rows}
+    files = [str(png), str(gif), str(out / "sphere_fan.npz"), str(page)]
+    return {"files": files, "rows": rows}
+
+
+def _sphere_page(path: Path, t: np.ndarray, X: np.ndarray, centres, radii) -> Path:
+    """The 3D page of Fig. 5c: sphere, obstacle caps, the trajectories growing with time."""
+    from pbds.viz import web
+
+    obstacles = list(zip(centres, radii, strict=True))
+    bodies = web.sphere_scene_bodies(X, START, GOAL, obstacles)
+    camera = web.sphere_scene_camera(START, GOAL)
+    title = "pbds: Fig. 5c, 50 trajectories on S^2"
+    return web.scene_page(path, t, bodies, title=title, camera=camera)
 
 
 def planar_policy(kind: str) -> pbds.Policy:

@@ -38,7 +38,17 @@ from pbds.manifolds import Manifold
 from pbds.maps.base import Map
 from pbds.tasks.task import Task
 
-__all__ = ["Jet", "Node", "Policy", "PolicyBase", "TaskTree", "pinv_solve", "push_jet"]
+__all__ = [
+    "Jet",
+    "Node",
+    "Policy",
+    "PolicyBase",
+    "TaskTree",
+    "compile_options",
+    "jit",
+    "pinv_solve",
+    "push_jet",
+]
 
 Array = jax.Array
 Jet = tuple[Array, Array, Array, Array]
@@ -46,6 +56,80 @@ Jet = tuple[Array, Array, Array, Array]
 
 MANIFOLD_TOL = 1e-6
 """Largest accepted distance of an input point from the manifold (and relative tangent error)."""
+
+
+CPU_COMPILE_OPTIONS = {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTIMIZED"}
+"""XLA options of the policy's compiled calls on the CPU. XLA's default CPU schedule orders a
+program for concurrency and its thunk executor then runs independent kernels on several
+threads; a policy call is a few hundred kernels of a microsecond each, for which the hand-offs
+between threads cost more than they overlap (measured on the mug scene, 2 cores: 212 -> 163 us
+per call; pinned to one core both orders give the same time). The memory-optimised order
+runs them in sequence. See docs/BENCHMARKS.md."""
+
+
+@functools.lru_cache(maxsize=1)
+def compile_options() -> dict[str, str]:
+    """``CPU_COMPILE_OPTIONS`` when the default backend is the CPU and this XLA accepts them,
+    else ``{}`` (checked once, on a one-op program)."""
+    try:
+        if jax.default_backend() != "cpu":
+            return {}
+        jax.jit(lambda x: x + 1.0, compiler_options=CPU_COMPILE_OPTIONS).lower(1.0).compile()
+    except Exception:  # an XLA without the option: keep its defaults
+        return {}
+    return dict(CPU_COMPILE_OPTIONS)
+
+
+def _top_level() -> bool:
+    """True outside any JAX trace (jit, vmap, grad, ...)."""
+    try:
+        from jax._src.core import trace_state_clean
+
+        return bool(trace_state_clean())
+    except Exception:  # pragma: no cover - a JAX without it: never use the options
+        return False
+
+
+class _Jit:
+    """``jax.jit(fn)`` compiled with :func:`compile_options` when called at the top level
+    (XLA options may only be given to a top-level computation); inside another trace (a
+    user's ``jit`` or ``vmap`` of it) the same function without them. The options are looked
+    up at the first top-level call, so importing pbds does not start a backend."""
+
+    def __init__(self, fn: Any, kwargs: dict[str, Any]) -> None:
+        # Name and docstring only: merging fn.__dict__ would copy the attributes of a wrapped
+        # _Jit (e.g. under jax.vmap) over this one's.
+        functools.update_wrapper(self, fn, updated=())
+        self._fn, self._kwargs = fn, kwargs
+        self._plain = jax.jit(fn, **kwargs)
+        self._fast: Any = None
+
+    def _top(self) -> Any:
+        if self._fast is None:
+            opts = compile_options()
+            self._fast = (
+                jax.jit(self._fn, compiler_options=opts, **self._kwargs) if opts else self._plain
+            )
+        return self._fast
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if _top_level():
+            return self._top()(*args, **kwargs)
+        return self._plain(*args, **kwargs)
+
+    def lower(self, *args: Any, **kwargs: Any) -> Any:
+        return (self._top() if _top_level() else self._plain).lower(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._plain, name)
+
+
+def jit(fn: Any = None, **kwargs: Any) -> Any:
+    """``jax.jit`` with :func:`compile_options` at the top level (see ``_Jit``); usable as a
+    decorator, with or without ``jax.jit``'s keyword arguments."""
+    if fn is None:
+        return functools.partial(jit, **kwargs)
+    return _Jit(fn, kwargs)
 
 
 def push_jet(f: Any, jet: Jet) -> Jet:
@@ -237,7 +321,7 @@ class PolicyBase:
     def jit(self, chart: int | str | None = None):
         """A compiled ``(x, v) -> a`` closure for control loops (no validation)."""
         c = None if chart is None else self.manifold.chart_index(chart)
-        return jax.jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
+        return jit(lambda x, v: self.embedding_acceleration(x, v, c)[0])
 
 
 @pytree
@@ -336,12 +420,12 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
     return Policy(manifold, children, rcond)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 4))
+@jit(static_argnums=(3, 4))
 def _jit_embedding_acceleration(policy: PolicyBase, x, v, chart, task_charts):
     return policy.embedding_acceleration(x, v, chart, task_charts)
 
 
-@jax.jit
+@jit
 def _jit_lyapunov(policy: Policy, chart, q, qd):
     return policy.chart_lyapunov(chart, q, qd)
 

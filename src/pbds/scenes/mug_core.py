@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import geometry
+from pbds.policy import jit
 from pbds.scenes.fast_tree import fast_terms
 from pbds.scenes.mug_azimuth import GraspSelector
 from pbds.scenes.mug_tasks import MugDesign, build_policy, set_inputs
@@ -85,10 +86,10 @@ class _Core:
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
-        self.accel = jax.jit(self._accel)
-        self.batched = jax.jit(self._batched, static_argnames=("chunk",))
+        self.accel = jit(self._accel)
+        self.batched = jit(self._batched, static_argnames=("chunk",))
         self._rollouts: dict[int, Callable] = {}
-        self.figures = jax.jit(self._figures)
+        self.figures = jit(self._figures)
 
     # the state machine (Appx. A-I)
     def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState, t: Array) -> MugState:
@@ -170,7 +171,7 @@ class _Core:
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
-            self._rollouts[n] = jax.jit(functools.partial(self._rollout, n=n))
+            self._rollouts[n] = jit(functools.partial(self._rollout, n=n))
         return self._rollouts[n]
 
     def _rollout(self, mug: Any, q0: Array, qd0: Array, state0: MugState, dt: Array, *, n: int):

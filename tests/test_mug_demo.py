@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from browser import console_errors, need_browser, screenshot, status
 from pbds.demos import mug
 
 
@@ -26,3 +27,18 @@ def test_mug_demo_scenario_1(tmp_path):
     for key in ("rim_distance", "approach_angle_deg", "closing_angle_deg", "success"):
         assert key in table
     assert "scenario 1" in table
+
+    # the page itself, in headless Chromium: loads without errors and shows the scene
+    browser = need_browser()
+    html = tmp_path / "mug_scenario1.html"
+    st, stderr = status(browser, tmp_path, html)
+    assert st == "ok", st
+    assert not console_errors(stderr), console_errors(stderr)
+    from pbds.viz import web
+
+    empty = web.scene_page(tmp_path / "empty.html", data["t"], [], title="empty")
+    img = screenshot(browser, tmp_path, html, "mug.png")
+    img_empty = screenshot(browser, tmp_path, empty, "empty.png")
+    assert img.mean(axis=2).std() > 15.0, "screenshot of the mug page looks blank"
+    changed = np.abs(img - img_empty).max(axis=2) > 30
+    assert changed.mean() > 0.05, f"only {changed.mean():.2%} of the pixels show the scene"

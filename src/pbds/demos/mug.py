@@ -204,4 +204,15 @@ def _page(scene: Any, traj: Any, series: dict, path: Path, scenario: int) -> Pat
             "label": "hand centre",
         }
     )
-    return web.scene_page(path, t, bodies, title=f"pbds: Panda mug grasp, scenario {scenario}")
+    # Frame the arm's workspace (robot base, hand path, mug), not the whole table.
+    work = np.concatenate([np.zeros((1, 3)), series["hand"], mug, mug + np.array([0.0, 0.0, 0.9])])
+    lo, hi = work.min(axis=0), work.max(axis=0)
+    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 0.3)
+    camera = {
+        "target": (lo + hi) / 2.0,
+        "distance": 2.2 * radius / np.sin(np.radians(20.0)) / 2.0,
+        "azimuth": 35.0,
+        "elevation": 25.0,
+    }
+    title = f"pbds: Panda mug grasp, scenario {scenario}"
+    return web.scene_page(path, t, bodies, title=title, camera=camera)

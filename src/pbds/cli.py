@@ -135,12 +135,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _report("bench minima", result, minima.format_table, t0)
         return 0
     if what == "robustness":
-        from pbds.bench import robustness
-
-        out = _out_dir(args.out)
-        result = robustness.run(out, quick=args.quick, seed=args.seed)
-        _report("bench robustness", result, robustness.format_table, t0)
-        return 0
+        return _bench_robustness(args, t0)
     from pbds.bench import perf
 
     out = _out_dir(args.out)
@@ -149,8 +144,63 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_robustness(args: argparse.Namespace, t0: float) -> int:
+    """``pbds bench robustness``: the stress suite and the Panda perturbations; prints the
+    per-class tables and writes them into BENCHMARKS.md between the section's markers."""
+    per = args.per_class if args.per_class is not None else (2 if args.quick else None)
+    if per is not None and per < 1:
+        raise CLIError(f"--per-class must be >= 1, got {per}")
+    panda = args.panda if args.panda is not None else (0 if args.quick else None)
+    if panda is not None and panda < 0:
+        raise CLIError(f"--panda must be >= 0, got {panda}")
+    md = args.markdown
+    if md is None and not args.quick and per is None and Path(DEFAULT_BENCHMARKS).is_file():
+        md = DEFAULT_BENCHMARKS  # the full run records itself; partial runs only on request
+    if md is not None:
+        from pbds.bench.robustness import MARK_BEGIN, MARK_END
+
+        path = Path(md)
+        if not path.is_file():
+            raise CLIError(f"--markdown: no such file {md!r}")
+        if not os.access(path, os.W_OK):
+            raise CLIError(f"--markdown: cannot write to {md!r}")
+        text = path.read_text()
+        if text.count(MARK_BEGIN) != 1 or text.count(MARK_END) != 1:
+            raise CLIError(f"--markdown: {md!r} has no robustness section markers")
+    out = _out_dir(args.out)
+    from pbds.bench import panda_robustness, robustness
+
+    _progress("stress suite: generating and rolling out the scenes")
+    result = robustness.run(out, seed=args.seed, n_per_class=per)
+    panda_result = None
+    if panda != 0:
+        _progress("Panda mug scene under perturbations")
+        counts = None if panda is None else (panda,) * len(panda_robustness.CLASSES)
+        panda_result = panda_robustness.run(args.seed, counts)
+    command = "pbds bench robustness " + " ".join(args.argv_tail)
+    section = robustness.markdown_section(result, panda_result, command.strip())
+    print(section)
+    if md is not None:
+        robustness.write_markdown_section(md, section)
+        print(f"\nbench robustness: wrote the robustness section of {md}")
+    for f in result.get("files", {}).values():
+        print(f"  {f}")
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+DEFAULT_BENCHMARKS = "docs/BENCHMARKS.md"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``pbds ...: error: ...``) and exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="pbds",
         description="Composable geometric motion policies (Pullback Bundle Dynamical Systems).",
     )
@@ -182,13 +232,36 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scenes", type=int, default=None, help="minima: number of random scenes")
     b.add_argument("--seed", type=int, default=0, help="random seed")
     b.add_argument("--out", default="outputs/bench", help="output directory for files")
+    b.add_argument(
+        "--per-class",
+        type=int,
+        default=None,
+        metavar="N",
+        help="robustness: scenes per class and manifold (default 56: 1,008 scenes)",
+    )
+    b.add_argument(
+        "--panda",
+        type=int,
+        default=None,
+        metavar="N",
+        help="robustness: perturbed Panda mug scenes per class (default 12/10/10; 0: skip)",
+    )
+    b.add_argument(
+        "--markdown",
+        default=None,
+        metavar="PATH",
+        help="robustness: BENCHMARKS.md whose robustness section to rewrite (default: "
+        f"{DEFAULT_BENCHMARKS} for a full run, when it exists)",
+    )
     b.set_defaults(func=cmd_bench)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    args.argv_tail = argv[argv.index("robustness") + 1 :] if "robustness" in argv else []
     if args.no_progress:
         from pbds import progress
 

@@ -52,7 +52,21 @@ from pbds.bench import stress_scenes as ss
 from pbds.energy import embedding_lyapunov
 from pbds.rollout import _rollout_core
 
-__all__ = ["CONFIG", "CONFIGURATIONS", "evaluate", "format_table", "run", "run_scenes"]
+__all__ = [
+    "CONFIG",
+    "CONFIGURATIONS",
+    "MARK_BEGIN",
+    "MARK_END",
+    "evaluate",
+    "format_table",
+    "markdown_section",
+    "run",
+    "run_scenes",
+    "write_markdown_section",
+]
+
+MARK_BEGIN = "<!-- robustness:begin (written by `pbds bench robustness`; edits are overwritten) -->"
+MARK_END = "<!-- robustness:end -->"
 
 CONFIGURATIONS = ("recommended", "fixed-step", "paper")
 CONFIG: dict[str, Any] = {
@@ -366,14 +380,16 @@ def format_table(result: dict[str, Any]) -> str:
     confs = result["configurations"]
     lines = [
         f"Robustness stress suite: {result['n_scenes']} scenes ({result['n_per_class']} per "
-        f"class and manifold, R^2 and S^2, seed {result['seed']}), dt = 0.02.",
+        f"class and manifold, R^2 and S^2, seed {result['seed']}), {ss.DURATION:g} s each "
+        f"(degenerate: 10 s); fixed-step RK4 at dt = 0.02, the safe mode sampled every "
+        f"{CONFIG['safe_dt']:g} s (its sub-steps in between are counted too).",
         "",
     ]
     for conf in confs:
         title = {
-            "recommended": "Recommended: stiffness-bounded weight + safe rollout "
-            "(`pbds.safe.Obstacle`, `pbds.safe.rollout`)",
-            "fixed-step": "Stiffness-bounded weight + default fixed-step RK4 (`pbds.rollout`)",
+            "recommended": "Recommended: default policy (stiffness-bounded weight of "
+            "`tasks.Obstacle`) + safe rollout (`pbds.safe.rollout`)",
+            "fixed-step": "Default policy + default fixed-step RK4 (`pbds.rollout`)",
             "paper": "Paper's eq. 13 weight (w = 1 while approaching) + default fixed-step RK4",
         }[conf]
         s = result["summary"][conf]
@@ -412,16 +428,50 @@ def format_table(result: dict[str, Any]) -> str:
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     lines += [
-        "Speed bound: sqrt(2 E(0)) with E the weighted energy of `pbds.safe` (static scenes, "
+        "Speed bound: sqrt(2 E(0)) with E the weighted energy of `pbds.energy` (static scenes, "
         "derived); plus 2 x the fastest obstacle's speed with moving obstacles (empirical). "
         "Goal: within 0.05 at the end; rest: final speed < 0.01 (goal or rest counted over the "
         "scenes that claim it). The degenerate class violates (A2) on purpose (no damping "
         "task, start at rest): every run must be flagged before any NaN, so that a rollout "
         "raises IllPosedPolicyError; speed bound and convergence are not claimed there. "
-        "Elsewhere a flag only follows a blow-up (inf in the summed metric).",
+        "Elsewhere a flag only follows a blow-up (inf in the summed metric). Inside: samples "
+        "with signed distance <= 0 plus, for the safe mode, accepted sub-steps ending inside; "
+        "max speed: over samples and (safe mode) every accepted sub-step.",
     ]
     return "\n".join(lines)
 
 
 def _fmt(v: float) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{v:.3g}"
+
+
+def markdown_section(result: dict[str, Any], panda: dict[str, Any] | None, command: str) -> str:
+    """The robustness section of BENCHMARKS.md: the command line, the per-class tables of the
+    stress suite and (if run) of the Panda mug scene under perturbations."""
+    from pbds.bench import panda_robustness
+
+    parts = [
+        f"Command: `{command}` (wall times on this machine, 2 cores shared, float64 on CPU).",
+        "",
+        format_table(result),
+    ]
+    if panda is not None:
+        parts += ["", panda_robustness.format_table(panda), "", panda_robustness.NOTES]
+    return "\n".join(parts)
+
+
+def write_markdown_section(path: str | Path, text: str) -> None:
+    """Replace the text between ``MARK_BEGIN`` and ``MARK_END`` in ``path`` (nothing else).
+
+    Raises ``OSError`` if the file cannot be read or written and ``ValueError`` if the
+    markers are missing, repeated or out of order.
+    """
+    p = Path(path)
+    content = p.read_text()
+    i, j = content.find(MARK_BEGIN), content.find(MARK_END)
+    if i < 0 or j < 0 or content.count(MARK_BEGIN) != 1 or content.count(MARK_END) != 1 or j < i:
+        raise ValueError(
+            f"{str(p)!r} has no single '{MARK_BEGIN[:24]}...' / '{MARK_END}' marker pair"
+        )
+    new = content[: i + len(MARK_BEGIN)] + "\n" + text.rstrip() + "\n" + content[j:]
+    p.write_text(new)

@@ -98,6 +98,7 @@ DEFAULT_BARRIER = (2.0, 2.0)
 DEFAULT_GAIN = 1.0
 DEFAULT_DAMPING = 3.0
 BETA = 100.0
+DURATION = 40.0
 _FAR = 1000.0
 
 
@@ -125,7 +126,7 @@ class StressScene:
     gain: float = DEFAULT_GAIN
     damping: float = DEFAULT_DAMPING
     degenerate: bool = False
-    duration: float = 40.0
+    duration: float = DURATION
     dt: float = 0.02
     seed: tuple[int, ...] = ()
     variant: str = ""

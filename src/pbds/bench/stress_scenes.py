@@ -1,5 +1,9 @@
 """Seeded generators of adversarial scenes for the robustness suite (planar and on S^2).
 
+The planar layouts of each class are drawn in ``pbds.bench.stress_layouts``, the policies
+built in ``pbds.bench.stress_policies`` (re-exported here); this module places layouts on R^2
+or S^2 and is the suite's entry point.
+
 Every scene is drawn from ``numpy.random.default_rng([seed, class id, manifold id, index])``,
 so any single scene can be regenerated (``make(cls, manifold, seed, index)``); hypothesis
 strategies over the same generators are in :func:`scene_strategy`.
@@ -57,14 +61,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pbds import manifolds, maps, tasks
-from pbds._pytree import pytree, static
-from pbds.policy import Policy, pinv_solve, push_jet
-from pbds.safe import TimeVaryingPolicy, static_barrier_distances
-from pbds.tasks.components import Potential
+from pbds.bench.stress_layouts import (
+    _FAR,
+    BETA,
+    DURATION,
+    GEOMETRIC,
+    K_BOXES,
+    K_CIRCLES,
+    K_MOVING,
+    _Layout,
+    _layout_many,
+    _layout_moving,
+    _rot,
+)
+from pbds.bench.stress_policies import MovingObstaclePolicy, ScaledSquare, build_policy
 
 __all__ = [
+    "BETA",
     "CLASSES",
+    "DURATION",
     "K_BOXES",
     "K_CIRCLES",
     "K_MOVING",
@@ -91,15 +106,9 @@ CLASSES = (
 )
 MANIFOLDS = ("R2", "S2")
 S2_SCALE = 0.22
-K_CIRCLES = 24
-K_BOXES = 2
-K_MOVING = 2
 DEFAULT_BARRIER = (2.0, 2.0)
 DEFAULT_GAIN = 1.0
 DEFAULT_DAMPING = 3.0
-BETA = 100.0
-DURATION = 40.0
-_FAR = 1000.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,185 +183,6 @@ def _box_sdf(x, c, h, R):
     q = np.abs(p) - h
     outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
     return outside + np.minimum(np.max(q, -1), 0.0)
-
-
-# -- planar layouts -------------------------------------------------------------------------------
-@dataclasses.dataclass
-class _Layout:
-    circles: list[tuple[np.ndarray, float]]
-    walls: list[tuple[np.ndarray, np.ndarray, float, float]]  # centre, direction, half L, half w
-    start: np.ndarray
-    v0: np.ndarray
-    goal: np.ndarray
-    moving: list[tuple[np.ndarray, np.ndarray, float, float]] = dataclasses.field(
-        default_factory=list
-    )  # centre at t = 0, initial velocity, radius, decay time
-    variant: str = ""
-    fast: tuple[float, float, float] = (0.0, 0.0, 0.0)  # clearance, speed, incidence
-
-
-def _rot(a: float) -> np.ndarray:
-    return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-
-
-def _offset(rng: np.random.Generator) -> tuple[float, str]:
-    kind = rng.integers(3)
-    sign = rng.choice([-1.0, 1.0])
-    if kind == 0:
-        return 0.0, "symmetric"
-    if kind == 1:
-        return float(sign * 10 ** rng.uniform(-4, -2)), "slightly-asymmetric"
-    return float(sign * rng.uniform(0.05, 0.5)), "asymmetric"
-
-
-def _approach_velocity(rng, direction: np.ndarray) -> np.ndarray:
-    if rng.random() < 0.5:
-        return np.zeros(2)
-    return rng.uniform(0.2, 2.0) * direction / np.linalg.norm(direction)
-
-
-def _layout_notch(rng) -> _Layout:
-    r1, r2 = rng.uniform(0.5, 1.5, size=2)
-    lo = abs(r1 - r2) + 0.1
-    s = max(lo + 0.05, (r1 + r2) * rng.uniform(0.55, 0.98))
-    # centres on the y axis; intersection points at x = -/+ xn
-    y1 = (s**2 + r1**2 - r2**2) / (2 * s)
-    xn = np.sqrt(max(r1**2 - y1**2, 1e-6))
-    c1 = np.array([0.0, y1])
-    c2 = np.array([0.0, y1 - s])
-    off, variant = _offset(rng)
-    start = np.array([-xn - rng.uniform(1.0, 4.0), off])
-    goal = np.array([max(c1[0] + r1, c2[0] + r2) + rng.uniform(0.5, 3.0), rng.uniform(-0.2, 0.2)])
-    v0 = _approach_velocity(rng, np.array([-xn, 0.0]) - start)
-    return _Layout([(c1, r1), (c2, r2)], [], start, v0, goal, variant=variant)
-
-
-def _layout_pocket(rng) -> _Layout:
-    n = int(rng.integers(3, 7))
-    span = np.deg2rad(rng.uniform(120, 270))
-    r = rng.uniform(0.4, 1.0)
-    # spacing between neighbours 1.0-1.7 r (overlapping) fixes the arc radius
-    spacing = r * rng.uniform(1.0, 1.7)
-    R = spacing / (2 * np.sin(span / (2 * (n - 1))))
-    th = np.linspace(-span / 2, span / 2, n)
-    circles = [(R * np.array([np.cos(t), np.sin(t)]), r) for t in th]
-    off, variant = _offset(rng)
-    inside = rng.random() < 0.5 and R - r > 0.5
-    x0 = rng.uniform(0.0, R - r - 0.3) if inside else -rng.uniform(0.5, 3.0)
-    start = np.array([x0, off])
-    goal = np.array([R + r + rng.uniform(0.5, 2.5), rng.uniform(-0.2, 0.2)])
-    v0 = _approach_velocity(rng, np.array([1.0, 0.0]))
-    return _Layout(circles, [], start, v0, goal, variant=variant + ("-inside" if inside else ""))
-
-
-def _layout_wedge(rng) -> _Layout:
-    alpha = np.deg2rad(rng.uniform(15, 170))
-    L = rng.uniform(2.0, 5.0)
-    w = rng.uniform(0.1, 0.4)
-    walls = []
-    for sgn in (-1.0, 1.0):
-        d = np.array([np.cos(np.pi + sgn * alpha / 2), np.sin(np.pi + sgn * alpha / 2)])
-        # the walls overlap at the apex (each extends w beyond it)
-        centre = d * (L / 2 - w)
-        walls.append((centre, d, L / 2, w / 2))
-    off, variant = _offset(rng)
-    # inside the V: along the bisector (-x), far enough from both walls
-    xs = -rng.uniform(0.4, 0.8) * L * np.cos(alpha / 2)
-    need = (w / 2 + 0.15) / np.sin(alpha / 2)
-    xs = min(xs, -need - 0.1)
-    start = np.array([xs, off * min(1.0, abs(xs) * np.tan(alpha / 2) * 0.5)])
-    goal = np.array([rng.uniform(0.6, 3.0), rng.uniform(-0.3, 0.3)])
-    v0 = _approach_velocity(rng, np.array([1.0, 0.0]))
-    return _Layout([], walls, start, v0, goal, variant=variant)
-
-
-def _layout_fast(rng) -> _Layout:
-    r = rng.uniform(0.3, 1.5)
-    c = np.zeros(2)
-    circles = [(c, r)]
-    variant = "single"
-    if rng.random() < 0.3:
-        r2 = rng.uniform(0.3, 1.5)
-        circles.append((np.array([0.0, rng.uniform(0.6, 0.95) * (r + r2)]), r2))
-        variant = "two-circles"
-    clearance = 10 ** rng.uniform(np.log10(0.02), np.log10(0.3))
-    phi = rng.uniform(0, 2 * np.pi)
-    u = np.array([np.cos(phi), np.sin(phi)])
-    start = c + (r + clearance) * u
-    inc = np.deg2rad(rng.uniform(-70, 70))
-    speed = 10 ** rng.uniform(0, 1)
-    v0 = speed * (_rot(inc) @ -u)
-    goal = c + rng.uniform(r + 0.5, r + 4.0) * np.array([np.cos(phi + np.pi), np.sin(phi + np.pi)])
-    goal = goal + rng.normal(0, 0.5, 2)
-    return _Layout(circles, [], start, v0, goal, variant=variant, fast=(clearance, speed, inc))
-
-
-def _layout_moving(rng) -> _Layout:
-    start = np.zeros(2)
-    n = int(rng.integers(1, 3))
-    base = rng.uniform(0, 2 * np.pi)
-    moving = []
-    for _ in range(n):
-        ang = base + rng.uniform(-0.6, 0.6)
-        dirn = np.array([np.cos(ang), np.sin(ang)])
-        dist = rng.uniform(2.0, 5.0)
-        r = rng.uniform(0.3, 1.0)
-        perp = np.array([-dirn[1], dirn[0]])
-        c0 = start + dirn * (dist + r) + perp * rng.uniform(-0.5, 0.5)
-        speed = rng.uniform(0.3, 2.0)
-        travel = dist + r + rng.uniform(-r, 1.0)  # the ball stops around the start
-        moving.append((c0, -dirn * speed, r, travel / speed))
-    circles = []
-    for _ in range(int(rng.integers(0, 3))):
-        # static circles far from every sweep line (an escape always exists)
-        for _try in range(100):
-            c = rng.uniform(-6, 6, size=2)
-            rs = rng.uniform(0.4, 1.0)
-            ok = all(_line_distance(c, c0, v) > rm + rs + 2.0 for c0, v, rm, _ in moving)
-            if ok and np.linalg.norm(c) > rs + 1.0:
-                circles.append((c, rs))
-                break
-    goal = -rng.uniform(1.0, 4.0) * np.array([np.cos(base), np.sin(base)]) + rng.normal(0, 0.5, 2)
-    v0 = np.zeros(2) if rng.random() < 0.5 else rng.normal(0, 0.5, 2)
-    return _Layout(circles, [], start, v0, goal, moving=moving, variant=f"{n}-moving")
-
-
-def _line_distance(p, c0, v):
-    u = v / np.linalg.norm(v)
-    d = p - c0
-    return np.linalg.norm(d - (d @ u) * u)
-
-
-def _layout_many(rng) -> _Layout:
-    n = int(rng.integers(12, K_CIRCLES + 1))
-    r = rng.uniform(0.3, 0.7)
-    if rng.random() < 0.5:
-        # closed cage around the start (neighbours overlap): the goal is unreachable
-        R = n * r * rng.uniform(0.6, 0.95) / np.pi
-        R = max(R, r + 0.6)
-        th = np.linspace(0, 2 * np.pi, n, endpoint=False) + rng.uniform(0, 1)
-        circles = [(R * np.array([np.cos(t), np.sin(t)]), r) for t in th]
-        start = rng.uniform(-0.3, 0.3, 2) * (R - r - 0.3)
-        goal = np.array([R + r + rng.uniform(0.5, 2.0), 0.0])
-        variant = "cage"
-    else:
-        # a long wall of overlapping circles between start and goal
-        spacing = r * rng.uniform(0.6, 1.6)
-        ys = (np.arange(n) - (n - 1) / 2) * spacing
-        circles = [(np.array([rng.normal(0, 0.1 * r), y]), r) for y in ys]
-        start = np.array([-rng.uniform(1.0, 3.0), rng.uniform(-1, 1)])
-        goal = np.array([rng.uniform(1.0, 3.0), rng.uniform(-1, 1)])
-        variant = "wall"
-    v0 = _approach_velocity(rng, goal - start)
-    return _Layout(circles, [], start, v0, goal, variant=variant)
-
-
-_GEOMETRIC = {
-    "notch": _layout_notch,
-    "pocket": _layout_pocket,
-    "wedge": _layout_wedge,
-    "fast_approach": _layout_fast,
-}
 
 
 # -- layout -> scene ------------------------------------------------------------------------------
@@ -531,16 +361,16 @@ def make(cls: str, manifold: str, seed: int, index: int, max_tries: int = 50) ->
 def _draw(cls, manifold, rng, name, key) -> StressScene:
     params: dict[str, Any] = {}
     absolute = False
-    if cls in _GEOMETRIC:
-        lay = _GEOMETRIC[cls](rng)
+    if cls in GEOMETRIC:
+        lay = GEOMETRIC[cls](rng)
         absolute = cls == "fast_approach"
     elif cls == "moving":
         lay = _layout_moving(rng)
     elif cls == "many_constraints":
         lay = _layout_many(rng)
     else:
-        sub = str(rng.choice([*list(_GEOMETRIC), "many"]))
-        lay = _layout_many(rng) if sub == "many" else _GEOMETRIC[sub](rng)
+        sub = str(rng.choice([*list(GEOMETRIC), "many"]))
+        lay = _layout_many(rng) if sub == "many" else GEOMETRIC[sub](rng)
         absolute = sub == "fast_approach"
         lay.variant = f"{sub}:{lay.variant}"
         if cls == "extreme_barrier":
@@ -596,168 +426,3 @@ def scene_strategy(cls: str, manifold: str):
         st.integers(0, 2**31 - 1),
         st.integers(0, 10_000),
     )
-
-
-# -- policies -------------------------------------------------------------------------------------
-@pytree
-class ScaledSquare(Potential):
-    """Phi = k y_0^2 with the gain k a pytree leaf (so scenes of different gains stack)."""
-
-    k: jax.Array = 1.0
-
-    def __call__(self, y: jax.Array) -> jax.Array:
-        return jnp.asarray(self.k * y[0] ** 2).reshape(())
-
-
-def _obstacle(map_, barrier, formulation: str):
-    if formulation == "paper":  # exactly eq. 13 (w = 1 while approaching)
-        return tasks.Obstacle(map_, barrier=barrier, beta=BETA, stiffness=np.inf)
-    if formulation == "fixed":  # the engine's default, the stiffness-bounded weight
-        return tasks.Obstacle(map_, barrier=barrier, beta=BETA)
-    raise ValueError(f"formulation must be 'paper' or 'fixed', got {formulation!r}")
-
-
-def build_policy(scene: StressScene, formulation: str = "fixed", moving_slots: int = 0) -> Any:
-    """The scene's policy: attractor Phi = k y^2 on the (smoothed) goal distance, damping on
-    the whole manifold (absent for ``degenerate``), one constraint task per family (circles,
-    walls, moving circles); ``formulation="paper"`` uses eq. 13's weight, ``"fixed"`` the
-    stiffness-bounded weight (the default of ``tasks.Obstacle``); both with beta = ``BETA``.
-
-    ``moving_slots=K`` wraps a static scene's policy into a :class:`MovingObstaclePolicy` with
-    K still balls parked 1000 away (beyond ``BETA``: their weight is exactly 0, the
-    acceleration unchanged), so that static and moving scenes stack into one pytree.
-    """
-    M = manifolds.Euclidean(2) if scene.manifold == "R2" else manifolds.Sphere(2)
-    ts: list[Any] = [
-        tasks.Attractor(
-            maps.DistanceToPoint(scene.goal),
-            potential=ScaledSquare(None, "embedding", jnp.asarray(float(scene.gain))),
-        )
-    ]
-    if not scene.degenerate:
-        ts.append(tasks.Damping(maps.Identity(M), gain=float(scene.damping)))
-    ts.append(
-        _obstacle(maps.DistanceToSphere(scene.centres, scene.radii), scene.barrier, formulation)
-    )
-    ts.append(
-        _obstacle(
-            maps.DistanceToBox(scene.box_centres, scene.box_half, scene.box_rot),
-            scene.barrier,
-            formulation,
-        )
-    )
-    base = Policy(M, ts)
-    if scene.moving:
-        p0, p1, om = scene.moving_p0, scene.moving_p1, scene.moving_omega
-        rad, tau = scene.moving_radii, scene.moving_tau
-    elif moving_slots:
-        k, d = int(moving_slots), scene.dim
-        p0 = _FAR * (np.ones((k, d)) + np.arange(k)[:, None] * np.eye(d)[0])
-        p1, om, rad, tau = np.zeros((k, d)), np.zeros(k), np.full(k, 0.5), np.ones(k)
-    else:
-        return base
-    moving = _obstacle(maps.DistanceToSphere(p0, rad), scene.barrier, formulation)
-    return MovingObstaclePolicy(
-        base,
-        moving,
-        *(jnp.asarray(a) for a in (p0, p1, om, rad, tau)),
-        circular=scene.manifold == "S2",
-    )
-
-
-@pytree
-class MovingObstaclePolicy(TimeVaryingPolicy):
-    """A PBDS policy plus a family of moving balls (time-varying constraint tasks).
-
-    Ball j has centre ``p0 + s p1`` (``circular=False``) or ``p0 cos(w s) + p1 sin(w s)``
-    (``circular=True``: a great circle of the unit sphere), s = tau (1 - exp(-t / tau)), so
-    that it starts at speed |p1| (or w) and stops after travelling tau |p1|. Its constraint
-    task is the
-    distance d_j(x, t) = |x - c_j(t)| - r_j with the weight and metric of ``task`` (a
-    constraint ``Task`` whose map is only a template); the jet of d_j includes the ball's
-    motion (ydot = n . (xdot - cdot), and the second-order term of t), obtained by pushing the
-    augmented jet of (x, t) with tdot = 1 through d. Implements the time-varying protocol of
-    ``pbds.safe.rollout`` (:class:`pbds.safe.TimeVaryingPolicy`).
-    """
-
-    base: Policy
-    task: Any
-    p0: jax.Array
-    p1: jax.Array
-    omega: jax.Array
-    radii: jax.Array
-    tau: jax.Array
-    circular: bool = static(default=False)
-
-    def __init__(self, base, task, p0, p1, omega, radii, tau, circular=False):
-        for k, v in (
-            ("base", base),
-            ("task", task),
-            ("p0", p0),
-            ("p1", p1),
-            ("omega", omega),
-            ("radii", radii),
-            ("tau", tau),
-            ("circular", bool(circular)),
-        ):
-            object.__setattr__(self, k, v)
-
-    @property
-    def manifold(self):
-        return self.base.manifold
-
-    @property
-    def rcond(self):
-        return self.base.rcond
-
-    @property
-    def children(self):
-        return self.base.children
-
-    def centres(self, t):
-        s = (self.tau * -jnp.expm1(-t / self.tau))[:, None]
-        if self.circular:
-            w = self.omega[:, None] * s
-            return self.p0 * jnp.cos(w) + self.p1 * jnp.sin(w)
-        return self.p0 + self.p1 * s
-
-    def _moving_terms(self, chart, q, qd, t):
-        x, xd, k, J = self.base.root_jet(chart, q, qd)
-        z = (
-            jnp.concatenate([x, t[None]]),
-            jnp.concatenate([xd, jnp.ones(1)]),
-            jnp.concatenate([k, jnp.zeros(1)]),
-            jnp.concatenate([J, jnp.zeros((1, J.shape[1]))]),
-        )
-
-        def one(idx):
-            def dist(zz):
-                c = self.centres(zz[-1])[idx]
-                diff = zz[:-1] - c
-                rho = jnp.sqrt(jnp.sum(diff**2) + 1e-300)
-                return (rho - self.radii[idx])[None]
-
-            y, u, kk, Jd = push_jet(dist, z)
-            W = self.task.weight(y, u)
-            a = -self.task.metric.geodesic(y, u)
-            WJ = W @ Jd
-            return Jd.T @ WJ, WJ.T @ (a - kk)
-
-        P, r = jax.vmap(one)(jnp.arange(self.radii.shape[0]))
-        return jnp.sum(P, 0), jnp.sum(r, 0)
-
-    def chart_acceleration_at(self, chart, q, qd, t):
-        P, r = self.base.chart_terms(chart, q, qd)
-        Pm, rm = self._moving_terms(chart, q, qd, jnp.asarray(t, jnp.float64))
-        return pinv_solve(P + Pm, r + rm)
-
-    def chart_barrier_distances(self, chart, q, t):
-        static = static_barrier_distances(self.base, chart, q)
-        M = self.manifold
-        x = q if M.is_euclidean else M.chart_to_embedding(chart, q)
-        c = self.centres(t)
-        dm = jnp.sqrt(jnp.sum((x - c) ** 2, -1)) - self.radii
-        return jnp.concatenate([static, dm])
-
-    def chart_lyapunov(self, chart, q, qd):
-        return self.base.chart_lyapunov(chart, q, qd)

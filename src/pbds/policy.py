@@ -47,6 +47,7 @@ __all__ = [
     "compile_options",
     "jit",
     "pinv_solve",
+    "push",
     "push_jet",
 ]
 
@@ -132,8 +133,25 @@ def jit(fn: Any = None, **kwargs: Any) -> Any:
     return _Jit(fn, kwargs)
 
 
+def push(f: Any, jet: Any) -> Jet:
+    """Push a jet through the map f: its own closed form ``f.jet(jet)`` where it has one
+    (e.g. ``pbds.maps.robot.ArmKinematics`` and the sphere-distance families: analytic
+    kinematics instead of nested forward-mode differentiation), else :func:`push_jet`.
+    ``jet[3]`` None stands for the identity Jacobian (the root of a Euclidean robot), which
+    a closed form skips and :func:`push_jet` materialises."""
+    if hasattr(f, "jet"):
+        y, u, k, J = f.jet(jet)
+        if J is None:
+            J = jnp.eye(jnp.shape(y)[-1], dtype=jnp.result_type(y))
+        return y, u, k, J
+    y, u, k, J = jet
+    if J is None:
+        J = jnp.eye(y.shape[0], dtype=y.dtype)
+    return push_jet(f, (y, u, k, J))
+
+
 def push_jet(f: Any, jet: Jet) -> Jet:
-    """Push a jet through f.
+    """Push a jet through f by nested forward-mode differentiation (the reference form).
 
     y' = f(y), y'dot = Df ydot, k' = Df k + D^2 f(ydot, ydot), J' = Df J.
     """
@@ -242,7 +260,7 @@ def _leaf_contribution(task: Task, jet: Jet, chart: Any) -> tuple[Array, Array, 
         kin, pot = task.energy(c, y, u)
         return J.T @ WJ, WJ.T @ (a - k), kin, pot
 
-    y, u, k, J = push_jet(task.map, jet)
+    y, u, k, J = push(task.map, jet)
     if task.batch is None:
         return one((y, u, k, J))
     P, r, kin, pot = jax.vmap(one)((y, u, k, J))
@@ -372,7 +390,7 @@ class Policy(PolicyBase):
             nonlocal P, r, kin_regular, pot
             for child in children:
                 if isinstance(child, Node):
-                    visit(child.children, push_jet(child.map, jet))
+                    visit(child.children, push(child.map, jet))
                     continue
                 dP, dr, kin, phi = _leaf_contribution(child, jet, next(charts))
                 P, r, pot = P + dP, r + dr, pot + phi
@@ -381,7 +399,10 @@ class Policy(PolicyBase):
                 else:
                     kin_regular = kin_regular + kin
 
-        visit(self.children, self.root_jet(chart, q, qd))
+        root = self.root_jet(chart, q, qd)
+        if self.manifold.is_euclidean:  # identity Jacobian: skipped by closed-form jets
+            root = (*root[:3], None)
+        visit(self.children, root)
         log_barrier = (
             jax.scipy.special.logsumexp(jnp.stack(kin_barrier)) if kin_barrier else -jnp.inf
         )

@@ -61,3 +61,26 @@ def test_task_space_logs():
     np.testing.assert_allclose(xs, traj.x)
     assert dists.shape == (200, 2, 1)
     np.testing.assert_allclose(dists[:, 0, 0], np.linalg.norm(traj.x - c[0], axis=1) - 0.5)
+
+
+def test_mug_scene_acceleration_does_not_retrace():
+    """The control-loop call of the mug scene: new q, qd, t and the carried state (and another
+    scenario of the same structure) reuse the compiled call; so does the batched call."""
+    from pbds.scenes import mug_grasp
+    from pbds.scenes.mug_core import trace_counts
+
+    scene = mug_grasp(5)
+    rng = np.random.default_rng(0)
+    qdd, state = scene.acceleration(scene.q0, scene.qd0, 0.0, scene.initial_state)
+    n = trace_counts["acceleration"]
+    for sc in (scene, mug_grasp(2)):
+        for t in (0.01, 0.5, 3.0):
+            q = sc.q0 + 0.05 * rng.normal(size=7)
+            qdd, state = sc.acceleration(q, 0.1 * rng.normal(size=7), t, state)
+            assert np.all(np.isfinite(np.asarray(qdd)))
+    assert trace_counts["acceleration"] == n
+    Q = scene.q0 + 0.05 * rng.normal(size=(8, 7))
+    scene.batched_acceleration(Q, np.zeros_like(Q), 1.0, state, chunk=4)
+    b = trace_counts["batched"]
+    scene.batched_acceleration(Q[::-1], np.ones_like(Q), np.linspace(0, 2, 8), state, chunk=4)
+    assert trace_counts["batched"] == b

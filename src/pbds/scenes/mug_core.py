@@ -92,28 +92,40 @@ class _Core:
         self.figures = jit(self._figures)
 
     # the state machine (Appx. A-I)
-    def _mode_update(self, p: Array, v: Array, frame: tuple, state: MugState, t: Array) -> MugState:
+    def _redo(self, p: Array, v: Array, state: MugState, t: Array) -> tuple[Array, Array]:
+        """(redo, slow): the grasp azimuth is re-chosen in mode 0 once the mug has moved 2 mm
+        since the last choice and 50 ms have passed; slow: the mug is below the threshold."""
+        slow = jnp.sqrt(v @ v) <= self.design.mug_speed_threshold
+        moved = jnp.sum((p - jnp.asarray(state.chosen_at)) ** 2) > 0.002**2
+        mode = jnp.asarray(state.mode, jnp.int32)
+        return (mode == 0) & moved & (t - state.chosen_time >= 0.05), slow
+
+    def _choose(self, p: Array, az: Array, slow: Array) -> Array:
+        return self.selector.choose(p, self.robot_base, az, moving=~slow)
+
+    def _mode_update(
+        self, p: Array, v: Array, frame: tuple, state: MugState, t: Array, chosen: Any = None
+    ) -> MugState:
         """New state at time t from the mug position p and velocity v and the hand frame
-        (position, z axis, y axis)."""
+        (position, z axis, y axis); ``chosen``: the azimuth of this step when the caller has
+        made the choice (the batched call), else chosen here."""
         D = self.design
         hand, z_ax, y_ax = frame
-        speed = jnp.sqrt(v @ v)
         mode = jnp.asarray(state.mode, jnp.int32)
-        slow = speed <= D.mug_speed_threshold
-        # Grasp azimuth: re-chosen in mode 0 once the mug has moved 2 mm since the last choice.
-        p_last = jnp.asarray(state.chosen_at)
-        moved = jnp.sum((p - p_last) ** 2) > 0.002**2
-        redo = (mode == 0) & moved & (t - state.chosen_time >= 0.05)
+        redo, slow = self._redo(p, v, state, t)
 
         def choose(args):
             # The barrier keeps XLA from hoisting the (costly) selection out of the branch.
-            p_, az_, slow_ = jax.lax.optimization_barrier(args)
-            return self.selector.choose(p_, self.robot_base, az_, moving=~slow_)
+            return self._choose(*jax.lax.optimization_barrier(args))
 
-        chosen = jax.lax.cond(
-            redo, choose, lambda args: jnp.asarray(args[1], jnp.float64), (p, state.azimuth, slow)
-        )
-        chosen_at = jnp.where(redo, p, p_last)
+        if chosen is None:
+            chosen = jax.lax.cond(
+                redo,
+                choose,
+                lambda args: jnp.asarray(args[1], jnp.float64),
+                (p, state.azimuth, slow),
+            )
+        chosen_at = jnp.where(redo, p, jnp.asarray(state.chosen_at))
         chosen_time = jnp.where(redo, t, state.chosen_time)
         goal = p + jnp.array([0.0, 0.0, self.mug_height + D.above_height])
         goal = goal + self.mug_radius * jnp.concatenate([chosen, jnp.zeros(1)])
@@ -123,6 +135,27 @@ class _Core:
         go = slow & near & aligned
         new = jnp.where(mode == 0, jnp.where(go, 1, 0), jnp.where(slow, 1, 0)).astype(jnp.int32)
         return MugState.make(new, chosen, chosen_at, chosen_time)
+
+    def _choose_some(self, p: Array, az: Array, slow: Array, redo: Array) -> Array:
+        """The azimuths of a chunk of states (C, ...): re-chosen where ``redo``. Under ``vmap``
+        a ``lax.cond`` evaluates both branches, i.e. the selection for every state; here it
+        runs on the states that need it only: none, up to C // 4 of them gathered into one
+        smaller vmapped selection, or (more) all of them."""
+        C = az.shape[0]
+        K = max(1, C // 4)
+        count = jnp.sum(redo)
+        idx = jnp.nonzero(redo, size=K, fill_value=0)[0]
+        dest = jnp.where(jnp.arange(K) < count, idx, C)  # C: dropped
+
+        def some(_):
+            sel = jax.vmap(self._choose)(p[idx], az[idx], slow[idx])
+            return az.at[dest].set(sel, mode="drop")
+
+        def every(_):
+            return jnp.where(redo[:, None], jax.vmap(self._choose)(p, az, slow), az)
+
+        branch = jnp.where(count == 0, 0, jnp.where(count <= K, 1, 2))
+        return jax.lax.switch(branch, [lambda _: az, some, every], None)
 
     def _kinematics(self, q: Array, qd: Array) -> tuple:
         node = self.policy.children[-1]
@@ -161,13 +194,33 @@ class _Core:
     def _batched(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState, chunk: int):
         """B evaluations, vmapped over chunks of ``chunk`` states and looped over the chunks
         (``lax.map``): the working set of a chunk stays in cache (one vmap over 1024 states
-        is memory-bound: 3x slower per state than the chunked form)."""
+        is memory-bound: 3x slower per state than the chunked form). Within a chunk the grasp
+        selection runs only for the states that need it (``_choose_some``)."""
         trace_counts["batched"] += 1
+        B = q.shape[0]
+        C = max(1, min(int(chunk), B))
+        n = -(-B // C)
 
-        def one(args):
-            return self._accel(mug, *args)
+        def padded(a):
+            a = jnp.asarray(a)
+            a = jnp.concatenate([a, jnp.repeat(a[-1:], n * C - B, axis=0)])
+            return a.reshape(n, C, *a.shape[1:])
 
-        return jax.lax.map(one, (q, qd, t, state), batch_size=chunk)
+        def one_chunk(args):
+            q_, qd_, t_, data = args
+            st = MugState(data)
+            p, v = jax.vmap(mug.position)(t_), jax.vmap(mug.velocity)(t_)
+            jet = jax.vmap(self._kinematics)(q_, qd_)
+            frame = jax.vmap(lambda j: self._frame(j, self.layout))(jet)
+            redo, slow = jax.vmap(self._redo)(p, v, st, t_)
+            az = jax.vmap(lambda d: MugState(d).azimuth)(data)
+            chosen = self._choose_some(p, az, slow, redo)
+            new = jax.vmap(self._mode_update)(p, v, frame, st, t_, chosen)
+            qdd = jax.vmap(self.policy_accel)(p, v, new, q_, qd_, jet)
+            return qdd, new.data
+
+        qdd, data = jax.lax.map(one_chunk, tuple(padded(a) for a in (q, qd, t, state.data)))
+        return qdd.reshape(n * C, -1)[:B], MugState(data.reshape(n * C, -1)[:B])
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:

@@ -25,6 +25,7 @@ import numpy as np
 import pbds
 from pbds import manifolds, maps, tasks
 from pbds.bench.reference import NumpyPlanarPBDS, NumpyPlanarRMPflow, NumpySphereAttractor
+from pbds.policy import jit
 
 __all__ = ["format_table", "run", "time_calls"]
 
@@ -187,64 +188,7 @@ def _fmt(t: dict[str, float]) -> str:
     return f"{t['median_us']:.1f} us [{t['p10_us']:.1f}, {t['p90_us']:.1f}]"
 
 
-# -- the Panda: mug scene and scaling ------------------------------------------------------
-def bench_mug(n: int) -> list[dict[str, Any]]:
-    try:
-        from pbds import scenes
-    except ImportError:
-        return []
-    if not hasattr(scenes, "mug_grasp"):
-        return []
-    t0 = time.perf_counter()
-    scene = scenes.mug_grasp(5)
-    state = scene.initial_state
-    q, qd = jnp.asarray(scene.q0), jnp.asarray(scene.qd0)
-    jax.block_until_ready(scene.acceleration(q, qd, 0.0, state))
-    first = time.perf_counter() - t0
-    rng = np.random.default_rng(0)
-    qs = jnp.asarray(q + 0.05 * rng.normal(size=7))
-    one = time_calls(lambda: scene.acceleration(qs, qd, 1.0, state)[0], n)
-    rows = [
-        {
-            "figure": "mug scene (scenario 5, all tasks): one scene.acceleration call",
-            "value": _fmt(one),
-            "target": "<= 250 us (stretch 100 us)",
-            "reference": "PBDS.jl (paper): 2000-3300 us",
-            "ratio": f"{2000.0 / one['median_us']:.0f}-{3300.0 / one['median_us']:.0f}x faster",
-            "ok": bool(one["median_us"] <= 250.0),
-            "ours": one,
-        },
-        {
-            "figure": "mug scene: build to first acceleration (trace + compile)",
-            "value": f"{first:.2f} s",
-            "target": "<= 10 s",
-            "reference": "",
-            "ratio": "",
-            "ok": bool(first <= 10.0),
-        },
-    ]
-    batched = getattr(scene, "batched_acceleration", None)
-    if batched is not None:
-        B = 1024
-        Q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=(B, 7)))
-        QD = jnp.zeros((B, 7))
-        jax.block_until_ready(batched(Q, QD, 1.0, state))
-        tb = time_calls(lambda: batched(Q, QD, 1.0, state), max(5, n // 100), warmup=2)
-        rate = B / (tb["median_us"] * 1e-6)
-        single_rate = 1.0 / (one["median_us"] * 1e-6)
-        rows.append(
-            {
-                "figure": "mug scene: 1024 states in one vmapped call",
-                "value": f"{rate:,.0f} evals/s",
-                "target": ">= 20,000 evals/s",
-                "reference": f"1024 single calls: {single_rate:,.0f} evals/s",
-                "ratio": f"{rate / single_rate:.1f}x",
-                "ok": bool(rate >= 20_000),
-            }
-        )
-    return rows
-
-
+# -- the Panda: small scene and scaling (the mug figures: pbds.bench.mug_perf) -----------
 def panda_obstacle_policy(k: int, seed: int = 0) -> pbds.Policy:
     """The Panda with k sphere-obstacle tasks (one family) under one kinematics node, plus
     joint damping and joint limits."""
@@ -317,7 +261,7 @@ def bench_panda_small(n: int, with_fabrics: bool) -> list[dict[str, Any]]:
     pol = panda_small_policy()
     q = jnp.asarray(pbds.robots.Panda().q0)
     qd = 0.1 * jnp.ones(7)
-    f = jax.jit(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0])
+    f = jit(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0])
     ours = time_calls(lambda: f(q, qd), n)
     fab = _fabrics_reference(n, "fabrics_panda.py") if with_fabrics else None
     if fab is None:
@@ -334,28 +278,37 @@ def bench_panda_small(n: int, with_fabrics: bool) -> list[dict[str, Any]]:
 
 
 def bench_scaling(quick: bool, out_dir: Path | None) -> dict[str, Any]:
+    """Per-call time against the number of sphere-obstacle tasks (one family under one
+    kinematics node) and against the batch size of one vmapped call (100 tasks)."""
     counts = [1, 10, 100] if quick else [1, 10, 100, 1000]
     sizes = [1, 16, 256] if quick else [1, 4, 16, 64, 256, 1024, 4096]
     q = np.asarray(pbds.robots.Panda().q0)
     qd = 0.1 * np.ones(7)
-    per_task = []
+    per_task, compile_s = [], []
     for k in counts:
         pol = panda_obstacle_policy(k)
-        f = jax.jit(lambda q_, qd_, p=pol: p.chart_acceleration(0, q_, qd_)[0])
+        f = jit(lambda q_, qd_, p=pol: p.chart_acceleration(0, q_, qd_)[0])
+        compile_s.append(_wall(lambda f=f: f(q, qd)))
         per_task.append(time_calls(lambda f=f: f(q, qd), 100 if quick else 500))
     pol = panda_obstacle_policy(100)
-    fb = jax.jit(jax.vmap(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0]))
+    fb = jit(jax.vmap(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0]))
     per_batch = []
     rng = np.random.default_rng(1)
     for B in sizes:
         Q = jnp.asarray(q + 0.05 * rng.normal(size=(B, 7)))
         QD = jnp.asarray(np.tile(qd, (B, 1)))
-        per_batch.append(time_calls(lambda Q=Q, QD=QD: fb(Q, QD), 20 if quick else 50, 3))
+        reps = 20 if quick else max(10, min(50, 20000 // B))
+        per_batch.append(time_calls(lambda Q=Q, QD=QD: fb(Q, QD), reps, 3))
+    t = [x["median_us"] for x in per_task]
     res = {
         "tasks": counts,
-        "per_call_us_vs_tasks": [t["median_us"] for t in per_task],
+        "per_call_us_vs_tasks": t,
+        "p10_us_vs_tasks": [x["p10_us"] for x in per_task],
+        "p90_us_vs_tasks": [x["p90_us"] for x in per_task],
+        "first_call_s_vs_tasks": compile_s,
+        "us_per_task": [(t[i + 1] - t[i]) / (counts[i + 1] - counts[i]) for i in range(len(t) - 1)],
         "batch": sizes,
-        "per_call_us_vs_batch": [t["median_us"] for t in per_batch],
+        "per_call_us_vs_batch": [x["median_us"] for x in per_batch],
     }
     if out_dir is not None:
         res["plot"] = str(_scaling_plot(res, out_dir / "scaling.png"))
@@ -367,14 +320,20 @@ def _scaling_plot(res: dict[str, Any], path: Path) -> Path:
 
     fig = Figure(figsize=(10, 4), layout="constrained")
     a1, a2 = fig.subplots(1, 2)
-    a1.loglog(res["tasks"], res["per_call_us_vs_tasks"], "o-")
-    a1.set_xlabel("sphere-obstacle tasks on the Panda")
+    k = np.asarray(res["tasks"], float)
+    t = np.asarray(res["per_call_us_vs_tasks"])
+    a1.loglog(k, t, "o-", label="measured (median)")
+    lin = t[0] + (t[-1] - t[0]) / (k[-1] - k[0]) * (k - k[0])
+    a1.loglog(k, lin, ":", color="gray", label="linear through the end points")
+    a1.set_xlabel("sphere-obstacle tasks on the Panda (one family)")
     a1.set_ylabel("time per policy call [us]")
+    a1.legend()
     a1.grid(True, which="both", alpha=0.3)
     b = np.asarray(res["batch"])
-    a2.loglog(b, np.asarray(res["per_call_us_vs_batch"]) / b, "o-", label="per state")
-    a2.loglog(b, res["per_call_us_vs_batch"], "s--", label="per batched call")
-    a2.set_xlabel("batch size (states per vmapped call)")
+    tb = np.asarray(res["per_call_us_vs_batch"])
+    a2.loglog(b, tb / b, "o-", label="per state")
+    a2.loglog(b, tb, "s--", label="per batched call")
+    a2.set_xlabel("batch size (states per vmapped call, 100 tasks)")
     a2.set_ylabel("time [us]")
     a2.legend()
     a2.grid(True, which="both", alpha=0.3)
@@ -409,15 +368,20 @@ def run(
     n = 300 if quick else 3000
     rows = bench_sphere(n) + bench_planar(n, with_fabrics=not quick)
     rows += bench_panda_small(n if not quick else 200, with_fabrics=not quick)
-    rows += bench_mug(n if not quick else 200)
+    from pbds.bench.mug_perf import bench_mug
+
+    rows += bench_mug(n if not quick else 200, quick)
     if not quick:
         rows += bench_fig5c_batch(quick)
     out = Path(out_dir) if out_dir else None
     scaling = bench_scaling(quick, out)
+    from pbds.bench import ablation
+
     result = {
         "machine": machine(),
         "rows": rows,
         "scaling": scaling,
+        "ablation": ablation.run(quick),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "quick": quick,
     }
@@ -443,13 +407,26 @@ def format_table(result: dict[str, Any]) -> str:
             f"{r['ratio']} |"
         )
     s = result["scaling"]
-    lines += ["", "| sphere-obstacle tasks | per call [us] |", "|---|---|"]
     lines += [
-        f"| {k} | {t:.1f} |" for k, t in zip(s["tasks"], s["per_call_us_vs_tasks"], strict=True)
+        "",
+        "| sphere-obstacle tasks | per call [us] [p10, p90] | us per added task | first call [s] |",
+        "|---|---|---|---|",
     ]
+    inc = ["", *(f"{x:.3f}" for x in s["us_per_task"])]
+    for i, k in enumerate(s["tasks"]):
+        lines.append(
+            f"| {k} | {s['per_call_us_vs_tasks'][i]:.1f} [{s['p10_us_vs_tasks'][i]:.1f}, "
+            f"{s['p90_us_vs_tasks'][i]:.1f}] | {inc[i]} | {s['first_call_s_vs_tasks'][i]:.2f} |"
+        )
     lines += ["", "| batch size (100 tasks) | per call [us] | per state [us] |", "|---|---|---|"]
     lines += [
         f"| {b} | {t:.1f} | {t / b:.2f} |"
         for b, t in zip(s["batch"], s["per_call_us_vs_batch"], strict=True)
     ]
+    if result.get("ablation"):
+        from pbds.bench.ablation import format_rows
+
+        lines += ["", "What each change bought (before/after in this run):", ""]
+        lines += format_rows(result["ablation"])
+    lines += ["", f"peak RSS of the harness process: {result['peak_rss_mb']:.0f} MB"]
     return "\n".join(lines)

@@ -9,7 +9,11 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
   maps' own ``jet``: analytic arm kinematics and sphere-distance families, and no product
   with the identity root Jacobian);
 - the scene's hand-fused evaluator ``pbds.scenes.fast_tree`` against the engine (both with
-  map jets).
+  map jets);
+- the batched call with the grasp selection run only for the states that need it, against
+  the plain ``vmap`` of the single call (whose ``lax.cond`` becomes a select that runs the
+  selection for every state): 256 states, one in five due for a new selection (as along a
+  trajectory in mode 0 with the mug moving: every 50 ms at a 10 ms period).
 
 The alternatives are compiled side by side and timed interleaved (5 rounds of n calls; the
 median of the round medians), so the ratios hold on a loaded machine.
@@ -94,6 +98,34 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         n,
     )
 
+    B = 256
+    tb = jnp.linspace(0.5, 5.0, B)
+    p0 = np.asarray(jax.vmap(mug.position)(tb))
+    stale = np.arange(B) % 5 == 0
+    at = np.where(stale[:, None], p0 - np.array([0.01, 0.0, 0.0]), p0)
+    az = np.tile(np.asarray(st.azimuth), (B, 1))
+    data = jnp.asarray(np.concatenate([np.zeros((B, 1)), az, at, np.asarray(tb)[:, None] - 0.1], 1))
+    Q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=(B, 7)))
+    QD = jnp.asarray(0.1 * rng.normal(size=(B, 7)))
+    plain = pp.jit(
+        lambda Q_, QD_, T_, D_: jax.lax.map(
+            lambda a: core._accel(mug, a[0], a[1], a[2], MugState(a[3])),
+            (Q_, QD_, T_, D_),
+            batch_size=64,
+        )
+    )
+    chunked = pp.jit(lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64))
+    for f in (plain, chunked):
+        jax.block_until_ready(f(Q, QD, tb, data))
+    bat = _interleaved(
+        {
+            "plain": lambda: plain(Q, QD, tb, data)[0],
+            "chunked": lambda: chunked(Q, QD, tb, data)[0],
+        },
+        3 if quick else 10,
+        3,
+    )
+
     def row(change, before, after, what):
         return {
             "change": change,
@@ -121,6 +153,12 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             eng["new"],
             eng["fast"],
             "the same (P, r), both with closed-form jets",
+        ),
+        row(
+            "batched call: grasp selection only for the states due for one (not all)",
+            bat["plain"] / B,
+            bat["chunked"] / B,
+            "per state of a 256-state batched mug-scene call, 1 in 5 due",
         ),
     ]
 

@@ -13,7 +13,10 @@ only brake, and the arm creeps on with a stiffness that outgrows the fixed contr
 dt = 0.005 the first one survives 8 s but creeps to 0.6 mm). The test of the random starts
 is an expected failure until the scene adopts the stiffness-bounded factor; the last test
 applies that factor (the proposed fix) to the scene's weights and finds all 12 random starts
-safe.
+safe. (Measured, not tested here: with the factor, 1 of the 10 sliding mugs then squeezes the
+arm against a box and blows up at the 0.01 s control step, because the mug barrier, a = 1e-3,
+is not resolved at that step; at dt = 0.005 the same run is safe and grasps. The fix needs
+both the factor and a finer step or the safe integrator near the moving mug.)
 """
 
 import jax.numpy as jnp

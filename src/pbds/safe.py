@@ -1,18 +1,19 @@
-r"""Robust constraint weighting and the safe rollout mode.
+r"""The safe rollout mode, and why the engine's constraint weight is stiffness-bounded.
 
 Which mode to pick
 ------------------
 - ``pbds.rollout`` (fixed-step RK4, 5 policy evaluations per sample) is the default. It is
   safe when ``dt`` resolves the barrier's stiffness ``lambda = 2 |Gamma(x)| |xdot|``
   (RK4 is stable for ``lambda dt < 2.78``) and no step crosses the remaining clearance; see
-  :func:`fixed_step_bound`. With the stiffness-bounded weight below, a robot pressed into a
+  :func:`fixed_step_bound`. With the engine's default stiffness-bounded weight
+  (``tasks.BarrierWeight``, explained below), a robot pressed into a
   notch, pocket or wedge stays integrable at every dt that resolves ``2 sqrt(G_ref w_o p)``
   (p the attractor's push, e.g. dt <= 0.03 for a goal 15 away with Phi = d^2). Fast
   approaches (say 5 cm at 8 m/s: dt < 1e-3), starts or disturbances close to a surface with
   a push, very stiff barriers (small a, large b), huge gains and moving obstacles are not
   covered by any fixed step chosen in advance: measured on the 1,008 scenes of
   ``pbds.bench.robustness`` at dt = 0.02, the fixed step leaves 31 runs non-finite, 3 runs
-  inside an obstacle and 59 above the speed bound.
+  inside an obstacle and 59 above the speed bound (docs/BENCHMARKS.md).
 - :func:`rollout` here is the mode to pick for anything run unattended and whenever dt was
   chosen for the output rather than from the bound: same interface and output grid, inside
   adaptive Dormand-Prince 5(4) with error control and a barrier guard. A sub-step is never
@@ -20,12 +21,13 @@ Which mode to pick
   value at the sub-step's start, so no accepted state lies inside an obstacle. Cost: 7 stage
   evaluations plus the sample's diagnostics (energy, distances) per sub-step, against RK4's
   4 + 1 per sample; in free space one sub-step per sample (1.6x the default), more only
-  where the dynamics need it. On the same 1,008 scenes: 1.13 sub-steps per sample on average
-  (at most 394 in one sample interval), 187 s against 68 s for the fixed step (both
-  including compilation), and zero failures.
+  where the dynamics need it. On the same 1,008 scenes, sampled every 0.05 s: 1.07 sub-steps
+  per sample on average (at most 499 in one sample interval), 85 s against 61 s for the
+  fixed step at 0.02 (both including compilation), and zero failures.
 - A start inside an obstacle raises ``ConstraintViolationError``; an ill-posed policy
-  ((A2) fails) raises ``IllPosedPolicyError`` at the first such sample, before any NaN it
-  leads to; an exhausted sub-step budget raises ``NonFiniteError`` (``on_error="raise"``).
+  ((A2) fails) stops the run at the first such sub-step (the state is NaN from the next
+  sample on) and raises ``IllPosedPolicyError`` naming that sample; an exhausted sub-step
+  budget raises ``NonFiniteError`` (``on_error="raise"``; ``"return"`` returns the NaNs).
 
 The policy fix (why the paper's weight blows up in notches)
 -----------------------------------------------------------
@@ -49,14 +51,15 @@ In the wider notches tried (normals' inner product 0.28 and 0.68 instead of -0.2
 parks at a discrete pseudo-equilibrium at clearance ~ dt^(2/3) (0.032 at dt = 0.01, 0.011
 at 0.002) that the continuous dynamics do not have: they creep on as above.
 
-:class:`BarrierWeight` weights an active constraint by ``w = 1 + G(x) / G_ref`` (capped at
-``max_weight`` for conditioning) instead of 1: the same as eq. 13 where ``G << G_ref`` (far
-from the surface, where the paper's behaviour is kept), growing in proportion to the
-barrier's own Christoffel symbol near it. The creep stiffness is then bounded at every
-distance by ``2 sqrt(G_ref w_o p)``, and the creep itself slows to ``x ~ t^(-1/b)`` (same
-notch: clearance 0.060, 0.041, 0.033 at t = 10, 20, 30 s, 716 sub-steps for 30 s; fixed-step
-RK4 stable at every dt tried from 0.002 to 0.05). Fig. 5c and the
-local-minima benchmark keep their results (50/50 and 200/200 plus the four traps). The
+``tasks.BarrierWeight`` (the default of ``tasks.Obstacle`` and ``tasks.JointLimit``;
+``stiffness=np.inf`` restores eq. 13) weights an active constraint by
+``w = 1 + G(x) / G_ref`` (capped at ``max_weight`` for conditioning) instead of 1: the same
+as eq. 13 where ``G << G_ref`` (far from the surface, where the paper's behaviour is kept),
+growing in proportion to the barrier's own Christoffel symbol near it. The creep stiffness
+is then bounded at every distance by ``2 sqrt(G_ref w_o p)``, and the creep itself slows to
+``x ~ t^(-1/b)`` (same notch: clearance 0.060, 0.041, 0.033 at t = 10, 20, 30 s, 716
+sub-steps for 30 s; fixed-step RK4 stable at every dt tried from 0.002 to 0.05). Fig. 5c and
+the local-minima benchmark keep their results (50/50 and 200/200 plus the four traps). The
 weighted energy E of ``pbds.energy`` is non-increasing with either weight, which gives the
 speed bound ``sqrt(2 E(0))`` (:func:`speed_bound`) the stress suite checks.
 """

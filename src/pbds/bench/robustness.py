@@ -226,6 +226,11 @@ def evaluate(
     (N,)). With the safe mode's ``stats``, the sub-steps between samples count too: a
     sub-step endpoint inside an obstacle counts as an inside step, and the largest speed
     over all accepted sub-steps is the run's maximum speed."""
+    with np.errstate(over="ignore", invalid="ignore"):  # blown-up (finite, huge) fixed steps
+        return _evaluate(scene, x, v, rcond, E0, stats, dt)
+
+
+def _evaluate(scene, x, v, rcond, E0, stats, dt) -> dict[str, Any]:
     finite = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(v), axis=1)
     nonfinite = not bool(finite.all())
     t = np.arange(len(x)) * (scene.dt if dt is None else dt)

@@ -13,7 +13,7 @@ import numpy as np
 
 from pbds import geometry
 from pbds._pytree import pytree, static
-from pbds.tasks.components import Metric, Weight
+from pbds.tasks.components import BarrierWeight, Metric, Weight
 
 __all__ = [
     "GatedBarrierWeight",
@@ -184,33 +184,44 @@ class MovingBarrierMetric(Metric):
 
 @pytree
 class MovingToggleWeight(Weight):
-    """Eq. 13 on the obstacle-relative rate: w = diag(scale, 0) while xdot + s < 0 and
-    x < beta, else 0."""
+    """Eq. 13 on the obstacle-relative rate, stiffness-bounded: w = diag(scale f(x), 0) while
+    xdot + s < 0 and x < beta, else 0, with f the factor of ``tasks.BarrierWeight``
+    (``barrier`` holds a, b, g_ref, max_weight; its own beta and toggle are not used)."""
 
     beta: Array
     scale: Array
+    barrier: BarrierWeight
+
     coords: str = static(default="embedding")
 
     def __call__(self, y: Array, ydot: Array) -> Array:
         on = ((ydot[0] + y[1]) < 0.0) & (y[0] < self.beta)
-        return jnp.diag(jnp.stack([jnp.where(on, self.scale, 0.0), jnp.zeros(())]))
+        w = jnp.where(on, self.scale * self.barrier.factor(y[0]), 0.0)
+        return jnp.diag(jnp.stack([w, jnp.zeros(())]))
 
 
 @pytree
 class ScaledToggleWeight(Weight):
-    """Eq. 13 times a constant: w = scale while xdot < 0 and x < beta, else 0.
+    """A constant times the engine's stiffness-bounded weight: w = scale * f(x) while xdot < 0
+    and x < beta, else 0, f = min(1 + G(x)/g_ref, max_weight) (``tasks.BarrierWeight``).
 
     The scale gives the constraint tasks priority in the least-squares fusion over the
-    attractors (whose weights are raised for precision); eq. 13 itself is scale 1.
+    attractors (whose weights are raised for precision); ``barrier.g_ref = inf`` and scale 1
+    is eq. 13 itself. Without the factor an arm pressed against a box or a joint limit by
+    the attractors creeps on with a stiffness that outgrows the control step (the notch
+    blow-up of ``pbds.safe``; 6 of 12 random starts in ``tests/test_mug_robustness.py``).
     """
 
-    beta: Array
+    barrier: BarrierWeight
     scale: Array
     coords: str = static(default="embedding")
 
+    @property
+    def beta(self) -> Array:
+        return self.barrier.beta
+
     def __call__(self, y: Array, ydot: Array) -> Array:
-        on = (ydot[0] < 0.0) & (y[0] < self.beta)
-        return jnp.where(on, self.scale, 0.0).reshape(1, 1)
+        return self.scale * self.barrier(y, ydot)
 
 
 @pytree

@@ -232,24 +232,32 @@ class _Core:
         c = jnp.array([0.0, 0.5, 0.5, 1.0])
         wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
+        S = self.design.substeps
+        h = dt / S
+
         def step(carry, k):
             q, qd, state = carry
             t = k * dt
             state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state, t)
 
-            def stage(sc, cw):
-                kq, kv, sq, sv = sc
-                ci, wi = cw
-                qs = q + ci * dt * kq
-                qds = qd + ci * dt * kv
-                ts = t + ci * dt
-                a = self.policy_accel(mug.position(ts), mug.velocity(ts), state, qs, qds)
-                return (qds, a, sq + wi * qds, sv + wi * a), a
+            def substep(x, j):  # one RK4 step of h = dt / S, the state machine held
+                q, qd = x
+                t0 = t + j * h
 
-            z = jnp.zeros_like(q)
-            (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
-            q1 = q + dt * sq
-            qd1 = qd + dt * sv
+                def stage(sc, cw):
+                    kq, kv, sq, sv = sc
+                    ci, wi = cw
+                    qs = q + ci * h * kq
+                    qds = qd + ci * h * kv
+                    ts = t0 + ci * h
+                    a = self.policy_accel(mug.position(ts), mug.velocity(ts), state, qs, qds)
+                    return (qds, a, sq + wi * qds, sv + wi * a), a
+
+                z = jnp.zeros_like(q)
+                (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
+                return (q + h * sq, qd + h * sv), acc[0]
+
+            (q1, qd1), acc = jax.lax.scan(substep, (q, qd), jnp.arange(S, dtype=jnp.float64))
             return (q1, qd1, state), (q, qd, acc[0], state.mode, mug.position(t), state.azimuth)
 
         init = (q0, qd0, jax.tree.map(jnp.asarray, state0))

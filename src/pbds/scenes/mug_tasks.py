@@ -73,7 +73,12 @@ from pbds.scenes.mug_components import (
     register_diagonal_weights,
     soft_quadratic_norm,
 )
-from pbds.tasks.components import LinearDamping
+from pbds.tasks.components import (
+    MAX_WEIGHT,
+    STIFFNESS_REF,
+    LinearDamping,
+    stiffness_reference,
+)
 
 __all__ = [
     "MUG_SPHERES_RULE",
@@ -126,6 +131,18 @@ class MugDesign:
     joint_barrier: tuple[float, float] = (0.02, 2.0)
     beta_joint: float = 0.4
     constraint_weight: float = 100.0
+    stiffness: float = 100.0
+    """G_ref of the constraint weights' factor 1 + G(x)/G_ref (``tasks.BarrierWeight``);
+    ``np.inf`` gives eq. 13's weight (times ``constraint_weight``)."""
+    substeps: int = 2
+    """RK4 steps per control period in ``scene.rollout`` (the state machine and the mug input
+    update once per period). With 1 (dt = 0.01 s) an arm squeezed between a sliding mug and a
+    box leaves RK4's stability interval (the mug barrier, a = 1e-3, has a 1 cm length scale):
+    1 of 10 sliding mugs of ``tests/test_mug_robustness.py`` blew up; with 2 none does."""
+    mug_stiffness: float = np.inf
+    """The same for the arm-vs-mug barrier. Off by default: the grasp itself brings the palm
+    to within ~5 mm of the rim, where the factor of this narrow barrier (a = 1e-3) is ~100
+    and holds the hand back (scenarios 1 and 5 then miss the rim by 8 mm at the end)."""
     # distance-toggled dampings (S^2 around the rim centre, S^1 about the mug axis)
     around_gain: float = 4.0
     around_beta: float = 0.25
@@ -167,10 +184,17 @@ class MugDesign:
     mug_speed_threshold: float = 0.02
 
     def __post_init__(self) -> None:
+        for name in ("stiffness", "mug_stiffness"):
+            if not getattr(self, name) > 0:
+                raise DomainError(f"MugDesign.{name} must be > 0 (inf: eq. 13)")
         for f in dataclasses.fields(self):
             v = np.asarray(getattr(self, f.name), dtype=np.float64)
+            if f.name in ("stiffness", "mug_stiffness"):
+                continue
             if not np.all(np.isfinite(v)) or np.any(v < 0):
                 raise DomainError(f"MugDesign.{f.name} must be finite and >= 0, got {v}")
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise DomainError(f"MugDesign.substeps must be an integer >= 1, got {self.substeps}")
         if len(self.joint_damping) != 7:
             raise DomainError("MugDesign.joint_damping needs 7 gains")
         for name in (
@@ -367,21 +391,35 @@ def build_policy(
 
     hand_idx = tuple(range(L.position.start, L.position.stop))
 
-    def cw(beta: float) -> ScaledToggleWeight:
-        return ScaledToggleWeight(jnp.asarray(float(beta)), jnp.asarray(D.constraint_weight))
+    def bw(beta: float, barrier: tuple[float, float], stiffness: float) -> tasks.BarrierWeight:
+        a, b = (float(v) for v in barrier)
+        g_ref = np.inf if stiffness == np.inf else stiffness_reference(a, b, stiffness)
+        one = (a, b, float(beta), g_ref, MAX_WEIGHT, 1.0, 1.0)
+        return tasks.BarrierWeight(*(jnp.asarray(float(v)) for v in one))
+
+    def cw(beta: float, barrier: tuple[float, float]) -> ScaledToggleWeight:
+        return ScaledToggleWeight(bw(beta, barrier, D.stiffness), jnp.asarray(D.constraint_weight))
 
     g = D.grasp_beta, D.grasp_width
     children = [
-        tasks.Obstacle(box_map, D.box_barrier, weight=cw(D.beta_box), name="arm_vs_boxes"),
+        tasks.Obstacle(
+            box_map, D.box_barrier, weight=cw(D.beta_box, D.box_barrier), name="arm_vs_boxes"
+        ),
         tasks.Task(
             cup_map,
             metric=MovingBarrierMetric(
                 jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])
             ),
-            weight=MovingToggleWeight(jnp.asarray(D.beta_mug), jnp.asarray(D.constraint_weight)),
+            weight=MovingToggleWeight(
+                jnp.asarray(D.beta_mug),
+                jnp.asarray(D.constraint_weight),
+                bw(D.beta_mug, D.mug_barrier, D.mug_stiffness),
+            ),
             name="arm_vs_mug",
         ),
-        tasks.Obstacle(self_map, D.self_barrier, weight=cw(D.beta_self), name="self_collision"),
+        tasks.Obstacle(
+            self_map, D.self_barrier, weight=cw(D.beta_self, D.self_barrier), name="self_collision"
+        ),
         tasks.Damping(maps.Coordinate(hand_idx, L.dim), gain=D.hand_damping, name="hand_damping"),
         tasks.Damping(
             mug_map("around"),
@@ -451,7 +489,9 @@ def build_policy(
         tasks.Damping(
             maps.Identity(Euclidean(n)), gain=np.asarray(D.joint_damping), name="joint_damping"
         ),
-        tasks.JointLimit(lo, hi, D.joint_barrier, weight=cw(D.beta_joint), name="joint_limits"),
+        tasks.JointLimit(
+            lo, hi, D.joint_barrier, weight=cw(D.beta_joint, D.joint_barrier), name="joint_limits"
+        ),
         Node(kin, children, name="kinematics"),
     ]
     if D.posture_gain > 0:

@@ -60,12 +60,16 @@ MANIFOLD_TOL = 1e-6
 
 
 CPU_COMPILE_OPTIONS = {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTIMIZED"}
-"""XLA options of the policy's compiled calls on the CPU. XLA's default CPU schedule orders a
-program for concurrency and its thunk executor then runs independent kernels on several
-threads; a policy call is a few hundred kernels of a microsecond each, for which the hand-offs
-between threads cost more than they overlap (measured on the mug scene, 2 cores: 212 -> 163 us
-per call; pinned to one core both orders give the same time). The memory-optimised order
-runs them in sequence. See docs/BENCHMARKS.md."""
+"""XLA options of the single-state policy calls on the CPU (:func:`jit`). XLA's default CPU
+schedule orders a program for concurrency and its thunk executor then runs independent kernels
+on several threads; a policy call is a few hundred kernels of a microsecond each, for which the
+hand-offs between threads cost more than they overlap (mug scene, 2 cores, same run: 222 ->
+164 us per call when the other core is free; equal when it is busy, and equal pinned to one
+core). The memory-optimised order runs them mostly in sequence.
+
+Only for small single-state programs: with this schedule, XLA 0.10.2's CPU runtime deadlocked
+(every thread waiting, reproducibly) on a vmapped call of 4096 Panda states x 100 tasks, so
+batched calls and rollout scans are compiled with XLA's defaults (plain ``jax.jit``)."""
 
 
 @functools.lru_cache(maxsize=1)

@@ -107,14 +107,14 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     data = jnp.asarray(np.concatenate([np.zeros((B, 1)), az, at, np.asarray(tb)[:, None] - 0.1], 1))
     Q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=(B, 7)))
     QD = jnp.asarray(0.1 * rng.normal(size=(B, 7)))
-    plain = pp.jit(
+    plain = jax.jit(
         lambda Q_, QD_, T_, D_: jax.lax.map(
             lambda a: core._accel(mug, a[0], a[1], a[2], MugState(a[3])),
             (Q_, QD_, T_, D_),
             batch_size=64,
         )
     )
-    chunked = pp.jit(lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64))
+    chunked = jax.jit(lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64))
     for f in (plain, chunked):
         jax.block_until_ready(f(Q, QD, tb, data))
     bat = _interleaved(

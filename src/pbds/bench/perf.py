@@ -291,7 +291,7 @@ def bench_scaling(quick: bool, out_dir: Path | None) -> dict[str, Any]:
         compile_s.append(_wall(lambda f=f: f(q, qd)))
         per_task.append(time_calls(lambda f=f: f(q, qd), 100 if quick else 500))
     pol = panda_obstacle_policy(100)
-    fb = jit(jax.vmap(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0]))
+    fb = jax.jit(jax.vmap(lambda q_, qd_: pol.chart_acceleration(0, q_, qd_)[0]))
     per_batch = []
     rng = np.random.default_rng(1)
     for B in sizes:

@@ -86,10 +86,12 @@ class _Core:
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
+        # single-state call: XLA's sequential schedule (pbds.policy.jit); batched and scan
+        # programs keep XLA's defaults (see pbds.policy.CPU_COMPILE_OPTIONS)
         self.accel = jit(self._accel)
-        self.batched = jit(self._batched, static_argnames=("chunk",))
+        self.batched = jax.jit(self._batched, static_argnames=("chunk",))
         self._rollouts: dict[int, Callable] = {}
-        self.figures = jit(self._figures)
+        self.figures = jax.jit(self._figures)
 
     # the state machine (Appx. A-I)
     def _redo(self, p: Array, v: Array, state: MugState, t: Array) -> tuple[Array, Array]:
@@ -224,7 +226,7 @@ class _Core:
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
-            self._rollouts[n] = jit(functools.partial(self._rollout, n=n))
+            self._rollouts[n] = jax.jit(functools.partial(self._rollout, n=n))
         return self._rollouts[n]
 
     def _rollout(self, mug: Any, q0: Array, qd0: Array, state0: MugState, dt: Array, *, n: int):

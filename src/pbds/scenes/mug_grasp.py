@@ -42,7 +42,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds.errors import ConstraintViolationError, DomainError, NonFiniteError, ShapeError
-from pbds.policy import jit
 from pbds.scenes.mug_core import MugState, _core, trace_counts
 from pbds.scenes.mug_data import (
     DT,
@@ -320,7 +319,7 @@ class MugGraspScene:
         T = self.duration if duration is None else float(duration)
         n = max(1, round(T / self.dt))
         fn = self._core.rollout_fn(n)
-        batched = jit(jax.vmap(fn, in_axes=(None, 0, 0, None, None)))
+        batched = jax.jit(jax.vmap(fn, in_axes=(None, 0, 0, None, None)))
         outs = batched(self._mug, jnp.asarray(q0s), jnp.asarray(qd0s), self.initial_state, self.dt)
         q, qd, a, mode, mug, az = (np.asarray(o) for o in outs)
         t = np.broadcast_to(np.arange(n) * self.dt, q.shape[:2]).copy()

@@ -75,7 +75,6 @@ from pbds.scenes.mug_components import (
 )
 from pbds.tasks.components import (
     MAX_WEIGHT,
-    STIFFNESS_REF,
     LinearDamping,
     stiffness_reference,
 )

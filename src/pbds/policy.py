@@ -39,6 +39,7 @@ from pbds.maps.base import Map
 from pbds.tasks.task import Task
 
 __all__ = [
+    "SEQUENTIAL_SCHEDULE",
     "Jet",
     "Node",
     "Policy",
@@ -59,30 +60,41 @@ MANIFOLD_TOL = 1e-6
 """Largest accepted distance of an input point from the manifold (and relative tangent error)."""
 
 
-CPU_COMPILE_OPTIONS = {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTIMIZED"}
-"""XLA options of the single-state policy calls on the CPU (:func:`jit`). XLA's default CPU
-schedule orders a program for concurrency and its thunk executor then runs independent kernels
-on several threads; a policy call is a few hundred kernels of a microsecond each, for which the
-hand-offs between threads cost more than they overlap (mug scene, 2 cores, same run: 222 ->
-164 us per call when the other core is free; equal when it is busy, and equal pinned to one
-core). The memory-optimised order runs them mostly in sequence.
+SEQUENTIAL_SCHEDULE = {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTIMIZED"}
+"""XLA's memory-optimised CPU schedule. XLA's default CPU schedule orders a program for
+concurrency and its thunk executor then runs independent kernels on several threads; a policy
+call is a few hundred kernels of a microsecond each, for which the hand-offs between threads
+can cost more than they overlap. Measured (2 cores, same run): the mug-scene call of the
+first scene version 222 -> 164 us; the current scene, the S^2 and the planar calls: no change.
+With it, XLA 0.10.2's CPU runtime deadlocked (every thread waiting, reproducibly) on a vmapped
+call of 4096 Panda states x 100 tasks. Hence opt-in, for single-state calls only:
+``pbds.policy.CPU_COMPILE_OPTIONS.update(pbds.policy.SEQUENTIAL_SCHEDULE)`` before the first
+call of a policy."""
 
-Only for small single-state programs: with this schedule, XLA 0.10.2's CPU runtime deadlocked
-(every thread waiting, reproducibly) on a vmapped call of 4096 Panda states x 100 tasks, so
-batched calls and rollout scans are compiled with XLA's defaults (plain ``jax.jit``)."""
+CPU_COMPILE_OPTIONS: dict[str, Any] = {}
+"""XLA options of the single-state calls compiled by :func:`jit` on the CPU (none by default;
+see :data:`SEQUENTIAL_SCHEDULE`). Batched calls and rollout scans never use them."""
 
 
-@functools.lru_cache(maxsize=1)
-def compile_options() -> dict[str, str]:
-    """``CPU_COMPILE_OPTIONS`` when the default backend is the CPU and this XLA accepts them,
-    else ``{}`` (checked once, on a one-op program)."""
-    try:
-        if jax.default_backend() != "cpu":
-            return {}
-        jax.jit(lambda x: x + 1.0, compiler_options=CPU_COMPILE_OPTIONS).lower(1.0).compile()
-    except Exception:  # an XLA without the option: keep its defaults
+def compile_options() -> dict[str, Any]:
+    """``CPU_COMPILE_OPTIONS`` when there are any, the default backend is the CPU and this XLA
+    accepts them, else ``{}``."""
+    opts = dict(CPU_COMPILE_OPTIONS)
+    if not opts:
         return {}
-    return dict(CPU_COMPILE_OPTIONS)
+    key = tuple(sorted(opts.items()))
+    if key not in _ACCEPTED:
+        try:
+            ok = jax.default_backend() == "cpu"
+            if ok:
+                jax.jit(lambda x: x + 1.0, compiler_options=opts).lower(1.0).compile()
+        except Exception:  # an XLA without these options: keep its defaults
+            ok = False
+        _ACCEPTED[key] = ok
+    return opts if _ACCEPTED[key] else {}
+
+
+_ACCEPTED: dict[tuple, bool] = {}
 
 
 def _top_level() -> bool:

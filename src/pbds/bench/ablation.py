@@ -3,7 +3,7 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
 
 - XLA's CPU schedule: one mug-scene call (``scene.acceleration``'s compiled core) compiled
   with XLA's default (concurrency-optimised) schedule against :data:`pbds.policy.
-  CPU_COMPILE_OPTIONS` (memory-optimised: kernels in sequence, no hand-offs between threads);
+  SEQUENTIAL_SCHEDULE` (memory-optimised: kernels mostly in sequence; opt-in, see there);
 - closed-form map jets in the engine: ``policy.chart_terms`` of the mug policy with every
   map pushed by nested ``jvp`` (``pbds.policy.push_jet``) against ``pbds.policy.push`` (the
   maps' own ``jet``: analytic arm kinematics and sphere-distance families, and no product
@@ -67,7 +67,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     st = MugState(jnp.asarray(st.data))
     t = jnp.asarray(3.0)
     default = jax.jit(core._accel)
-    tuned = pp.jit(core._accel)
+    tuned = jax.jit(core._accel, compiler_options=pp.SEQUENTIAL_SCHEDULE)
     for f in (default, tuned):
         jax.block_until_ready(f(mug, q, qd, t, st))
     sched = _interleaved(
@@ -137,7 +137,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
 
     return [
         row(
-            "XLA CPU schedule: memory-optimised (sequential kernels) instead of the default",
+            "XLA CPU schedule: memory-optimised (opt-in pbds.policy.SEQUENTIAL_SCHEDULE)",
             sched["default"],
             sched["tuned"],
             "one mug-scene call (compiled core of scene.acceleration)",

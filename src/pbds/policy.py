@@ -64,16 +64,16 @@ SEQUENTIAL_SCHEDULE = {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTI
 """XLA's memory-optimised CPU schedule. XLA's default CPU schedule orders a program for
 concurrency and its thunk executor then runs independent kernels on several threads; a policy
 call is a few hundred kernels of a microsecond each, for which the hand-offs between threads
-can cost more than they overlap. Measured (2 cores, same run): the mug-scene call of the
-first scene version 222 -> 164 us; the current scene, the S^2 and the planar calls: no change.
+cost more than they overlap on this 2-core machine. Measured (same run, interleaved): the
+Panda small scene of ``pbds bench perf`` 130 -> 48 us, the mug-scene call 222 -> 164 us (first
+scene version) and 251 -> 226 us (current), the S^2 and planar calls unchanged (16, 13 us).
 With it, XLA 0.10.2's CPU runtime deadlocked (every thread waiting, reproducibly) on a vmapped
-call of 4096 Panda states x 100 tasks. Hence opt-in, for single-state calls only:
-``pbds.policy.CPU_COMPILE_OPTIONS.update(pbds.policy.SEQUENTIAL_SCHEDULE)`` before the first
-call of a policy."""
+call of 4096 Panda states x 100 tasks; never seen on single-state calls. Hence it applies to
+single-state calls only (:func:`jit`); batched calls and rollout scans use XLA's defaults."""
 
-CPU_COMPILE_OPTIONS: dict[str, Any] = {}
-"""XLA options of the single-state calls compiled by :func:`jit` on the CPU (none by default;
-see :data:`SEQUENTIAL_SCHEDULE`). Batched calls and rollout scans never use them."""
+CPU_COMPILE_OPTIONS: dict[str, Any] = dict(SEQUENTIAL_SCHEDULE)
+"""XLA options of the single-state calls compiled by :func:`jit` on the CPU (``clear()`` it
+before the first call of a policy to get XLA's defaults)."""
 
 
 def compile_options() -> dict[str, Any]:

@@ -3,7 +3,7 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
 
 - XLA's CPU schedule: one mug-scene call (``scene.acceleration``'s compiled core) compiled
   with XLA's default (concurrency-optimised) schedule against :data:`pbds.policy.
-  SEQUENTIAL_SCHEDULE` (memory-optimised: kernels mostly in sequence; opt-in, see there);
+  SEQUENTIAL_SCHEDULE` (memory-optimised: kernels mostly in sequence; see there);
 - closed-form map jets in the engine: ``policy.chart_terms`` of the mug policy with every
   map pushed by nested ``jvp`` (``pbds.policy.push_jet``) against ``pbds.policy.push`` (the
   maps' own ``jet``: analytic arm kinematics and sphere-distance families, and no product
@@ -137,7 +137,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
 
     return [
         row(
-            "XLA CPU schedule: memory-optimised (opt-in pbds.policy.SEQUENTIAL_SCHEDULE)",
+            "XLA CPU schedule: memory-optimised (pbds.policy.SEQUENTIAL_SCHEDULE) for single calls",
             sched["default"],
             sched["tuned"],
             "one mug-scene call (compiled core of scene.acceleration)",

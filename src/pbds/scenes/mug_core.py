@@ -86,8 +86,8 @@ class _Core:
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
-        # single-state call: pbds.policy.CPU_COMPILE_OPTIONS apply (none by default); batched
-        # and scan programs always keep XLA's defaults
+        # single-state call: pbds.policy.CPU_COMPILE_OPTIONS (XLA's sequential schedule);
+        # batched and scan programs keep XLA's defaults (see there)
         self.accel = jit(self._accel)
         self.batched = jax.jit(self._batched, static_argnames=("chunk",))
         self._rollouts: dict[int, Callable] = {}

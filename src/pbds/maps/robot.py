@@ -580,18 +580,6 @@ def _gather_centre_jets(layout: KinematicsLayout, jet: tuple, idx: Any) -> tuple
     )
 
 
-def _push_small(f: Any, jet: tuple) -> tuple:
-    """push_jet for a small map (same formula as ``pbds.policy.push_jet``)."""
-    y, u, k, J = jet
-
-    def f_dot(y_, u_):
-        return jax.jvp(f, (y_,), (u_,))
-
-    (y1, u1), (_, k1) = jax.jvp(f_dot, (y, u), (u, k))
-    J1 = jax.vmap(lambda t: jax.jvp(f, (y,), (t,))[1], in_axes=-1, out_axes=-1)(J)
-    return y1, u1, k1, J1
-
-
 class _FrozenIndex:
     """A hashable wrapper of an int index array (static pytree data, folded at trace time)."""
 

@@ -1,6 +1,6 @@
 """The Panda mug scene under perturbations (issue 6; ``pbds.bench.panda_robustness``).
 
-32 scenes of ``pbds.scenes.mug_grasp`` in one vmapped rollout (8 s at dt = 0.01): 12 random
+32 scenes of ``pbds.scenes.mug_grasp`` in one vmapped rollout (15 s at dt = 0.01): 12 random
 collision-free starts inside the joint limits, 10 mug placements across the table, 10 mugs
 sliding at peak speeds up to 0.3 m/s. Counted: NaN, collisions (exact geometry of
 ``scene.evaluate``), joint limits, speeds, grasp success.
@@ -36,6 +36,7 @@ def _safe(s, speed_ratio=1.0, hand_speed=pr.HAND_SPEED_LIMIT):
     # stated speed bound: the Panda's rated joint velocities and Cartesian speed (datasheet);
     # the policy itself knows no speed limit
     assert s["max_speed_ratio"] < speed_ratio and s["max_hand_speed"] < hand_speed
+    assert s["goal_or_rest"] == s["n"]  # every run grasps or has come to rest
 
 
 def test_perturbations_are_what_they_claim(result):
@@ -68,10 +69,10 @@ def test_fixed_and_moving_mugs_are_safe(result):
     s = result["summary"]
     for cls in ("placement", "moving"):
         _safe(s[cls])
-    # grasp success (seed 0): placement 7 / 10 (the other three reach grasp mode but not the
-    # rim within the 8 s: the stiffness-bounded weights slow approaches that pass close to a
-    # box; with eq. 13's weights 9 / 10), moving 10 / 10
-    assert s["placement"]["success"] >= 7 and s["moving"]["success"] == 10
+    # grasp success (seed 0) within the 15 s: placement 9 / 10 (the other reaches grasp mode
+    # but not the rim in time and has come to rest; 7 / 10 within 8 s: the stiffness-bounded
+    # weights slow approaches that pass close to a box), moving 10 / 10
+    assert s["placement"]["success"] >= 9 and s["moving"]["success"] == 10
     text = pr.format_table(result)
     assert "| random_start | 12 |" in text and "| **all** | **32** |" in text
 
@@ -83,7 +84,7 @@ def test_random_starts_are_safe(result):
     # real arm needs a velocity-limit task or slower attractors for such starts.
     s = result["summary"]["random_start"]
     _safe(s, speed_ratio=2.0, hand_speed=2.5)
-    assert s["success"] >= 6  # the others never reach the above-mug goal within the 8 s
+    assert s["success"] >= 7  # the other 5 never reach the above-mug goal aligned: at rest
 
 
 def test_eq13_weights_reproduce_the_blow_up():

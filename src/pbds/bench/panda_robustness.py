@@ -18,7 +18,7 @@ generator (``numpy.random.default_rng([seed, class id, index])``):
   that the mug is at rest before the end); the default start.
 
 All scenes share one structure, so they run in one compiled, ``vmap``ped rollout (``duration``
-8 s at the scene's dt = 0.01 s). Counted per class: non-finite runs; runs with any sample with
+15 s at the scene's dt = 0.01 s). Counted per class: non-finite runs; runs with any sample with
 obstacle clearance <= 0 (table, boxes, mug: ``scene.evaluate``'s exact geometry of our
 spheres), self clearance <= 0, or joint margin <= 0; the largest joint speed against the
 Panda's rated joint velocity limits (``VELOCITY_LIMITS``, Franka datasheet: the stated speed
@@ -58,7 +58,8 @@ __all__ = [
 CLASSES = ("random_start", "placement", "moving")
 CONFIG: dict[str, Any] = {
     "per_class": (12, 10, 10),
-    "duration": 8.0,
+    "duration": 15.0,
+    "rest_speed": 0.05,
     "joint_margin": 0.05,
     "start_clearance": 0.005,
     "mug_box_gap": 0.03,
@@ -273,6 +274,9 @@ def evaluate_case(case: PandaCase, out: dict[str, np.ndarray], j: int) -> dict[s
     rec["joint_limit"] = bool(res["min_joint_margin"] <= 0)
     rec["over_bound"] = bool(finite and rec["max_speed_ratio"] >= 1.0)
     rec["failure"] = None if res["success"] else _failure(res, mode_end)
+    final_speed = float(np.linalg.norm(traj.v[-1])) if finite else float("nan")
+    rec["final_joint_speed"] = final_speed
+    rec["goal_or_rest"] = bool(res["success"] or (finite and final_speed < CONFIG["rest_speed"]))
     return rec
 
 
@@ -297,6 +301,7 @@ def summarize(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "max_speed_ratio": worst("max_speed_ratio", max),
         "max_hand_speed": worst("max_hand_speed", max),
         "success": sum(r["success"] for r in records),
+        "goal_or_rest": sum(r["goal_or_rest"] for r in records),
         "failures": fails,
     }
 
@@ -334,8 +339,8 @@ def format_table(result: dict[str, Any]) -> str:
         "",
         "| class | scenes | NaN/inf | in collision | joint limit reached | min clearance (m)"
         " | min joint margin (rad) | max joint speed / rated | max hand speed (m/s)"
-        " | grasp success |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        " | grasp success | grasp or rest |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for c in [*CLASSES, "all"]:
         r = s[c]
@@ -351,6 +356,7 @@ def format_table(result: dict[str, Any]) -> str:
             f"{r['max_speed_ratio']:.2f}",
             f"{r['max_hand_speed']:.2f}",
             f"{r['success']} / {r['n']}",
+            f"{r['goal_or_rest']} / {r['n']}",
         ]
         if c == "all":
             cells = [f"**{x}**" for x in cells]
@@ -358,4 +364,9 @@ def format_table(result: dict[str, Any]) -> str:
     fails = s["all"]["failures"]
     if fails:
         lines += ["", "Unsuccessful grasps: " + "; ".join(f"{k}: {v}" for k, v in fails.items())]
+    lines += [
+        "",
+        f"Rest: final joint speed |qd| < {CONFIG['rest_speed']:g} rad/s (a run that does not"
+        " grasp has come to rest, not wandered off).",
+    ]
     return "\n".join(lines)

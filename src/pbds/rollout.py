@@ -202,6 +202,19 @@ def rollout(
     return _finish(policy, outs, n, float(dt), on_error)
 
 
+def _batch_starts(policy: Any, x0: Any, v0: Any) -> tuple[Array, Array]:
+    """Validated (B, d) start states of a batched rollout (on the manifold, outside every
+    constraint)."""
+    X0 = np.asarray(x0, dtype=np.float64)
+    V0 = np.asarray(v0, dtype=np.float64)
+    if X0.ndim != 2 or X0.shape != V0.shape:
+        raise DomainError(f"rollout_batch needs x0, v0 of shape (B, d), got {X0.shape}, {V0.shape}")
+    pairs = [validate_state(policy.manifold, a, b) for a, b in zip(X0, V0, strict=True)]
+    for a, _ in pairs:
+        _check_start(policy, a)
+    return jnp.stack([p[0] for p in pairs]), jnp.stack([p[1] for p in pairs])
+
+
 def rollout_batch(
     policy: Any,
     x0: Any,
@@ -213,15 +226,7 @@ def rollout_batch(
 ) -> Trajectory:
     """``rollout`` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
     M = policy.manifold
-    X0 = np.asarray(x0, dtype=np.float64)
-    V0 = np.asarray(v0, dtype=np.float64)
-    if X0.ndim != 2 or X0.shape != V0.shape:
-        raise DomainError(f"rollout_batch needs x0, v0 of shape (B, d), got {X0.shape}, {V0.shape}")
-    pairs = [validate_state(M, a, b) for a, b in zip(X0, V0, strict=True)]
-    for a, _ in pairs:
-        _check_start(policy, a)
-    X0 = jnp.stack([p[0] for p in pairs])
-    V0 = jnp.stack([p[1] for p in pairs])
+    X0, V0 = _batch_starts(policy, x0, v0)
     n = _steps(duration, dt)
     outs = _batch_core(policy, X0, V0, n, float(dt), _scheme(M, charts))
     return _finish(policy, outs, n, float(dt), on_error)

@@ -76,7 +76,15 @@ import numpy as np
 from pbds.energy import chart_lyapunov, embedding_lyapunov, lyapunov, speed_bound
 from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.policy import Node, Policy, PolicyBase, validate_state
-from pbds.rollout import Trajectory, _check_start, _finish, _scheme, _steps, task_values
+from pbds.rollout import (
+    Trajectory,
+    _batch_starts,
+    _check_start,
+    _finish,
+    _scheme,
+    _steps,
+    task_values,
+)
 from pbds.tasks.components import MAX_WEIGHT, STIFFNESS_REF, BarrierWeight, stiffness_reference
 from pbds.tasks.task import Task
 
@@ -519,15 +527,7 @@ def rollout_batch(
     """:func:`rollout` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
     opts = _options(**{**_SAFE_DEFAULTS, **options})
     M = policy.manifold
-    X0 = np.asarray(x0, dtype=np.float64)
-    V0 = np.asarray(v0, dtype=np.float64)
-    if X0.ndim != 2 or X0.shape != V0.shape:
-        raise DomainError(f"rollout_batch needs x0, v0 of shape (B, d), got {X0.shape}, {V0.shape}")
-    pairs = [validate_state(M, a, b) for a, b in zip(X0, V0, strict=True)]
-    for a, _ in pairs:
-        _check_start(policy, a)
-    X0 = jnp.stack([p[0] for p in pairs])
-    V0 = jnp.stack([p[1] for p in pairs])
+    X0, V0 = _batch_starts(policy, x0, v0)
     n = _steps(duration, dt)
     outs = _safe_batch(policy, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)

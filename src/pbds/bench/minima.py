@@ -41,6 +41,7 @@ import numpy as np
 
 from pbds import manifolds, maps, tasks
 from pbds.baselines import APF, RMPflow
+from pbds.bench._json import jsonable as _jsonable
 from pbds.bench.scenes2d import Scene2D, classic_traps, random_scenes
 from pbds.policy import Policy
 from pbds.rollout import rollout_policies
@@ -281,23 +282,6 @@ def run(
         with open(out / "minima.json", "w") as fh:
             json.dump(_jsonable(result), fh, indent=1)
     return result
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if np.isfinite(f) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
 
 
 def _fmt(v: float, unit: str = "", digits: int = 3) -> str:

@@ -49,6 +49,7 @@ import numpy as np
 
 from pbds import safe
 from pbds.bench import stress_scenes as ss
+from pbds.bench._json import jsonable as _jsonable
 from pbds.energy import embedding_lyapunov
 from pbds.rollout import _rollout_core
 
@@ -361,23 +362,6 @@ def run(
             json.dump(_jsonable(result), fh, indent=1)
         result["files"] = {"json": str(out / "robustness.json"), "md": str(out / "robustness.md")}
     return result
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if np.isfinite(f) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
 
 
 def format_table(result: dict[str, Any]) -> str:

@@ -144,23 +144,19 @@ def gated_weight(
 
 # -- moving-obstacle barrier ----------------------------------------------------------------
 @pytree
-class MovingBarrierMetric(Metric):
-    """Eq. 12 for a distance to a *moving* obstacle, on R^2 = (x, s) (``SphereCupDistances``
-    with ``moving=True``: s = dx/dt due to the obstacle's own motion).
-
-    The barrier acts on the obstacle-relative rate xdot_rel = xdot + s: Gamma(ydot, ydot) =
-    (-a / (2 x^(b+1)) xdot_rel^2, 0), i.e. eq. 12's geodesic term evaluated with the relative
-    velocity (the time-varying task map's extra terms -n . a_obstacle and the change of n
-    along the obstacle's motion are neglected). A static arm approached by the obstacle is
-    thus pushed away (xdot_rel = s < 0), which a metric on x alone cannot do: its geodesic
-    term vanishes at rest. The s coordinate carries unit metric and no weight. Distances are
-    floored at ``x_min`` (0.1 mm) so that a violated constraint stays finite.
-    """
+class _FirstCoordinateBarrier(Metric):
+    """Eq. 12 on the first coordinate of y in R^2, unit metric on the second:
+    g = diag(exp(a / (b x^b)), 1), Gamma(ydot, ydot) = (-a / (2 x^(b+1)) r^2, 0) with r the
+    barrier's rate (:meth:`_rate`), x floored at ``x_min`` so a violated constraint stays
+    finite. Subclasses define the rate."""
 
     a: Array
     b: Array
     x_min: float = static(default=1e-4)
     coords: str = static(default="embedding")
+
+    def _rate(self, y: Array, ydot: Array) -> Array:
+        raise NotImplementedError
 
     def _l(self, y: Array) -> Array:
         x = jnp.maximum(y[0], self.x_min)
@@ -174,12 +170,29 @@ class MovingBarrierMetric(Metric):
 
     def geodesic(self, y: Array, ydot: Array) -> Array:
         x = jnp.maximum(y[0], self.x_min)
-        rel = ydot[0] + y[1]
-        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * rel**2, jnp.zeros(())])
+        r = self._rate(y, ydot)
+        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * r**2, jnp.zeros(())])
 
     def kinetic(self, y: Array, ydot: Array) -> Array:
-        rel = ydot[0] + y[1]
-        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * rel**2
+        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * self._rate(y, ydot) ** 2
+
+
+@pytree
+class MovingBarrierMetric(_FirstCoordinateBarrier):
+    """Eq. 12 for a distance to a *moving* obstacle, on R^2 = (x, s) (``SphereCupDistances``
+    with ``moving=True``: s = dx/dt due to the obstacle's own motion).
+
+    The barrier acts on the obstacle-relative rate xdot_rel = xdot + s: Gamma(ydot, ydot) =
+    (-a / (2 x^(b+1)) xdot_rel^2, 0), i.e. eq. 12's geodesic term evaluated with the relative
+    velocity (the time-varying task map's extra terms -n . a_obstacle and the change of n
+    along the obstacle's motion are neglected). A static arm approached by the obstacle is
+    thus pushed away (xdot_rel = s < 0), which a metric on x alone cannot do: its geodesic
+    term vanishes at rest. The s coordinate carries unit metric and no weight. Distances are
+    floored at ``x_min`` (0.1 mm) so that a violated constraint stays finite.
+    """
+
+    def _rate(self, y: Array, ydot: Array) -> Array:
+        return ydot[0] + y[1]
 
 
 @pytree
@@ -225,31 +238,12 @@ class ScaledToggleWeight(Weight):
 
 
 @pytree
-class ToggledBarrierMetric(Metric):
+class ToggledBarrierMetric(_FirstCoordinateBarrier):
     """Eq. 12 on the first coordinate of (x, d) in R^2, unit metric on the toggle distance d:
     Gamma(ydot, ydot) = (-a / (2 x^(b+1)) xdot^2, 0) (x floored at ``x_min``)."""
 
-    a: Array
-    b: Array
-    x_min: float = static(default=1e-4)
-    coords: str = static(default="embedding")
-
-    def _l(self, y: Array) -> Array:
-        x = jnp.maximum(y[0], self.x_min)
-        return self.a / (self.b * x**self.b)
-
-    def matrix(self, y: Array) -> Array:
-        return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
-
-    def solve(self, y: Array, f: Array) -> Array:
-        return f * jnp.stack([jnp.exp(-self._l(y)), jnp.ones(())])
-
-    def geodesic(self, y: Array, ydot: Array) -> Array:
-        x = jnp.maximum(y[0], self.x_min)
-        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * ydot[0] ** 2, jnp.zeros(())])
-
-    def kinetic(self, y: Array, ydot: Array) -> Array:
-        return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * ydot[0] ** 2
+    def _rate(self, y: Array, ydot: Array) -> Array:
+        return ydot[0]
 
 
 @pytree

@@ -273,7 +273,7 @@ def test_moving_mug_pushes_a_resting_arm_away():
     fn = jax.jit(lambda p, v: core.policy_accel(p, v, st, q, jnp.zeros(7), kin))
     qdd_moving = fn(jnp.asarray(base), jnp.asarray(v))
     qdd_static = fn(jnp.asarray(base), jnp.zeros(3))
-    J = np.asarray(kin[3]).reshape(-1, 7)[3 * k : 3 * k + 3]
+    J = np.asarray(kin[3].dense())[3 * k : 3 * k + 3]  # the screw form, made dense
     acc_x = lambda a: float((J @ np.asarray(a))[0])  # noqa: E731
     assert acc_x(qdd_moving) < acc_x(qdd_static) - 1.0  # pushed along -x, with the mug
     d = float(geometry.cup_distance(c[k], base, np.array([0, 0, 1.0]), 0.04, 0.105)) - r

@@ -11,6 +11,7 @@ _jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 from pbds import baselines, manifolds, maps, robots, tasks  # noqa: E402
 from pbds.errors import (  # noqa: E402
+    ConfigurationError,
     ConstraintViolationError,
     DomainError,
     IllPosedPolicyError,
@@ -25,6 +26,7 @@ from pbds.rollout import Trajectory, barrier_distances, rollout, rollout_batch, 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ConfigurationError",
     "ConstraintViolationError",
     "DomainError",
     "IllPosedPolicyError",

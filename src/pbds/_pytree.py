@@ -11,8 +11,9 @@ import inspect
 from typing import Any
 
 import jax
+import numpy as np
 
-__all__ = ["pytree", "replace", "static"]
+__all__ = ["FrozenIndex", "pytree", "replace", "static"]
 
 
 def static(default: Any = dataclasses.MISSING, **kwargs: Any) -> Any:
@@ -70,3 +71,26 @@ def replace(obj: Any, **changes: Any) -> Any:
     if changes:
         raise TypeError(f"{type(obj).__name__} has no fields {sorted(changes)}")
     return new
+
+
+class FrozenIndex:
+    """A hashable wrapper of an int index array (static pytree data, folded at trace time)."""
+
+    __slots__ = ("_hash", "array")
+
+    def __init__(self, array: np.ndarray) -> None:
+        self.array = np.asarray(array, dtype=np.int64)
+        self.array.setflags(write=False)
+        self._hash = hash(self.array.tobytes())
+
+    def __len__(self) -> int:
+        return int(self.array.size)
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, FrozenIndex) and np.array_equal(self.array, other.array)
+
+    def __repr__(self) -> str:
+        return f"index({self.array.size})"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 __all__ = [
+    "ConfigurationError",
     "ConstraintViolationError",
     "DomainError",
     "IllPosedPolicyError",
@@ -39,3 +40,7 @@ class IllPosedPolicyError(PBDSError, ArithmeticError):
 
 class ConstraintViolationError(PBDSError, ValueError):
     """A state lies inside an obstacle or beyond a constraint (distance <= 0)."""
+
+
+class ConfigurationError(PBDSError, RuntimeError):
+    """A setting that cannot take effect now (e.g. pinning after JAX's CPU runtime started)."""

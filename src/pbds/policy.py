@@ -39,6 +39,9 @@ from pbds.maps.base import Map
 from pbds.tasks.task import Task
 
 __all__ = [
+    "BATCHED_COMPILE_OPTIONS",
+    "CPU_COMPILE_OPTIONS",
+    "NO_YNN_FUSION",
     "SEQUENTIAL_SCHEDULE",
     "Jet",
     "Node",
@@ -75,11 +78,21 @@ CPU_COMPILE_OPTIONS: dict[str, Any] = dict(SEQUENTIAL_SCHEDULE)
 """XLA options of the single-state calls compiled by :func:`jit` on the CPU (``clear()`` it
 before the first call of a policy to get XLA's defaults)."""
 
+NO_YNN_FUSION = {"xla_cpu_experimental_ynn_fusion_type": ""}
+"""XLA 0.10's CPU backend hands some small fusions (reductions over a length-3 axis, tiny
+dots) to its YNN library; for batched policy calls these run slower than XLA's own loops.
+Measured on the 1024-state mug batch (same run, A/B): 137 -> 110 ms CPU time, 86 -> 70 ms
+wall. Single-state calls are unchanged or slightly slower without YNN, so they keep it."""
 
-def compile_options() -> dict[str, Any]:
-    """``CPU_COMPILE_OPTIONS`` when there are any, the default backend is the CPU and this XLA
-    accepts them, else ``{}``."""
-    opts = dict(CPU_COMPILE_OPTIONS)
+BATCHED_COMPILE_OPTIONS: dict[str, Any] = dict(NO_YNN_FUSION)
+"""XLA options of the batched calls compiled with ``jit(fn, options=BATCHED_COMPILE_OPTIONS)``
+(the mug scene's ``batched_acceleration``)."""
+
+
+def compile_options(options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``options`` (default ``CPU_COMPILE_OPTIONS``) when there are any, the default backend
+    is the CPU and this XLA accepts them, else ``{}``."""
+    opts = dict(CPU_COMPILE_OPTIONS if options is None else options)
     if not opts:
         return {}
     key = tuple(sorted(opts.items()))
@@ -113,17 +126,17 @@ class _Jit:
     user's ``jit`` or ``vmap`` of it) the same function without them. The options are looked
     up at the first top-level call, so importing pbds does not start a backend."""
 
-    def __init__(self, fn: Any, kwargs: dict[str, Any]) -> None:
+    def __init__(self, fn: Any, kwargs: dict[str, Any], options: dict[str, Any]) -> None:
         # Name and docstring only: merging fn.__dict__ would copy the attributes of a wrapped
         # _Jit (e.g. under jax.vmap) over this one's.
         functools.update_wrapper(self, fn, updated=())
-        self._fn, self._kwargs = fn, kwargs
+        self._fn, self._kwargs, self._options = fn, kwargs, options
         self._plain = jax.jit(fn, **kwargs)
         self._fast: Any = None
 
     def _top(self) -> Any:
         if self._fast is None:
-            opts = compile_options()
+            opts = compile_options(self._options)
             self._fast = (
                 jax.jit(self._fn, compiler_options=opts, **self._kwargs) if opts else self._plain
             )
@@ -141,12 +154,13 @@ class _Jit:
         return getattr(self._plain, name)
 
 
-def jit(fn: Any = None, **kwargs: Any) -> Any:
-    """``jax.jit`` with :func:`compile_options` at the top level (see ``_Jit``); usable as a
-    decorator, with or without ``jax.jit``'s keyword arguments."""
+def jit(fn: Any = None, *, options: dict[str, Any] | None = None, **kwargs: Any) -> Any:
+    """``jax.jit`` with :func:`compile_options` of ``options`` (default
+    ``CPU_COMPILE_OPTIONS``, read at the first call) at the top level (see ``_Jit``); usable
+    as a decorator, with or without ``jax.jit``'s keyword arguments."""
     if fn is None:
-        return functools.partial(jit, **kwargs)
-    return _Jit(fn, kwargs)
+        return functools.partial(jit, options=options, **kwargs)
+    return _Jit(fn, kwargs, CPU_COMPILE_OPTIONS if options is None else options)
 
 
 def push(f: Any, jet: Any) -> Jet:

@@ -15,12 +15,20 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
   selection for every state): 256 states, one in five due for a new selection (as along a
   trajectory in mode 0 with the mug moving: every 50 ms at a 10 ms period).
 
+- the arm Jacobian in screw form (``pbds.maps.arm_jacobian``) against the dense (3 S + 9, 7)
+  matrix read by the sphere-distance families, and barrier exponents folded into products
+  (``pbds.tasks.components.power``) against XLA's general ``pow``: ``fast_terms`` of the mug
+  policy, one state and vmapped over 256 states;
+- batched programs without XLA's YNN fusions (:data:`pbds.policy.NO_YNN_FUSION`), and the
+  1024-state batch split over one thread per CPU (``scene.batched_acceleration(workers=)``).
+
 The alternatives are compiled side by side and timed interleaved (5 rounds of n calls; the
 median of the round medians), so the ratios hold on a loaded machine.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -126,6 +134,62 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         3,
     )
 
+    node = pol.children[-1]
+    dense_jet = lambda a, b: node.map.jet((a, b, jnp.zeros_like(a), None))  # noqa: E731
+
+    pow_pol = jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, np.ndarray) else x, pol)
+
+    def terms(p, dense):
+        def f(a, b):
+            pushed = {"kinematics": dense_jet(a, b)} if dense else None
+            return fast_terms(p, a, b, pushed)
+
+        return f
+
+    opts = pp.BATCHED_COMPILE_OPTIONS
+    single = {
+        "dense": pp.jit(terms(pol, True)),
+        "screw": pp.jit(terms(pol, False)),
+    }
+    many = {
+        "dense": jax.jit(jax.vmap(terms(pol, True)), compiler_options=opts),
+        "screw": jax.jit(jax.vmap(terms(pol, False)), compiler_options=opts),
+        "pow": jax.jit(jax.vmap(terms(pow_pol, False)), compiler_options=opts),
+    }
+    for f in single.values():
+        jax.block_until_ready(f(q, qd))
+    for f in many.values():
+        jax.block_until_ready(f(Q, QD))
+    one = _interleaved({k: (lambda f=f: f(q, qd)) for k, f in single.items()}, n)
+    vm = _interleaved({k: (lambda f=f: f(Q, QD)) for k, f in many.items()}, 3 if quick else 10, 3)
+    ynn = jax.jit(lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64))
+    noynn = jax.jit(
+        lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64),
+        compiler_options=opts,
+    )
+    for f in (ynn, noynn):
+        jax.block_until_ready(f(Q, QD, tb, data))
+    yn = _interleaved(
+        {
+            "ynn": lambda: ynn(Q, QD, tb, data)[0],
+            "noynn": lambda: noynn(Q, QD, tb, data)[0],
+        },
+        3 if quick else 10,
+        3,
+    )
+    B2 = 1024
+    Q2 = np.asarray(scene.q0) + 0.05 * rng.normal(size=(B2, 7))
+    QD2 = 0.1 * rng.normal(size=(B2, 7))
+    T2 = np.linspace(0.5, 5.0, B2)
+    workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+
+    def batch(w):
+        return lambda: scene.batched_acceleration(Q2, QD2, T2, st, workers=w)[0]
+
+    for w in (1, workers):
+        jax.block_until_ready(batch(w)())
+    thr = _interleaved({"one": batch(1), "all": batch(workers)}, 2 if quick else 5, 3)
+
     def row(change, before, after, what):
         return {
             "change": change,
@@ -159,6 +223,36 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             bat["plain"] / B,
             bat["chunked"] / B,
             "per state of a 256-state batched mug-scene call, 1 in 5 due",
+        ),
+        row(
+            "arm Jacobian in screw form (pbds.maps.arm_jacobian) instead of dense",
+            one["dense"],
+            one["screw"],
+            "fast_terms of the mug policy, one state",
+        ),
+        row(
+            "arm Jacobian in screw form, batched",
+            vm["dense"] / B,
+            vm["screw"] / B,
+            "per state of fast_terms vmapped over 256 states",
+        ),
+        row(
+            "barrier exponents folded into products (pbds.tasks.components.power)",
+            vm["pow"] / B,
+            vm["screw"] / B,
+            "per state of fast_terms vmapped over 256 states",
+        ),
+        row(
+            "batched programs without XLA's YNN fusions (pbds.policy.NO_YNN_FUSION)",
+            yn["ynn"] / B,
+            yn["noynn"] / B,
+            "per state of a 256-state batched mug-scene call",
+        ),
+        row(
+            f"batch split over {workers} threads (scene.batched_acceleration workers)",
+            thr["one"] / B2,
+            thr["all"] / B2,
+            "per state of a 1024-state scene.batched_acceleration call",
         ),
     ]
 

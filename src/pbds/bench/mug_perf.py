@@ -9,6 +9,10 @@ the end): the states of the rollout, the time of each sample and the carried sta
 batched figure evaluates 1024 of those states (each with its own time and state) in one
 ``scene.batched_acceleration`` call.
 
+The per-call figures are measured twice: in a fresh process pinned to one CPU before JAX
+starts (``pbds.realtime.pin_cpu``, how a control loop runs; see there why it matters) and in
+the harness process with XLA's default thread pool on every CPU.
+
 Build-to-first-acceleration and peak memory are measured in fresh subprocesses (a process that
 has already compiled other policies would understate the first, and its peak would mix in
 everything else the harness did).
@@ -26,7 +30,14 @@ from typing import Any
 import jax
 import numpy as np
 
-__all__ = ["bench_mug", "first_acceleration", "peak_memory_demo_mug", "replay_states"]
+__all__ = [
+    "bench_mug",
+    "first_acceleration",
+    "peak_memory_demo_mug",
+    "pinned_replay",
+    "replay_figures",
+    "replay_states",
+]
 
 SCENARIO = 5
 
@@ -101,6 +112,33 @@ print(json.dumps({{"exit": code, "peak_rss_mb": peak}}))
 """
 
 
+_PINNED = """
+import json
+import pbds.realtime
+cpu = pbds.realtime.pin_cpu()
+from pbds.bench.mug_perf import replay_figures
+print(json.dumps(dict(replay_figures({n}, {paced}), cpu=cpu)))
+"""
+
+
+def replay_figures(n: int, paced: int) -> dict[str, Any]:
+    """{"one": stats of n back-to-back calls, "paced": stats of ``paced`` calls at 1 kHz}
+    along the scenario's closed-loop trajectory, the state carried (after a warm-up)."""
+    from pbds import scenes
+
+    scene = scenes.mug_grasp(SCENARIO)
+    traj = scene.rollout()
+    _replay_timed(scene, traj, min(200, len(traj)))  # warm-up
+    one = _stats(_replay_timed(scene, traj, n))
+    return {"one": one, "paced": _stats(_replay_timed(scene, traj, paced, period=1e-3))}
+
+
+def pinned_replay(n: int, paced: int) -> dict[str, Any] | None:
+    """``replay_figures`` in a fresh process pinned to one CPU before JAX starts
+    (``pbds.realtime.pin_cpu``: the configuration of a control loop); None if it failed."""
+    return _child(_PINNED.format(n=int(n), paced=int(paced)), timeout=900)
+
+
 def _child(code: str, timeout: float) -> dict[str, Any] | None:
     try:
         res = subprocess.run(
@@ -147,16 +185,38 @@ def bench_mug(n: int, quick: bool) -> list[dict[str, Any]]:
                 "seconds": s,
             }
         )
-    scene = scenes.mug_grasp(SCENARIO)
-    traj = scene.rollout()
-    _replay_timed(scene, traj, min(200, len(traj)))  # warm-up
-    one = _stats(_replay_timed(scene, traj, n))
+    n_paced = min(n, 300 if quick else 2000)
+    pinned = pinned_replay(n, n_paced)
+    default = replay_figures(n, n_paced)
+    one = default["one"]
+    call = f"mug scene (scenario {SCENARIO}, all tasks): one scene.acceleration call, state carried"
+    if pinned is not None:
+        p1 = pinned["one"]
+        rows.append(
+            {
+                "figure": f"{call}, control process pinned to one CPU (pbds.realtime.pin_cpu)",
+                "value": _fmt(p1),
+                "target": "<= 250 us (stretch 100 us)",
+                "reference": "PBDS.jl (paper): 2000-3300 us",
+                "ratio": f"{2000.0 / p1['median_us']:.0f}-{3300.0 / p1['median_us']:.0f}x faster",
+                "ok": bool(p1["median_us"] <= 250.0),
+                "ours": p1,
+            }
+        )
+        rows.append(
+            {
+                "figure": "  (pinned, paced at 1 kHz: the process sleeps between calls)",
+                "value": _fmt(pinned["paced"]),
+                "target": "",
+                "reference": "pinned back-to-back calls above",
+                "ratio": f"{pinned['paced']['median_us'] / p1['median_us']:.2f}x",
+                "ok": True,
+                "ours": pinned["paced"],
+            }
+        )
     rows.append(
         {
-            "figure": (
-                f"mug scene (scenario {SCENARIO}, all tasks): one scene.acceleration call, "
-                "state carried along the closed-loop trajectory"
-            ),
+            "figure": f"{call}, default threads (not pinned; XLA's pool on every CPU)",
             "value": _fmt(one),
             "target": "<= 250 us (stretch 100 us)",
             "reference": "PBDS.jl (paper): 2000-3300 us",
@@ -165,18 +225,19 @@ def bench_mug(n: int, quick: bool) -> list[dict[str, Any]]:
             "ours": one,
         }
     )
-    paced = _stats(_replay_timed(scene, traj, min(n, 300 if quick else 2000), period=1e-3))
     rows.append(
         {
-            "figure": "  (same calls, paced at 1 kHz: the process sleeps between calls)",
-            "value": _fmt(paced),
+            "figure": "  (default threads, paced at 1 kHz)",
+            "value": _fmt(default["paced"]),
             "target": "",
-            "reference": "back-to-back calls above",
-            "ratio": f"{paced['median_us'] / one['median_us']:.2f}x the back-to-back time",
+            "reference": "default back-to-back calls above",
+            "ratio": f"{default['paced']['median_us'] / one['median_us']:.2f}x",
             "ok": True,
-            "ours": paced,
+            "ours": default["paced"],
         }
     )
+    scene = scenes.mug_grasp(SCENARIO)
+    traj = scene.rollout()
     rows.append(_batched_row(scene, traj, quick))
     if not quick:
         mem = peak_memory_demo_mug()

@@ -33,9 +33,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import geometry
-from pbds._pytree import pytree, static
+from pbds._pytree import FrozenIndex, pytree, static
 from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold
+from pbds.maps.arm_jacobian import ArmJacobian, screw_jet
 from pbds.maps.base import Map, as_array
 
 __all__ = [
@@ -175,54 +176,32 @@ class ArmKinematics(Map):
 
     def jet(self, jet: tuple) -> tuple:
         """Closed-form push of (q, qd, k, J) (J None: identity): (y, J_f qd, J_f k +
-        D^2 f(qd, qd), J_f J) with the geometric Jacobian J_f and, for a point P on link k,
-        D^2 f(qd, qd) = sum_{j<k} qd_j (zdot_j x (P - o_j) + z_j x (Pdot - odot_j)), zdot_j
-        = w_j x z_j (w_j the angular velocity of the link carrying joint j); for an axis a:
-        sum_{j<k} qd_j (zdot_j x a + z_j x adot)."""
+        D^2 f(qd, qd), J_f J) by the screw form of :mod:`pbds.maps.arm_jacobian`; J dense
+        (see :meth:`structured_jet` for the screw form itself)."""
+        y, u, k, J = self.structured_jet(jet)
+        return y, u, k, J if not isinstance(J, ArmJacobian) else J.dense()
+
+    def structured_jet(self, jet: tuple) -> tuple:
+        """As :meth:`jet`, with J an :class:`~pbds.maps.arm_jacobian.ArmJacobian` when the
+        input Jacobian is the identity (``jet[3]`` None: the kinematics node at the root);
+        the sphere-distance families form their rows from it without the dense matrix."""
         q, qd, k_in, J_in = jet
         link, _, _, f_link = self._constants()
         T = self._links(q)
         centres, p, z, y = self._points(T)
         axes_local = np.asarray(self.robot.joint_axis, dtype=np.float64)
-        Tc = T[1:]
-        zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)  # (J, 3)
+        Tc = T[1:]  # joint j rotates link j + 1 about its (world) axis z_j through o_j
+        zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)
         oj = Tc[:, :3, 3]
-        n_j = zj.shape[0]
-        tri = np.tril(np.ones((n_j + 1, n_j)), -1)  # tri[k, j] = 1 for j < k
-        wj = zj * qd[:, None]
-        w_link = jnp.asarray(tri) @ wj  # (L, 3) angular velocity of each link
-        m_link = jnp.asarray(tri) @ jnp.cross(wj, oj)  # v(P on link k) = w_k x P - m_k
-        pl = np.concatenate([link, [f_link]])
-        moves = (np.arange(n_j)[None, :] < pl[:, None]).astype(np.float64)  # (S+1, J)
-        mf = moves[-1]
-        pts = jnp.concatenate([centres, p[None]])  # (S+1, 3)
-        axes = jnp.stack([z, y])  # (2, 3)
-        rel = pts[:, None, :] - oj[None]  # (S+1, J, 3)
-        Jp = jnp.cross(zj[None], rel) * moves[..., None]  # (S+1, J, 3)
-        Ja = jnp.cross(zj[None], axes[:, None, :]) * mf[None, :, None]  # (2, J, 3)
-        vp = jnp.cross(w_link[pl], pts) - m_link[pl]  # (S+1, 3)
-        va = jnp.cross(w_link[f_link][None], axes)  # (2, 3)
-        v_o = jnp.cross(w_link[:-1], oj) - m_link[:-1]  # (J, 3) joint-origin velocities
-        z_dot = jnp.cross(w_link[:-1], zj)  # (J, 3)
-        cq = moves * qd[None, :]  # (S+1, J)
-        ap = jnp.einsum(
-            "sj,sja->sa",
-            cq,
-            jnp.cross(z_dot[None], rel) + jnp.cross(zj[None], vp[:, None, :] - v_o[None]),
-        )
-        aa = jnp.einsum(
-            "j,nja->na",
-            mf * qd,
-            jnp.cross(z_dot[None], axes[:, None, :]) + jnp.cross(zj[None], va[:, None, :]),
-        )
-        Jf = jnp.concatenate(
-            [jnp.swapaxes(Jp, 1, 2).reshape(-1, n_j), jnp.swapaxes(Ja, 1, 2).reshape(-1, n_j)]
-        )
+        points = jnp.concatenate([centres, p[None]])
+        axes = jnp.stack([z, y])
+        pl = FrozenIndex(np.concatenate([link, [f_link]]))
+        u, kk, J = screw_jet(zj, oj, points, axes, pl, qd)
         out = jnp.concatenate([centres.reshape(-1), p, z, y])
-        u = jnp.concatenate([vp.reshape(-1), va.reshape(-1)])
-        kk = jnp.concatenate([ap.reshape(-1), aa.reshape(-1)]) + Jf @ k_in
-        J = Jf if J_in is None else Jf @ J_in
-        return out, u, kk, J
+        kk = kk + J.apply(k_in)
+        if J_in is None:
+            return out, u, kk, J
+        return out, u, kk, J.dense() @ J_in  # a non-identity input Jacobian: chain rule
 
 
 def _analytic_tangent(m: ArmKinematics, q: Array, qd: Array) -> tuple[Array, Array]:
@@ -300,7 +279,7 @@ class SphereBoxDistances(Map):
             raise DomainError("box half extents must be positive")
         if not np.allclose(np.einsum("kji,kjl->kil", R, R), np.eye(3), atol=1e-8):
             raise DomainError("box rotations must be orthonormal")
-        object.__setattr__(self, "sphere", _FrozenIndex(idx))
+        object.__setattr__(self, "sphere", FrozenIndex(idx))
         object.__setattr__(self, "radius", jnp.asarray(_radii(radius, k, "radius")))
         object.__setattr__(self, "centre", jnp.asarray(c))
         object.__setattr__(self, "rotation", jnp.asarray(R))
@@ -333,12 +312,12 @@ class SphereBoxDistances(Map):
         """Closed-form push of the parent's jet: outside, the gradient in box coordinates is
         sign(p) m / |m| (m the positive excesses) and the Hessian (diag(active) - g g^T)/|m|;
         inside, the nearest face's normal and no curvature."""
-        c, u, k, J = (t[self.sphere.array] for t in _gather_centre_jets(self.layout, jet, None))
+        idx = self.sphere.array
+        c, u, k = _centre_jets(self.layout, jet, idx)
         Rt = jnp.swapaxes(self.rotation, 1, 2)  # world -> box
         p = jnp.einsum("kij,kj->ki", Rt, c - self.centre)
         pu = jnp.einsum("kij,kj->ki", Rt, u)
         pk = jnp.einsum("kij,kj->ki", Rt, k)
-        pJ = jnp.einsum("kij,kjm->kim", Rt, J)
         q = jnp.abs(p) - self.half_extents
         qmax = jnp.max(q, axis=-1)
         sgn = jnp.where(p >= 0.0, 1.0, -1.0)
@@ -356,7 +335,7 @@ class SphereBoxDistances(Map):
         active = (q > 0.0).astype(p.dtype)
         curv = jnp.where(outside & out_pos, (jnp.sum(active * pu * pu, -1) - yd**2) / ds, 0.0)
         kk = jnp.sum(g * pk, -1) + curv
-        JJ = jnp.einsum("ka,kam->km", g, pJ)
+        JJ = _rows(self.layout, jet[3], idx, jnp.einsum("kij,kj->ki", self.rotation, g), c)
         return (d - self.radius)[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
 
 
@@ -416,7 +395,7 @@ class SphereCupDistances(Map):
             raise DomainError("cup axis must be a non-zero (3,) vector")
         if not (float(cup_radius) > 0 and float(cup_height) > 0):
             raise DomainError(f"cup radius and height must be positive: {cup_radius}, {cup_height}")
-        object.__setattr__(self, "sphere", _FrozenIndex(idx))
+        object.__setattr__(self, "sphere", FrozenIndex(idx))
         object.__setattr__(self, "radius", jnp.asarray(_radii(radius, idx.size, "radius")))
         object.__setattr__(self, "base", jnp.asarray(as_array(base, "base").reshape(3)))
         object.__setattr__(self, "velocity", jnp.zeros(3))
@@ -463,7 +442,8 @@ class SphereCupDistances(Map):
         value only and carries no weight itself (``MovingToggleWeight``), so P and r are
         exact.
         """
-        c, u, k, J = (t[self.sphere.array] for t in _gather_centre_jets(self.layout, jet, None))
+        idx = self.sphere.array
+        c, u, k = _centre_jets(self.layout, jet, idx)
         a, R, H = self.axis, self.cup_radius, self.cup_height
         p = c - self.base
         z = p @ a
@@ -496,7 +476,7 @@ class SphereCupDistances(Map):
         revol = jnp.where(on_axis, 0.0, e2[:, 0] * u_perp2 / rs)
         yd = jnp.sum(g * u, -1)
         kk = jnp.sum(g * k, -1) + plane + revol
-        JJ = jnp.einsum("ka,kam->km", g, J)
+        JJ = _rows(self.layout, jet[3], idx, g, c)
         y0 = d - self.radius
         if not self.moving:
             return y0[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
@@ -524,8 +504,8 @@ class SpherePairDistances(Map):
         ib = _indices(b, "b", layout.num_spheres)
         if ia.shape != ib.shape or np.any(ia == ib):
             raise DomainError("pairs need two different spheres each")
-        object.__setattr__(self, "a", _FrozenIndex(ia))
-        object.__setattr__(self, "b", _FrozenIndex(ib))
+        object.__setattr__(self, "a", FrozenIndex(ia))
+        object.__setattr__(self, "b", FrozenIndex(ib))
         object.__setattr__(self, "radius_sum", jnp.asarray(_radii(radius_sum, ia.size, "r")))
         object.__setattr__(self, "layout", layout)
 
@@ -549,55 +529,39 @@ class SpherePairDistances(Map):
     def jet(self, jet: tuple) -> tuple:
         """Closed-form push of the parent's jet (the second-order term of |v| is
         |vdot_perp|^2 / |v|; zero substitutes where the centres coincide)."""
-        cs = _gather_centre_jets(self.layout, jet, None)
-        (ca, ua, ka, Ja), (cb, ub, kb, Jb) = (
-            tuple(t[self.a.array] for t in cs),
-            tuple(t[self.b.array] for t in cs),
-        )
-        dv, du, dk, dJ = ca - cb, ua - ub, ka - kb, Ja - Jb
+        ia, ib = self.a.array, self.b.array
+        cs = _centre_jets(self.layout, jet, None)
+        (ca, ua, ka), (cb, ub, kb) = tuple(t[ia] for t in cs), tuple(t[ib] for t in cs)
+        dv, du, dk = ca - cb, ua - ub, ka - kb
         n = geometry.safe_norm(dv)
         pos = n > 0
         ns = jnp.where(pos, n, 1.0)
         e = jnp.where(pos[:, None], dv / ns[:, None], 0.0)
         yd = jnp.sum(e * du, -1)
         kk = jnp.sum(e * dk, -1) + jnp.where(pos, (jnp.sum(du * du, -1) - yd**2) / ns, 0.0)
-        JJ = jnp.einsum("ka,kam->km", e, dJ)
+        J = jet[3]
+        if isinstance(J, ArmJacobian):
+            JJ = J.pair_rows(ia, ib, e, ca)
+        else:
+            JJ = _rows(self.layout, J, ia, e, ca) - _rows(self.layout, J, ib, e, cb)
         return (n - self.radius_sum)[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
 
 
-def _gather_centre_jets(layout: KinematicsLayout, jet: tuple, idx: Any) -> tuple:
-    """(S, 3), (S, 3), (S, 3), (S, 3, m) sphere-centre parts of a jet on the layout."""
+def _centre_jets(layout: KinematicsLayout, jet: tuple, idx: Any) -> tuple:
+    """(c, u, k), each (K, 3): the sphere-centre parts of a jet on the layout (spheres idx,
+    or all for None)."""
     x, u, k, J = jet
-    S = layout.num_spheres
-    sl = layout.spheres
     if J is None:
         raise DomainError("sphere-distance maps need the kinematics node as their parent")
-    return (
-        x[sl].reshape(S, 3),
-        u[sl].reshape(S, 3),
-        k[sl].reshape(S, 3),
-        J[sl].reshape(S, 3, -1),
-    )
+    S = layout.num_spheres
+    out = tuple(t[layout.spheres].reshape(S, 3) for t in (x, u, k))
+    return out if idx is None else tuple(t[idx] for t in out)
 
 
-class _FrozenIndex:
-    """A hashable wrapper of an int index array (static pytree data, folded at trace time)."""
-
-    __slots__ = ("_hash", "array")
-
-    def __init__(self, array: np.ndarray) -> None:
-        self.array = np.asarray(array, dtype=np.int64)
-        self.array.setflags(write=False)
-        self._hash = hash(self.array.tobytes())
-
-    def __len__(self) -> int:
-        return int(self.array.size)
-
-    def __hash__(self) -> int:
-        return self._hash
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, _FrozenIndex) and np.array_equal(self.array, other.array)
-
-    def __repr__(self) -> str:
-        return f"index({self.array.size})"
+def _rows(layout: KinematicsLayout, J: Any, idx: np.ndarray, g: Array, c: Array) -> Array:
+    """(K, m) Jacobian rows g_k^T dc_k/dq of the spheres idx (K,) at c (K, 3) along g (K, 3),
+    from the screw form (:class:`ArmJacobian`) or the dense Jacobian of the layout."""
+    if isinstance(J, ArmJacobian):
+        return J.point_rows(idx, g, c)
+    Js = J[layout.spheres].reshape(layout.num_spheres, 3, -1)[idx]
+    return jnp.einsum("ka,kam->km", g, Js)

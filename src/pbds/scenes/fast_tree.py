@@ -32,6 +32,13 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from pbds.maps.arm_jacobian import ArmJacobian
+from pbds.maps.robot import (
+    ArmKinematics,
+    SphereBoxDistances,
+    SphereCupDistances,
+    SpherePairDistances,
+)
 from pbds.policy import Node, push_jet
 from pbds.tasks.components import (
     ConstantWeight,
@@ -48,7 +55,13 @@ Array = jax.Array
 
 
 def push(f: Any, jet: tuple) -> tuple:
-    """Push a jet (y, u, k, J) through map f; J None means the identity (the root)."""
+    """Push a jet (y, u, k, J) through map f; J None means the identity (the root). The
+    kinematics map at the root gives its Jacobian in screw form (``ArmJacobian``), which
+    only the sphere-distance families read; every other map gets it dense."""
+    if isinstance(jet[3], ArmJacobian) and not isinstance(f, SPHERE_FAMILIES):
+        jet = (*jet[:3], jet[3].dense())
+    if isinstance(f, ArmKinematics):
+        return f.structured_jet(jet)
     if hasattr(f, "jet"):
         return f.jet(jet)
     y, u, k, J = jet
@@ -73,6 +86,9 @@ def _extrinsic_ok(task: Task) -> bool:
     parts = (task.potential, task.dissipation, task.weight)
     return all(c is None or getattr(c, "coords", "embedding") == "embedding" for c in parts)
 
+
+SPHERE_FAMILIES = (SphereBoxDistances, SphereCupDistances, SpherePairDistances)
+"""Maps that read an ``ArmJacobian`` directly (their rows in screw form)."""
 
 ROWS_MAX = 1 << 30
 """Diagonal-weight tasks with at most this many rows are stacked, larger ones contracted on
@@ -178,12 +194,15 @@ def fast_terms(
 
     def visit(children, jet):
         nonlocal P, r
+        screws = isinstance(jet[3], ArmJacobian)
+        dense = (*jet[:3], jet[3].dense()) if screws else jet  # once, for the maps needing it
         for child in children:
+            child_jet = jet if isinstance(child.map, SPHERE_FAMILIES) else dense
             if isinstance(child, Node):
-                j = pushed[child.name] if child.name in pushed else push(child.map, jet)
+                j = pushed[child.name] if child.name in pushed else push(child.map, child_jet)
                 visit(child.children, j)
                 continue
-            kind, *out = _leaf_rows(child, jet)
+            kind, *out = _leaf_rows(child, child_jet)
             if kind == "rows" and out[0].shape[0] <= ROWS_MAX:
                 rows.append(tuple(out))
             elif kind == "rows":

@@ -13,7 +13,7 @@ import numpy as np
 
 from pbds import geometry
 from pbds._pytree import pytree, static
-from pbds.tasks.components import BarrierWeight, Metric, Weight
+from pbds.tasks.components import BarrierWeight, Metric, Weight, power
 
 __all__ = [
     "GatedBarrierWeight",
@@ -160,7 +160,7 @@ class _FirstCoordinateBarrier(Metric):
 
     def _l(self, y: Array) -> Array:
         x = jnp.maximum(y[0], self.x_min)
-        return self.a / (self.b * x**self.b)
+        return self.a / (self.b * power(x, self.b))
 
     def matrix(self, y: Array) -> Array:
         return jnp.diag(jnp.stack([jnp.exp(jnp.minimum(self._l(y), 700.0)), jnp.ones(())]))
@@ -171,7 +171,7 @@ class _FirstCoordinateBarrier(Metric):
     def geodesic(self, y: Array, ydot: Array) -> Array:
         x = jnp.maximum(y[0], self.x_min)
         r = self._rate(y, ydot)
-        return jnp.stack([-0.5 * self.a / x ** (self.b + 1.0) * r**2, jnp.zeros(())])
+        return jnp.stack([-0.5 * self.a / power(x, self.b + 1.0) * r**2, jnp.zeros(())])
 
     def kinetic(self, y: Array, ydot: Array) -> Array:
         return 0.5 * jnp.exp(jnp.minimum(self._l(y), 700.0)) * self._rate(y, ydot) ** 2

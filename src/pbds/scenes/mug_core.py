@@ -5,6 +5,7 @@ the motion and the state are arguments, the policy's constants are folded)."""
 from __future__ import annotations
 
 import collections
+import concurrent.futures
 import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -14,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import geometry
-from pbds.policy import jit
+from pbds.policy import BATCHED_COMPILE_OPTIONS, jit
 from pbds.scenes.fast_tree import fast_terms
 from pbds.scenes.mug_azimuth import GraspSelector
 from pbds.scenes.mug_tasks import MugDesign, build_policy, set_inputs
@@ -87,9 +88,11 @@ class _Core:
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
         # single-state call: pbds.policy.CPU_COMPILE_OPTIONS (XLA's sequential schedule);
-        # batched and scan programs keep XLA's defaults (see there)
+        # batched: BATCHED_COMPILE_OPTIONS; scan programs keep XLA's defaults (see there)
         self.accel = jit(self._accel)
-        self.batched = jax.jit(self._batched, static_argnames=("chunk",))
+        self.batched = jit(
+            self._batched, static_argnames=("chunk",), options=BATCHED_COMPILE_OPTIONS
+        )
         self._rollouts: dict[int, Callable] = {}
         self.figures = jax.jit(self._figures)
 
@@ -161,7 +164,7 @@ class _Core:
 
     def _kinematics(self, q: Array, qd: Array) -> tuple:
         node = self.policy.children[-1]
-        return node.map.jet((q, qd, jnp.zeros_like(q), None))
+        return node.map.structured_jet((q, qd, jnp.zeros_like(q), None))
 
     @staticmethod
     def _frame(kin_jet: tuple, layout: Any) -> tuple:
@@ -223,6 +226,36 @@ class _Core:
 
         qdd, data = jax.lax.map(one_chunk, tuple(padded(a) for a in (q, qd, t, state.data)))
         return qdd.reshape(n * C, -1)[:B], MugState(data.reshape(n * C, -1)[:B])
+
+    def batched_parallel(
+        self, mug: Any, q: Array, qd: Array, t: Array, state: MugState, chunk: int, workers: int
+    ):
+        """``batched`` on ``workers`` equal slices of the batch at once, one per thread (XLA
+        runs one program's kernels mostly one after another: two programs on two cores
+        measured 1.9x the throughput of one, against 1.5x for XLA's own threading of one
+        program). Slices are padded to one size, so one compiled program serves them all."""
+        B = q.shape[0]
+        W = max(1, min(int(workers), B // max(1, int(chunk))))
+        if W == 1:
+            return self.batched(mug, q, qd, t, state, chunk=chunk)
+        H = -(-B // W)
+        pad = W * H - B
+
+        def part(a: np.ndarray, i: int) -> np.ndarray:
+            a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)]) if pad else a
+            return a[i * H : (i + 1) * H]
+
+        arrays = [np.asarray(a) for a in (q, qd, t, state.data)]
+
+        def run(i: int):
+            qi, qdi, ti, di = (part(a, i) for a in arrays)
+            out = self.batched(mug, qi, qdi, ti, MugState(di), chunk=chunk)
+            return jax.block_until_ready(out)
+
+        outs = list(_pool(W).map(run, range(W)))
+        qdd = jnp.concatenate([o[0] for o in outs])[:B]
+        data = jnp.concatenate([o[1].data for o in outs])[:B]
+        return qdd, MugState(data)
 
     def rollout_fn(self, n: int) -> Callable:
         if n not in self._rollouts:
@@ -315,6 +348,16 @@ class _Core:
             }
 
         return jax.vmap(one)(q, mug_p)
+
+
+_POOLS: dict[int, concurrent.futures.ThreadPoolExecutor] = {}
+
+
+def _pool(n: int) -> concurrent.futures.ThreadPoolExecutor:
+    """A process-wide pool of n threads for ``_Core.batched_parallel``."""
+    if n not in _POOLS:
+        _POOLS[n] = concurrent.futures.ThreadPoolExecutor(n, thread_name_prefix="pbds-batch")
+    return _POOLS[n]
 
 
 _CORES: dict[Any, _Core] = {}

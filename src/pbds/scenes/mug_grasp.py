@@ -33,6 +33,7 @@ and minimum clearances within 1 mm.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -259,11 +260,15 @@ class MugGraspScene:
         return self._core.accel(self._mug, q, qd, t, state)
 
     def batched_acceleration(
-        self, q: Any, qd: Any, t: Any, state: MugState, chunk: int = 64
+        self, q: Any, qd: Any, t: Any, state: MugState, chunk: int = 64, workers: int | None = None
     ) -> tuple[Array, MugState]:
         """B policy evaluations at once: q, qd (B, 7), t a scalar or (B,), state one
         ``MugState`` (shared) or B of them (data (B, 7)). Returns (qdd (B, 7), states).
-        Validates shapes and joint limits like ``acceleration``."""
+        Validates shapes and joint limits like ``acceleration``.
+
+        The batch is vmapped in chunks of ``chunk`` states and split over ``workers`` threads
+        (default: the CPUs this process may run on, ``os.sched_getaffinity``), each running
+        the same compiled program on its slice."""
         q = np.asarray(q, dtype=np.float64)
         qd = np.asarray(qd, dtype=np.float64)
         if q.ndim != 2 or q.shape[1] != 7 or qd.shape != q.shape:
@@ -275,7 +280,13 @@ class MugGraspScene:
         t = np.broadcast_to(np.asarray(t, dtype=np.float64), (B,))
         data = np.asarray(state.data, dtype=np.float64)
         data = np.broadcast_to(data, (B, data.shape[-1]))
-        return self._core.batched(self._mug, q, qd, t, MugState(data), chunk=int(chunk))
+        if workers is None:
+            workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        if int(chunk) < 1 or int(workers) < 1:
+            raise DomainError(f"chunk and workers must be >= 1, got {chunk} and {workers}")
+        return self._core.batched_parallel(
+            self._mug, q, qd, t, MugState(data), chunk=int(chunk), workers=int(workers)
+        )
 
     def acceleration_fn(self) -> Callable:
         """The pure jitted ``(mug, q, qd, t, state) -> (qdd, state)`` (no validation; vmap-able:

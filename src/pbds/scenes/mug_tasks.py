@@ -394,7 +394,7 @@ def build_policy(
         a, b = (float(v) for v in barrier)
         g_ref = np.inf if stiffness == np.inf else stiffness_reference(a, b, stiffness)
         one = (a, b, float(beta), g_ref, MAX_WEIGHT, 1.0, 1.0)
-        return tasks.BarrierWeight(*(jnp.asarray(float(v)) for v in one))
+        return tasks.BarrierWeight(*(np.asarray(float(v)) for v in one))  # folded constants
 
     def cw(beta: float, barrier: tuple[float, float]) -> ScaledToggleWeight:
         return ScaledToggleWeight(bw(beta, barrier, D.stiffness), jnp.asarray(D.constraint_weight))
@@ -407,7 +407,7 @@ def build_policy(
         tasks.Task(
             cup_map,
             metric=MovingBarrierMetric(
-                jnp.asarray(D.mug_barrier[0]), jnp.asarray(D.mug_barrier[1])
+                np.asarray(D.mug_barrier[0], float), np.asarray(D.mug_barrier[1], float)
             ),
             weight=MovingToggleWeight(
                 jnp.asarray(D.beta_mug),
@@ -466,7 +466,7 @@ def build_policy(
             tasks.Task(
                 mug_map("floor", D.floor_height),
                 metric=ToggledBarrierMetric(
-                    jnp.asarray(D.floor_barrier[0]), jnp.asarray(D.floor_barrier[1])
+                    np.asarray(D.floor_barrier[0], float), np.asarray(D.floor_barrier[1], float)
                 ),
                 weight=GatedBarrierWeight(
                     gate=jnp.asarray(1.0),

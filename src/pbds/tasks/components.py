@@ -45,10 +45,26 @@ __all__ = [
     "Weight",
     "christoffel",
     "geodesic_term",
+    "power",
     "stiffness_reference",
 ]
 
 Array = jax.Array
+
+
+def power(x: Array, e: Any) -> Array:
+    """``x ** e``; as products (``lax.integer_pow``) when e is known at trace time to be a
+    small integer (a barrier's exponent folded into a compiled policy): XLA keeps a general
+    ``pow`` (exp and log) for a constant exponent such as -3."""
+    try:
+        v = float(e)
+    except (TypeError, jax.errors.ConcretizationTypeError):  # traced: the general power
+        return x**e
+    if v.is_integer() and abs(v) <= 8:
+        return jax.lax.integer_pow(x, int(v))
+    return x**v
+
+
 Coords = str  # "embedding" | "chart"
 
 
@@ -186,7 +202,7 @@ class BarrierMetric(Metric):
         if not (np.isfinite(a) and np.isfinite(b)) or a <= 0 or b <= 0:
             raise DomainError(f"barrier needs a > 0 and b > 0, got (a, b) = ({a}, {b})")
         object.__setattr__(self, "a", jnp.asarray(float(a)))
-        object.__setattr__(self, "b", jnp.asarray(float(b)))
+        object.__setattr__(self, "b", np.asarray(float(b)))  # NumPy: folds (see power)
         object.__setattr__(self, "x_min", float(x_min))
         object.__setattr__(self, "coords", "embedding")
 
@@ -195,7 +211,7 @@ class BarrierMetric(Metric):
 
     def log_metric(self, y: Array) -> Array:
         x = self._x(y)
-        return self.a / (self.b * x**self.b)
+        return self.a / (self.b * power(x, self.b))
 
     def matrix(self, y: Array) -> Array:
         return jnp.exp(self.log_metric(y)).reshape(1, 1)
@@ -205,7 +221,7 @@ class BarrierMetric(Metric):
 
     def geodesic(self, y: Array, ydot: Array) -> Array:
         x = self._x(y)
-        return -0.5 * self.a / x ** (self.b + 1.0) * ydot**2
+        return -0.5 * self.a / power(x, self.b + 1.0) * ydot**2
 
     def kinetic(self, y: Array, ydot: Array) -> Array:
         return jnp.exp(self.log_kinetic(y, ydot))
@@ -413,7 +429,7 @@ class BarrierWeight(Weight):
     def factor(self, x: Array) -> Array:
         """The distance-dependent factor ``min(1 + G(x)/g_ref, max_weight)``."""
         x = jnp.maximum(x, self.x_min)
-        G = 0.5 * self.a / x ** (self.b + 1.0)
+        G = 0.5 * self.a / power(x, self.b + 1.0)
         ratio = jnp.where(jnp.isinf(self.g_ref), 0.0, G / self.g_ref)  # g_ref = inf: eq. 13
         return jnp.minimum(1.0 + ratio, self.max_weight)
 

@@ -333,10 +333,16 @@ def Obstacle(
         return Task(map, metric, None, None, w, name)
     g_ref = stiffness_reference(a, b, stiffness)  # validates stiffness
     w = BarrierWeight(
-        *(jnp.asarray(float(v)) for v in (a, b, beta, g_ref, max_weight, vw, xw)),
+        *(_scalar(v) for v in (a, b, beta, g_ref, max_weight, vw, xw)),
         smooth=weight == "smooth",
     )
     return Task(map, metric, None, None, w, name)
+
+
+def _scalar(v: float) -> np.ndarray:
+    """A 0-d NumPy leaf: constant-folded where a compiled policy closes over it (so integer
+    barrier exponents become products, ``pbds.tasks.components.power``)."""
+    return np.asarray(float(v))
 
 
 def JointLimit(

@@ -1,0 +1,135 @@
+"""The Jacobian of an arm's kinematics in screw form, and its closed-form jet.
+
+For a chain of revolute joints with world axes z_j and origins o_j, joint j moves every link
+k > j. Column j of the Jacobian of a point P fixed to link k is ``z_j x (P - o_j) = z_j x P +
+m_j`` with the moment ``m_j = o_j x z_j`` (the joint's Plücker line (z_j, m_j)), and of a unit
+axis a fixed to link k it is ``z_j x a`` (both zero for j >= k). Hence the Jacobian row of a
+point's distance along a unit direction g is
+
+    g^T J_P = mask_k * (Z (P x g) + M g),      Z = (z_j)_j, M = (m_j)_j  (J, 3),
+
+one (3,) cross product and two (J, 3) products per row, without the (3, J) Jacobian of the
+point. ``ArmJacobian`` holds (Z, M) and the link of every point; the sphere-distance families
+of :mod:`pbds.maps.robot` form their rows from it, and :meth:`ArmJacobian.dense` gives the
+ordinary matrix for every other map.
+
+The second-order term uses the links' spatial velocities: with ``w_k = sum_{j<k} qd_j z_j``
+and ``v_k = sum_{j<k} qd_j m_j``, a point P on link k moves at ``Pdot = w_k x P + v_k`` and,
+at qdd = 0, accelerates at ``alpha_k x P + w_k x Pdot + a_k`` with ``alpha_k = sum_{j<k}
+qd_j zdot_j``, ``a_k = sum_{j<k} qd_j mdot_j``, ``zdot_j = w_j x z_j`` and ``mdot_j = odot_j
+x z_j + o_j x zdot_j`` (``odot_j = w_j x o_j + v_j``); a unit axis a on link k has ``adot =
+w_k x a`` and ``addot = alpha_k x a + w_k x adot``. Per-link sums, then O(1) per point.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import FrozenIndex, pytree, static
+
+__all__ = ["ArmJacobian", "screw_jet"]
+
+Array = jax.Array
+
+
+@pytree
+class ArmJacobian:
+    """dy/dq of ``ArmKinematics`` (y = (c_0, ..., c_{S-1}, p, z, y) flat) in screw form.
+
+    ``Z``, ``M`` (J, 3): world joint axes and moments o_j x z_j; ``points`` (S + 1, 3): the
+    sphere centres and the frame origin; ``axes`` (2, 3): the frame's z and y axes; ``link``
+    (S + 1,) static: the link of each point (the frame's last), joint j moving link k iff
+    j < k.
+    """
+
+    Z: Array
+    M: Array
+    points: Array
+    axes: Array
+    link: FrozenIndex = static()
+
+    @property
+    def num_joints(self) -> int:
+        return int(self.Z.shape[-2])
+
+    def masks(self, idx: np.ndarray) -> np.ndarray:
+        """(K, J) 0/1: joint j moves point idx[k]."""
+        link = np.asarray(self.link.array)[np.asarray(idx)]
+        return (np.arange(self.num_joints)[None, :] < link[:, None]).astype(np.float64)
+
+    def point_rows(self, idx: np.ndarray, g: Array, P: Array | None = None) -> Array:
+        """(K, J) rows g_k^T dP_k/dq of the points idx (K,) along directions g (K, 3);
+        ``P`` (K, 3) their positions (default: ``points[idx]``)."""
+        P = self.points[np.asarray(idx)] if P is None else P
+        return self._screw_rows(g, P) * self.masks(idx)
+
+    def pair_rows(self, ia: np.ndarray, ib: np.ndarray, g: Array, P: Array) -> Array:
+        """(K, J) rows g_k^T (dP_a/dq - dP_b/dq) of point pairs (ia, ib) along g_k parallel
+        to P_a - P_b (a distance's gradient), P (K, 3) the first points' positions: with
+        P_b = P_a - s g, P_b x g = P_a x g, so one screw product per pair and the static
+        difference of the two masks."""
+        return self._screw_rows(g, P) * (self.masks(ia) - self.masks(ib))
+
+    def _screw_rows(self, g: Array, P: Array) -> Array:
+        screw = jnp.concatenate([self.Z, self.M], axis=-1)  # (J, 6)
+        return jnp.concatenate([jnp.cross(P, g), g], axis=-1) @ screw.T
+
+    def apply(self, rates: Array) -> Array:
+        """(3 S + 9,) J @ rates for joint rates (J,): the points' and axes' velocities."""
+        n_j = self.num_joints
+        tri = np.tril(np.ones((n_j + 1, n_j)), -1)
+        w = tri @ (self.Z * rates[:, None])
+        v = tri @ (self.M * rates[:, None])
+        pl = np.asarray(self.link.array)
+        p_dot = jnp.cross(w[pl], self.points) + v[pl]
+        a_dot = jnp.cross(w[pl[-1]][None], self.axes)
+        return jnp.concatenate([p_dot.reshape(-1), a_dot.reshape(-1)])
+
+    def dense(self) -> Array:
+        """(3 S + 9, J) the ordinary Jacobian."""
+        n = self.points.shape[0]
+        mask = self.masks(np.arange(n))  # (S + 1, J)
+        Jp = jnp.cross(self.Z[None], self.points[:, None, :]) + self.M[None]  # (S+1, J, 3)
+        Jp = Jp * mask[..., None]
+        Ja = jnp.cross(self.Z[None], self.axes[:, None, :]) * mask[-1][None, :, None]
+        return jnp.concatenate(
+            [
+                jnp.swapaxes(Jp, 1, 2).reshape(-1, self.num_joints),
+                jnp.swapaxes(Ja, 1, 2).reshape(-1, self.num_joints),
+            ]
+        )
+
+
+def screw_jet(
+    Z: Array, O: Array, points: Array, axes: Array, link: Any, qd: Array
+) -> tuple[Array, Array, ArmJacobian]:
+    """(ydot, Jdot qd, J) of the flat (points, axes) vector at joint rates qd (J,).
+
+    ``Z``, ``O`` (J, 3): world joint axes and origins; ``points`` (S + 1, 3) with the frame
+    origin last, ``axes`` (2, 3) the frame axes (on the last point's link); ``link`` a static
+    index of the points' links (see :class:`ArmJacobian`). Formulas in the module docstring.
+    """
+    n_j = Z.shape[0]
+    M = jnp.cross(O, Z)
+    tri = np.tril(np.ones((n_j + 1, n_j)), -1)  # tri[k, j] = 1 for j < k
+    w = tri @ (Z * qd[:, None])  # (L, 3) link angular velocities
+    v = tri @ (M * qd[:, None])  # (L, 3) link linear velocities at the world origin
+    z_dot = jnp.cross(w[:-1], Z)
+    o_dot = jnp.cross(w[:-1], O) + v[:-1]
+    m_dot = jnp.cross(o_dot, Z) + jnp.cross(O, z_dot)
+    alpha = tri @ (z_dot * qd[:, None])
+    acc = tri @ (m_dot * qd[:, None])
+    pl = np.asarray(link.array)
+    wp = w[pl]
+    p_dot = jnp.cross(wp, points) + v[pl]
+    p_acc = jnp.cross(alpha[pl], points) + jnp.cross(wp, p_dot) + acc[pl]
+    wf, af = w[pl[-1]], alpha[pl[-1]]
+    a_dot = jnp.cross(wf[None], axes)
+    a_acc = jnp.cross(af[None], axes) + jnp.cross(wf[None], a_dot)
+    u = jnp.concatenate([p_dot.reshape(-1), a_dot.reshape(-1)])
+    k = jnp.concatenate([p_acc.reshape(-1), a_acc.reshape(-1)])
+    return u, k, ArmJacobian(Z, M, points, axes, link)

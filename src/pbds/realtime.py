@@ -1,0 +1,58 @@
+"""Running a policy in a real-time control loop on the CPU: one core for the whole process.
+
+XLA's CPU runtime executes a compiled program's kernels on a pool of threads, one per CPU
+the process may run on when JAX starts. A policy call is a few hundred kernels of about a
+microsecond each; whenever the next kernel is handed to a thread on the other core, waking
+that thread costs more than the kernel itself. Pinning the process to one CPU *before JAX
+starts* gives a pool of one thread on the same core as the caller, and the kernels run back
+to back. Measured on the 2-core machine of ``docs/BENCHMARKS.md`` (``pbds bench perf``, same
+run): one mug-scene ``scene.acceleration`` call 250-300 us by default, about 170 us pinned.
+A control process is usually pinned anyway (``taskset``, ``isolcpus``); batch evaluation and
+training want every core and should not be pinned (``scene.batched_acceleration`` spreads its
+batch over the CPUs the process may use).
+
+    import pbds.realtime
+    pbds.realtime.pin_cpu()        # first thing, before any JAX computation
+    ... scene.acceleration(q, qd, t, state) in the loop ...
+
+``taskset -c N python control.py`` has the same effect from outside.
+"""
+
+from __future__ import annotations
+
+import os
+
+from pbds.errors import ConfigurationError, DomainError
+
+__all__ = ["jax_started", "pin_cpu"]
+
+
+def jax_started() -> bool:
+    """True once JAX's backends (and so the CPU runtime's thread pool) exist."""
+    try:
+        from jax._src.xla_bridge import backends_are_initialized
+
+        return bool(backends_are_initialized())
+    except ImportError:  # pragma: no cover - a JAX without it: assume started
+        return True
+
+
+def pin_cpu(cpu: int | None = None) -> int:
+    """Pin this process's calling thread, and every thread it starts later (JAX's CPU
+    runtime included), to one CPU: ``cpu`` or the lowest one it may run on now. Returns the
+    CPU. Raises ``ConfigurationError`` once JAX has started (its thread pool would keep its
+    size and its CPUs: the gain is gone) or where the OS has no affinity call, and
+    ``DomainError`` for a CPU the process may not use."""
+    if not hasattr(os, "sched_setaffinity"):
+        raise ConfigurationError("this OS has no CPU affinity call (os.sched_setaffinity)")
+    if jax_started():
+        raise ConfigurationError(
+            "pin_cpu() must run before the first JAX computation (JAX's CPU runtime has "
+            "started; pin the process from outside instead: taskset -c N python ...)"
+        )
+    allowed = sorted(os.sched_getaffinity(0))
+    c = allowed[0] if cpu is None else int(cpu)
+    if c not in allowed:
+        raise DomainError(f"CPU {c} is not one this process may use: {allowed}")
+    os.sched_setaffinity(0, {c})
+    return c

@@ -19,6 +19,10 @@ def test_bench_perf_quick(tmp_path):
     assert data["quick"] is True and data["machine"]["x64"] is True
     figures = [r["figure"] for r in data["rows"]]
     assert any("S^2" in f for f in figures) and any("2-D point" in f for f in figures)
+    # the control-loop call, pinned (its own process) and with the default threads
+    assert any("pinned to one CPU" in f for f in figures)
+    assert any("default threads" in f for f in figures)
+    assert any("batched_acceleration" in f for f in figures)
     for r in data["rows"]:
         if "ours" in r:
             t = r["ours"]

@@ -210,6 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="no progress bars (they are drawn on stderr only when it is a terminal)",
     )
+    p.add_argument(
+        "--pin-cpu",
+        action="store_true",
+        help="run on one CPU (the first this process may use; taskset for another): a "
+        "control loop's setting, see pbds.realtime",
+    )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -267,6 +273,10 @@ def main(argv: list[str] | None = None) -> int:
 
         progress.set_enabled(False)
     try:
+        if args.pin_cpu:
+            from pbds import realtime
+
+            realtime.pin_cpu()
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("pbds: interrupted", file=sys.stderr)

@@ -41,6 +41,7 @@ from pbds.tasks.task import Task
 __all__ = [
     "BATCHED_COMPILE_OPTIONS",
     "CPU_COMPILE_OPTIONS",
+    "LOOP_EMITTERS",
     "NO_YNN_FUSION",
     "SEQUENTIAL_SCHEDULE",
     "Jet",
@@ -74,19 +75,25 @@ With it, XLA 0.10.2's CPU runtime deadlocked (every thread waiting, reproducibly
 call of 4096 Panda states x 100 tasks; never seen on single-state calls. Hence it applies to
 single-state calls only (:func:`jit`); batched calls and rollout scans use XLA's defaults."""
 
-CPU_COMPILE_OPTIONS: dict[str, Any] = dict(SEQUENTIAL_SCHEDULE)
+NO_YNN_FUSION = {"xla_cpu_experimental_ynn_fusion_type": ""}
+"""XLA 0.10's CPU backend hands some small fusions (reductions over a length-3 axis, tiny
+dots) to its YNN library; for policy calls these run slower than XLA's own loops. Measured
+on the 1024-state mug batch (same run, A/B): 137 -> 110 ms CPU time, 86 -> 70 ms wall."""
+
+LOOP_EMITTERS = {"xla_cpu_use_fusion_emitters": False}
+"""XLA's CPU loop emitters instead of its newer fusion emitters: fewer, larger kernels for a
+policy's small fusions. Measured (same run, interleaved, one CPU): the mug-scene call with
+``SEQUENTIAL_SCHEDULE`` 154 -> 131 us back to back and 262 -> 226 us with the process asleep
+0.5 ms between calls (together with ``NO_YNN_FUSION``; 246 -> 217 kernels); the S^2, planar
+and small Panda calls unchanged (18, 15, 51 -> 49 us); the 1024-state batch 4% faster."""
+
+CPU_COMPILE_OPTIONS: dict[str, Any] = {**SEQUENTIAL_SCHEDULE, **LOOP_EMITTERS, **NO_YNN_FUSION}
 """XLA options of the single-state calls compiled by :func:`jit` on the CPU (``clear()`` it
 before the first call of a policy to get XLA's defaults)."""
 
-NO_YNN_FUSION = {"xla_cpu_experimental_ynn_fusion_type": ""}
-"""XLA 0.10's CPU backend hands some small fusions (reductions over a length-3 axis, tiny
-dots) to its YNN library; for batched policy calls these run slower than XLA's own loops.
-Measured on the 1024-state mug batch (same run, A/B): 137 -> 110 ms CPU time, 86 -> 70 ms
-wall. Single-state calls are unchanged or slightly slower without YNN, so they keep it."""
-
-BATCHED_COMPILE_OPTIONS: dict[str, Any] = dict(NO_YNN_FUSION)
+BATCHED_COMPILE_OPTIONS: dict[str, Any] = {**LOOP_EMITTERS, **NO_YNN_FUSION}
 """XLA options of the batched calls compiled with ``jit(fn, options=BATCHED_COMPILE_OPTIONS)``
-(the mug scene's ``batched_acceleration``)."""
+(the mug scene's ``batched_acceleration``; no ``SEQUENTIAL_SCHEDULE``, see there)."""
 
 
 def compile_options(options: dict[str, Any] | None = None) -> dict[str, Any]:

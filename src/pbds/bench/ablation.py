@@ -19,7 +19,8 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
   matrix read by the sphere-distance families, and barrier exponents folded into products
   (``pbds.tasks.components.power``) against XLA's general ``pow``: ``fast_terms`` of the mug
   policy, one state and vmapped over 256 states;
-- batched programs without XLA's YNN fusions (:data:`pbds.policy.NO_YNN_FUSION`), and the
+- XLA's loop emitters and no YNN fusions (:data:`pbds.policy.LOOP_EMITTERS`,
+  :data:`pbds.policy.NO_YNN_FUSION`) for the single call and for batched programs, and the
   1024-state batch split over one thread per CPU (``scene.batched_acceleration(workers=)``).
 
 The alternatives are compiled side by side and timed interleaved (5 rounds of n calls; the
@@ -76,12 +77,14 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     t = jnp.asarray(3.0)
     default = jax.jit(core._accel)
     tuned = jax.jit(core._accel, compiler_options=pp.SEQUENTIAL_SCHEDULE)
-    for f in (default, tuned):
+    full = jax.jit(core._accel, compiler_options=pp.CPU_COMPILE_OPTIONS)
+    for f in (default, tuned, full):
         jax.block_until_ready(f(mug, q, qd, t, st))
     sched = _interleaved(
         {
             "default": lambda: default(mug, q, qd, t, st)[0],
             "tuned": lambda: tuned(mug, q, qd, t, st)[0],
+            "full": lambda: full(mug, q, qd, t, st)[0],
         },
         n,
     )
@@ -207,6 +210,12 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             "one mug-scene call (compiled core of scene.acceleration)",
         ),
         row(
+            "XLA loop emitters, no YNN fusions (pbds.policy.LOOP_EMITTERS, NO_YNN_FUSION)",
+            sched["tuned"],
+            sched["full"],
+            "the same call, both with the memory-optimised schedule",
+        ),
+        row(
             "engine: maps' closed-form jets (pbds.policy.push) instead of nested jvp",
             eng["old"],
             eng["new"],
@@ -243,7 +252,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             "per state of fast_terms vmapped over 256 states",
         ),
         row(
-            "batched programs without XLA's YNN fusions (pbds.policy.NO_YNN_FUSION)",
+            "batched programs: pbds.policy.BATCHED_COMPILE_OPTIONS (no YNN, loop emitters)",
             yn["ynn"] / B,
             yn["noynn"] / B,
             "per state of a 256-state batched mug-scene call",

@@ -199,10 +199,15 @@ def fast_terms(
         for child in children:
             child_jet = jet if isinstance(child.map, SPHERE_FAMILIES) else dense
             if isinstance(child, Node):
-                j = pushed[child.name] if child.name in pushed else push(child.map, child_jet)
+                if child.name in pushed:
+                    j = pushed[child.name]
+                else:
+                    with jax.named_scope(child.name):
+                        j = push(child.map, child_jet)
                 visit(child.children, j)
                 continue
-            kind, *out = _leaf_rows(child, child_jet)
+            with jax.named_scope(child.name):  # names the task's kernels in profiles
+                kind, *out = _leaf_rows(child, child_jet)
             if kind == "rows" and out[0].shape[0] <= ROWS_MAX:
                 rows.append(tuple(out))
             elif kind == "rows":

@@ -164,7 +164,8 @@ class _Core:
 
     def _kinematics(self, q: Array, qd: Array) -> tuple:
         node = self.policy.children[-1]
-        return node.map.structured_jet((q, qd, jnp.zeros_like(q), None))
+        with jax.named_scope("kinematics"):
+            return node.map.structured_jet((q, qd, jnp.zeros_like(q), None))
 
     @staticmethod
     def _frame(kin_jet: tuple, layout: Any) -> tuple:
@@ -182,13 +183,15 @@ class _Core:
         else:
             P, r = pol.chart_terms(0, q, qd)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
-        L = jnp.linalg.cholesky(P)
-        return jax.scipy.linalg.cho_solve((L, True), r)
+        with jax.named_scope("solve"):
+            L = jnp.linalg.cholesky(P)
+            return jax.scipy.linalg.cho_solve((L, True), r)
 
     def step_state(self, p: Array, v: Array, q: Array, qd: Array, state: MugState, t: Array):
         """(new state, kinematics jet) at (q, qd, t) with the mug at p moving at v."""
         jet = self._kinematics(q, qd)
-        return self._mode_update(p, v, self._frame(jet, self.layout), state, t), jet
+        with jax.named_scope("state_machine"):
+            return self._mode_update(p, v, self._frame(jet, self.layout), state, t), jet
 
     def _accel(self, mug: Any, q: Array, qd: Array, t: Array, state: MugState):
         trace_counts["acceleration"] += 1

@@ -59,36 +59,71 @@ def _nested_jvp_push(f: Any, jet: tuple) -> tuple:
     return pp.push_jet(f, (y, u, k, J))
 
 
-def run(quick: bool = False) -> list[dict[str, Any]]:
-    """Rows {change, before_us, after_us, speedup, what}."""
+def _row(change: str, before: float, after: float, what: str) -> dict[str, Any]:
+    return {
+        "change": change,
+        "before_us": before,
+        "after_us": after,
+        "speedup": before / after,
+        "what": what,
+    }
+
+
+class _Setup:
+    """The mug scene, one state and a 256-state batch shared by both parts."""
+
+    def __init__(self) -> None:
+        from pbds.scenes import MugState, mug_grasp
+
+        self.scene = scene = mug_grasp(5)
+        self.core, self.mug, self.pol = scene._core, scene._mug, scene.policy
+        rng = np.random.default_rng(0)
+        self.rng = rng
+        self.q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=7))
+        self.qd = jnp.asarray(0.1 * rng.normal(size=7))
+        q, qd = np.asarray(self.q), np.asarray(self.qd)
+        _, st = scene.acceleration(q, qd, 2.99, scene.initial_state)
+        self.st = MugState(jnp.asarray(st.data))
+        self.t = jnp.asarray(3.0)
+        B = self.B = 256
+        tb = self.tb = jnp.linspace(0.5, 5.0, B)
+        p0 = np.asarray(jax.vmap(self.mug.position)(tb))
+        stale = np.arange(B) % 5 == 0
+        at = np.where(stale[:, None], p0 - np.array([0.01, 0.0, 0.0]), p0)
+        az = np.tile(np.asarray(self.st.azimuth), (B, 1))
+        cols = [np.zeros((B, 1)), az, at, np.asarray(tb)[:, None] - 0.1]
+        self.data = jnp.asarray(np.concatenate(cols, 1))
+        self.Q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=(B, 7)))
+        self.QD = jnp.asarray(0.1 * rng.normal(size=(B, 7)))
+
+    def terms(self, policy: Any, dense: bool) -> Callable:
+        """fast_terms of ``policy``; ``dense``: the kinematics jet with a dense Jacobian."""
+        from pbds.scenes.fast_tree import fast_terms
+
+        node = policy.children[-1]
+
+        def f(a, b):
+            kin = node.map.jet((a, b, jnp.zeros_like(a), None)) if dense else None
+            return fast_terms(policy, a, b, {"kinematics": kin} if dense else None)
+
+        return f
+
+
+def single_rows(quick: bool = False) -> list[dict[str, Any]]:
+    """The single-state rows (run them in the process configuration being reported)."""
     from pbds import policy as pp
-    from pbds.scenes import MugState, mug_grasp
-    from pbds.scenes.fast_tree import fast_terms
 
     n = 100 if quick else 500
-    scene = mug_grasp(5)
-    core = scene._core
-    mug = scene._mug
-    rng = np.random.default_rng(0)
-    q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=7))
-    qd = jnp.asarray(0.1 * rng.normal(size=7))
-    _, st = scene.acceleration(np.asarray(q), np.asarray(qd), 2.99, scene.initial_state)
-    st = MugState(jnp.asarray(st.data))
-    t = jnp.asarray(3.0)
-    default = jax.jit(core._accel)
-    tuned = jax.jit(core._accel, compiler_options=pp.SEQUENTIAL_SCHEDULE)
-    full = jax.jit(core._accel, compiler_options=pp.CPU_COMPILE_OPTIONS)
-    for f in (default, tuned, full):
+    S = _Setup()
+    core, mug, pol, q, qd, t, st = S.core, S.mug, S.pol, S.q, S.qd, S.t, S.st
+    variants = {
+        "default": jax.jit(core._accel),
+        "tuned": jax.jit(core._accel, compiler_options=pp.SEQUENTIAL_SCHEDULE),
+        "full": jax.jit(core._accel, compiler_options=pp.CPU_COMPILE_OPTIONS),
+    }
+    for f in variants.values():
         jax.block_until_ready(f(mug, q, qd, t, st))
-    sched = _interleaved(
-        {
-            "default": lambda: default(mug, q, qd, t, st)[0],
-            "tuned": lambda: tuned(mug, q, qd, t, st)[0],
-            "full": lambda: full(mug, q, qd, t, st)[0],
-        },
-        n,
-    )
-    pol = scene.policy
+    sched = _interleaved({k: (lambda f=f: f(mug, q, qd, t, st)[0]) for k, f in variants.items()}, n)
     new_push = pp.push
     try:
         pp.push = _nested_jvp_push
@@ -96,28 +131,65 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         jax.block_until_ready(eng_old(q, qd))
     finally:
         pp.push = new_push
-    eng_new = pp.jit(lambda a, b: pol.chart_terms(0, a, b))
-    fast = pp.jit(lambda a, b: fast_terms(pol, a, b))
-    for f in (eng_new, fast):
+    fns = {
+        "old": eng_old,
+        "new": pp.jit(lambda a, b: pol.chart_terms(0, a, b)),
+        "fast": pp.jit(S.terms(pol, False)),
+        "dense": pp.jit(S.terms(pol, True)),
+    }
+    for f in fns.values():
         jax.block_until_ready(f(q, qd))
-    eng = _interleaved(
-        {
-            "old": lambda: eng_old(q, qd),
-            "new": lambda: eng_new(q, qd),
-            "fast": lambda: fast(q, qd),
-        },
-        n,
-    )
+    eng = _interleaved({k: (lambda f=f: f(q, qd)) for k, f in fns.items()}, n)
+    return [
+        _row(
+            "XLA CPU schedule: memory-optimised (pbds.policy.SEQUENTIAL_SCHEDULE) for single calls",
+            sched["default"],
+            sched["tuned"],
+            "one mug-scene call (compiled core of scene.acceleration)",
+        ),
+        _row(
+            "XLA loop emitters, no YNN fusions (pbds.policy.LOOP_EMITTERS, NO_YNN_FUSION)",
+            sched["tuned"],
+            sched["full"],
+            "the same call, both with the memory-optimised schedule",
+        ),
+        _row(
+            "engine: maps' closed-form jets (pbds.policy.push) instead of nested jvp",
+            eng["old"],
+            eng["new"],
+            f"policy.chart_terms of the mug policy ({S.scene.info['num_tasks']} tasks)",
+        ),
+        _row(
+            "hand-fused evaluator (pbds.scenes.fast_tree) instead of the engine",
+            eng["new"],
+            eng["fast"],
+            "the same (P, r), both with closed-form jets",
+        ),
+        _row(
+            "arm Jacobian in screw form (pbds.maps.arm_jacobian) instead of dense",
+            eng["dense"],
+            eng["fast"],
+            "fast_terms of the mug policy, one state",
+        ),
+    ]
 
-    B = 256
-    tb = jnp.linspace(0.5, 5.0, B)
-    p0 = np.asarray(jax.vmap(mug.position)(tb))
-    stale = np.arange(B) % 5 == 0
-    at = np.where(stale[:, None], p0 - np.array([0.01, 0.0, 0.0]), p0)
-    az = np.tile(np.asarray(st.azimuth), (B, 1))
-    data = jnp.asarray(np.concatenate([np.zeros((B, 1)), az, at, np.asarray(tb)[:, None] - 0.1], 1))
-    Q = jnp.asarray(scene.q0 + 0.05 * rng.normal(size=(B, 7)))
-    QD = jnp.asarray(0.1 * rng.normal(size=(B, 7)))
+
+def batched_rows(quick: bool = False) -> list[dict[str, Any]]:
+    """The batched rows (run them with every CPU available)."""
+    from pbds import policy as pp
+    from pbds.scenes import MugState
+
+    S = _Setup()
+    core, mug, pol, B = S.core, S.mug, S.pol, S.B
+    Q, QD, tb, data = S.Q, S.QD, S.tb, S.data
+    reps = 3 if quick else 10
+    opts = pp.BATCHED_COMPILE_OPTIONS
+
+    def batched(**kw):
+        return jax.jit(
+            lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64), **kw
+        )
+
     plain = jax.jit(
         lambda Q_, QD_, T_, D_: jax.lax.map(
             lambda a: core._accel(mug, a[0], a[1], a[2], MugState(a[3])),
@@ -125,145 +197,87 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             batch_size=64,
         )
     )
-    chunked = jax.jit(lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64))
-    for f in (plain, chunked):
+    progs = {"plain": plain, "ynn": batched(), "tuned": batched(compiler_options=opts)}
+    for f in progs.values():
         jax.block_until_ready(f(Q, QD, tb, data))
-    bat = _interleaved(
-        {
-            "plain": lambda: plain(Q, QD, tb, data)[0],
-            "chunked": lambda: chunked(Q, QD, tb, data)[0],
-        },
-        3 if quick else 10,
-        3,
-    )
-
-    node = pol.children[-1]
-    dense_jet = lambda a, b: node.map.jet((a, b, jnp.zeros_like(a), None))  # noqa: E731
-
+    bat = _interleaved({k: (lambda f=f: f(Q, QD, tb, data)[0]) for k, f in progs.items()}, reps, 3)
     pow_pol = jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, np.ndarray) else x, pol)
-
-    def terms(p, dense):
-        def f(a, b):
-            pushed = {"kinematics": dense_jet(a, b)} if dense else None
-            return fast_terms(p, a, b, pushed)
-
-        return f
-
-    opts = pp.BATCHED_COMPILE_OPTIONS
-    single = {
-        "dense": pp.jit(terms(pol, True)),
-        "screw": pp.jit(terms(pol, False)),
-    }
     many = {
-        "dense": jax.jit(jax.vmap(terms(pol, True)), compiler_options=opts),
-        "screw": jax.jit(jax.vmap(terms(pol, False)), compiler_options=opts),
-        "pow": jax.jit(jax.vmap(terms(pow_pol, False)), compiler_options=opts),
+        "dense": jax.jit(jax.vmap(S.terms(pol, True)), compiler_options=opts),
+        "screw": jax.jit(jax.vmap(S.terms(pol, False)), compiler_options=opts),
+        "pow": jax.jit(jax.vmap(S.terms(pow_pol, False)), compiler_options=opts),
     }
-    for f in single.values():
-        jax.block_until_ready(f(q, qd))
     for f in many.values():
         jax.block_until_ready(f(Q, QD))
-    one = _interleaved({k: (lambda f=f: f(q, qd)) for k, f in single.items()}, n)
-    vm = _interleaved({k: (lambda f=f: f(Q, QD)) for k, f in many.items()}, 3 if quick else 10, 3)
-    ynn = jax.jit(lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64))
-    noynn = jax.jit(
-        lambda Q_, QD_, T_, D_: core._batched(mug, Q_, QD_, T_, MugState(D_), 64),
-        compiler_options=opts,
-    )
-    for f in (ynn, noynn):
-        jax.block_until_ready(f(Q, QD, tb, data))
-    yn = _interleaved(
-        {
-            "ynn": lambda: ynn(Q, QD, tb, data)[0],
-            "noynn": lambda: noynn(Q, QD, tb, data)[0],
-        },
-        3 if quick else 10,
-        3,
-    )
+    vm = _interleaved({k: (lambda f=f: f(Q, QD)) for k, f in many.items()}, reps, 3)
     B2 = 1024
-    Q2 = np.asarray(scene.q0) + 0.05 * rng.normal(size=(B2, 7))
-    QD2 = 0.1 * rng.normal(size=(B2, 7))
+    Q2 = np.asarray(S.scene.q0) + 0.05 * S.rng.normal(size=(B2, 7))
+    QD2 = 0.1 * S.rng.normal(size=(B2, 7))
     T2 = np.linspace(0.5, 5.0, B2)
     workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
 
     def batch(w):
-        return lambda: scene.batched_acceleration(Q2, QD2, T2, st, workers=w)[0]
+        return lambda: S.scene.batched_acceleration(Q2, QD2, T2, S.st, workers=w)[0]
 
     for w in (1, workers):
         jax.block_until_ready(batch(w)())
     thr = _interleaved({"one": batch(1), "all": batch(workers)}, 2 if quick else 5, 3)
-
-    def row(change, before, after, what):
-        return {
-            "change": change,
-            "before_us": before,
-            "after_us": after,
-            "speedup": before / after,
-            "what": what,
-        }
-
     return [
-        row(
-            "XLA CPU schedule: memory-optimised (pbds.policy.SEQUENTIAL_SCHEDULE) for single calls",
-            sched["default"],
-            sched["tuned"],
-            "one mug-scene call (compiled core of scene.acceleration)",
-        ),
-        row(
-            "XLA loop emitters, no YNN fusions (pbds.policy.LOOP_EMITTERS, NO_YNN_FUSION)",
-            sched["tuned"],
-            sched["full"],
-            "the same call, both with the memory-optimised schedule",
-        ),
-        row(
-            "engine: maps' closed-form jets (pbds.policy.push) instead of nested jvp",
-            eng["old"],
-            eng["new"],
-            f"policy.chart_terms of the mug policy ({scene.info['num_tasks']} tasks)",
-        ),
-        row(
-            "hand-fused evaluator (pbds.scenes.fast_tree) instead of the engine",
-            eng["new"],
-            eng["fast"],
-            "the same (P, r), both with closed-form jets",
-        ),
-        row(
+        _row(
             "batched call: grasp selection only for the states due for one (not all)",
             bat["plain"] / B,
-            bat["chunked"] / B,
+            bat["ynn"] / B,
             "per state of a 256-state batched mug-scene call, 1 in 5 due",
         ),
-        row(
-            "arm Jacobian in screw form (pbds.maps.arm_jacobian) instead of dense",
-            one["dense"],
-            one["screw"],
-            "fast_terms of the mug policy, one state",
-        ),
-        row(
+        _row(
             "arm Jacobian in screw form, batched",
             vm["dense"] / B,
             vm["screw"] / B,
             "per state of fast_terms vmapped over 256 states",
         ),
-        row(
+        _row(
             "barrier exponents folded into products (pbds.tasks.components.power)",
             vm["pow"] / B,
             vm["screw"] / B,
             "per state of fast_terms vmapped over 256 states",
         ),
-        row(
+        _row(
             "batched programs: pbds.policy.BATCHED_COMPILE_OPTIONS (no YNN, loop emitters)",
-            yn["ynn"] / B,
-            yn["noynn"] / B,
+            bat["ynn"] / B,
+            bat["tuned"] / B,
             "per state of a 256-state batched mug-scene call",
         ),
-        row(
+        _row(
             f"batch split over {workers} threads (scene.batched_acceleration workers)",
             thr["one"] / B2,
             thr["all"] / B2,
             "per state of a 1024-state scene.batched_acceleration call",
         ),
     ]
+
+
+_PINNED = """
+import json
+import pbds.realtime
+pbds.realtime.pin_cpu()
+from pbds.bench.ablation import single_rows
+print(json.dumps(single_rows({quick})))
+"""
+
+
+def run(quick: bool = False) -> list[dict[str, Any]]:
+    """Rows {change, before_us, after_us, speedup, what}: the single-state rows in a fresh
+    process pinned to one CPU (the control-loop configuration; in this process if that
+    child fails), the batched ones here with every CPU."""
+    from pbds.bench.mug_perf import _child
+
+    pinned = _child(_PINNED.format(quick=bool(quick)), timeout=900)
+    if pinned is None:
+        pinned = single_rows(quick)
+    else:
+        for r in pinned:
+            r["what"] += " (pinned to one CPU)"
+    return pinned + batched_rows(quick)
 
 
 def format_rows(rows: list[dict[str, Any]]) -> list[str]:

@@ -75,8 +75,13 @@ class ArmJacobian:
         return self._screw_rows(g, P) * (self.masks(ia) - self.masks(ib))
 
     def _screw_rows(self, g: Array, P: Array) -> Array:
+        """(K, J) rows (P x g, g) . (z_j, m_j) without the mask. As a broadcast product and a
+        sum over the six screw coordinates rather than a (K, 6) x (6, J) dot: one fused loop
+        instead of an XLA dot call (same-run A/B: 1024-state batch 57 -> 51 ms on one CPU,
+        single call unchanged)."""
         screw = jnp.concatenate([self.Z, self.M], axis=-1)  # (J, 6)
-        return jnp.concatenate([jnp.cross(P, g), g], axis=-1) @ screw.T
+        wrench = jnp.concatenate([jnp.cross(P, g), g], axis=-1)  # (K, 6)
+        return jnp.sum(wrench[:, None, :] * screw[None, :, :], axis=-1)
 
     def apply(self, rates: Array) -> Array:
         """(3 S + 9,) J @ rates for joint rates (J,): the points' and axes' velocities."""

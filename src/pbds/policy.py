@@ -39,6 +39,7 @@ from pbds.maps.base import Map
 from pbds.tasks.task import Task
 
 __all__ = [
+    "ARM_COMPILE_OPTIONS",
     "BATCHED_COMPILE_OPTIONS",
     "CPU_COMPILE_OPTIONS",
     "LOOP_EMITTERS",
@@ -78,18 +79,27 @@ single-state calls only (:func:`jit`); batched calls and rollout scans use XLA's
 NO_YNN_FUSION = {"xla_cpu_experimental_ynn_fusion_type": ""}
 """XLA 0.10's CPU backend hands some small fusions (reductions over a length-3 axis, tiny
 dots) to its YNN library; for policy calls these run slower than XLA's own loops. Measured
-on the 1024-state mug batch (same run, A/B): 137 -> 110 ms CPU time, 86 -> 70 ms wall."""
+on the 1024-state mug batch (same run, A/B): 137 -> 110 ms CPU time, 86 -> 70 ms wall; single
+calls: see ``CPU_COMPILE_OPTIONS``."""
 
 LOOP_EMITTERS = {"xla_cpu_use_fusion_emitters": False}
-"""XLA's CPU loop emitters instead of its newer fusion emitters: fewer, larger kernels for a
-policy's small fusions. Measured (same run, interleaved, one CPU): the mug-scene call with
-``SEQUENTIAL_SCHEDULE`` 154 -> 131 us back to back and 262 -> 226 us with the process asleep
-0.5 ms between calls (together with ``NO_YNN_FUSION``; 246 -> 217 kernels); the S^2, planar
-and small Panda calls unchanged (18, 15, 51 -> 49 us); the 1024-state batch 4% faster."""
+"""XLA's CPU loop emitters instead of its newer fusion emitters: fewer, larger kernels for the
+mug scene's fusions, more time for other policies. Measured (same run, interleaved, one CPU),
+on top of ``SEQUENTIAL_SCHEDULE`` and ``NO_YNN_FUSION``: the mug-scene call 148 -> 126 us back
+to back and 271 -> 242 us with the process asleep 0.5 ms between calls (1024-state batch 4%
+faster); the Panda scaling policy (a ``FunctionMap`` kinematics node) 33 -> 45 us at 1 task,
+332 -> 176 us at 1000 tasks (no gain there over ``NO_YNN_FUSION`` alone). Hence it is in
+``ARM_COMPILE_OPTIONS`` and ``BATCHED_COMPILE_OPTIONS``, not in the engine's default."""
 
-CPU_COMPILE_OPTIONS: dict[str, Any] = {**SEQUENTIAL_SCHEDULE, **LOOP_EMITTERS, **NO_YNN_FUSION}
+CPU_COMPILE_OPTIONS: dict[str, Any] = {**SEQUENTIAL_SCHEDULE, **NO_YNN_FUSION}
 """XLA options of the single-state calls compiled by :func:`jit` on the CPU (``clear()`` it
-before the first call of a policy to get XLA's defaults)."""
+before the first call of a policy to get XLA's defaults). ``NO_YNN_FUSION`` measured on the
+Panda scaling policy (same run, one CPU): 323 -> 99 us at 1000 tasks, 45 -> 42 us at 100,
+unchanged at 1; on the mug-scene call 186 -> 148 us."""
+
+ARM_COMPILE_OPTIONS: dict[str, Any] = {**CPU_COMPILE_OPTIONS, **LOOP_EMITTERS}
+"""XLA options of the mug scene's single-state call (``scene.acceleration``): measured best
+there (see ``LOOP_EMITTERS``). A copy, not a view: ``clear()`` it too for XLA's defaults."""
 
 BATCHED_COMPILE_OPTIONS: dict[str, Any] = {**LOOP_EMITTERS, **NO_YNN_FUSION}
 """XLA options of the batched calls compiled with ``jit(fn, options=BATCHED_COMPILE_OPTIONS)``

@@ -119,7 +119,8 @@ def single_rows(quick: bool = False) -> list[dict[str, Any]]:
     variants = {
         "default": jax.jit(core._accel),
         "tuned": jax.jit(core._accel, compiler_options=pp.SEQUENTIAL_SCHEDULE),
-        "full": jax.jit(core._accel, compiler_options=pp.CPU_COMPILE_OPTIONS),
+        "noynn": jax.jit(core._accel, compiler_options=pp.CPU_COMPILE_OPTIONS),
+        "full": jax.jit(core._accel, compiler_options=pp.ARM_COMPILE_OPTIONS),
     }
     for f in variants.values():
         jax.block_until_ready(f(mug, q, qd, t, st))
@@ -148,10 +149,16 @@ def single_rows(quick: bool = False) -> list[dict[str, Any]]:
             "one mug-scene call (compiled core of scene.acceleration)",
         ),
         _row(
-            "XLA loop emitters, no YNN fusions (pbds.policy.LOOP_EMITTERS, NO_YNN_FUSION)",
+            "no YNN fusions (pbds.policy.NO_YNN_FUSION; CPU_COMPILE_OPTIONS)",
             sched["tuned"],
-            sched["full"],
+            sched["noynn"],
             "the same call, both with the memory-optimised schedule",
+        ),
+        _row(
+            "XLA loop emitters on top (pbds.policy.LOOP_EMITTERS; ARM_COMPILE_OPTIONS)",
+            sched["noynn"],
+            sched["full"],
+            "the same call",
         ),
         _row(
             "engine: maps' closed-form jets (pbds.policy.push) instead of nested jvp",

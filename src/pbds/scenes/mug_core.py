@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import geometry
-from pbds.policy import BATCHED_COMPILE_OPTIONS, jit
+from pbds.policy import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
 from pbds.scenes.fast_tree import fast_terms
 from pbds.scenes.mug_azimuth import GraspSelector
 from pbds.scenes.mug_tasks import MugDesign, build_policy, set_inputs
@@ -87,9 +87,9 @@ class _Core:
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
-        # single-state call: pbds.policy.CPU_COMPILE_OPTIONS (XLA's sequential schedule);
-        # batched: BATCHED_COMPILE_OPTIONS; scan programs keep XLA's defaults (see there)
-        self.accel = jit(self._accel)
+        # single-state call: pbds.policy.ARM_COMPILE_OPTIONS; batched: BATCHED_COMPILE_OPTIONS;
+        # scan programs keep XLA's defaults (see there)
+        self.accel = jit(self._accel, options=ARM_COMPILE_OPTIONS)
         self.batched = jit(
             self._batched, static_argnames=("chunk",), options=BATCHED_COMPILE_OPTIONS
         )

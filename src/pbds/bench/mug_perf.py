@@ -188,53 +188,12 @@ def bench_mug(n: int, quick: bool) -> list[dict[str, Any]]:
     n_paced = min(n, 300 if quick else 2000)
     pinned = pinned_replay(n, n_paced)
     default = replay_figures(n, n_paced)
-    one = default["one"]
-    call = f"mug scene (scenario {SCENARIO}, all tasks): one scene.acceleration call, state carried"
     if pinned is not None:
-        p1 = pinned["one"]
-        rows.append(
-            {
-                "figure": f"{call}, control process pinned to one CPU (pbds.realtime.pin_cpu)",
-                "value": _fmt(p1),
-                "target": "<= 250 us (stretch 100 us)",
-                "reference": "PBDS.jl (paper): 2000-3300 us",
-                "ratio": f"{2000.0 / p1['median_us']:.0f}-{3300.0 / p1['median_us']:.0f}x faster",
-                "ok": bool(p1["median_us"] <= 250.0),
-                "ours": p1,
-            }
+        rows += _call_rows(
+            pinned, "control process pinned to one CPU (pbds.realtime.pin_cpu)", "pinned"
         )
-        rows.append(
-            {
-                "figure": "  (pinned, paced at 1 kHz: the process sleeps between calls)",
-                "value": _fmt(pinned["paced"]),
-                "target": "",
-                "reference": "pinned back-to-back calls above",
-                "ratio": f"{pinned['paced']['median_us'] / p1['median_us']:.2f}x",
-                "ok": True,
-                "ours": pinned["paced"],
-            }
-        )
-    rows.append(
-        {
-            "figure": f"{call}, default threads (not pinned; XLA's pool on every CPU)",
-            "value": _fmt(one),
-            "target": "<= 250 us (stretch 100 us)",
-            "reference": "PBDS.jl (paper): 2000-3300 us",
-            "ratio": f"{2000.0 / one['median_us']:.0f}-{3300.0 / one['median_us']:.0f}x faster",
-            "ok": bool(one["median_us"] <= 250.0),
-            "ours": one,
-        }
-    )
-    rows.append(
-        {
-            "figure": "  (default threads, paced at 1 kHz)",
-            "value": _fmt(default["paced"]),
-            "target": "",
-            "reference": "default back-to-back calls above",
-            "ratio": f"{default['paced']['median_us'] / one['median_us']:.2f}x",
-            "ok": True,
-            "ours": default["paced"],
-        }
+    rows += _call_rows(
+        default, "default threads (not pinned; XLA's pool on every CPU)", "default threads"
     )
     scene = scenes.mug_grasp(SCENARIO)
     traj = scene.rollout()
@@ -254,6 +213,32 @@ def bench_mug(n: int, quick: bool) -> list[dict[str, Any]]:
                 }
             )
     return rows
+
+
+def _call_rows(figs: dict[str, Any], config: str, short: str) -> list[dict[str, Any]]:
+    """The back-to-back and paced rows of ``replay_figures`` output in one configuration."""
+    one, paced = figs["one"], figs["paced"]
+    call = f"mug scene (scenario {SCENARIO}, all tasks): one scene.acceleration call, state carried"
+    return [
+        {
+            "figure": f"{call}, {config}",
+            "value": _fmt(one),
+            "target": "<= 250 us (stretch 100 us)",
+            "reference": "PBDS.jl (paper): 2000-3300 us",
+            "ratio": f"{2000.0 / one['median_us']:.0f}-{3300.0 / one['median_us']:.0f}x faster",
+            "ok": bool(one["median_us"] <= 250.0),
+            "ours": one,
+        },
+        {
+            "figure": f"  ({short}, paced at 1 kHz: the process sleeps between calls)",
+            "value": _fmt(paced),
+            "target": "",
+            "reference": f"{short} back-to-back calls above",
+            "ratio": f"{paced['median_us'] / one['median_us']:.2f}x",
+            "ok": True,
+            "ours": paced,
+        },
+    ]
 
 
 def _batched_row(scene: Any, traj: Any, quick: bool) -> dict[str, Any]:

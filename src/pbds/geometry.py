@@ -36,6 +36,7 @@ Away from those sets the exact distances have gradient norm exactly 1.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jax import lax
 
@@ -107,9 +108,16 @@ def smooth_norm(v, eps) -> jnp.ndarray:
 
     Its gradient ``v / smooth_norm`` has norm < 1 and its Hessian is bounded by ``1 / |eps|``,
     which keeps ``J-dot q-dot`` of a distance-to-goal map bounded at the goal. Computed as
-    :func:`safe_norm` of ``(v, eps)``, so ``eps = 0`` degrades gracefully to :func:`safe_norm`.
+    :func:`safe_norm` of ``(v, eps)``, so ``eps = 0`` degrades gracefully to :func:`safe_norm`;
+    for an ``eps`` known at trace time and non-zero, directly (the same value to rounding).
     """
     v = jnp.asarray(v, dtype=_F)
+    try:  # a constant eps != 0: no underflow to guard against, so no scaling (4 kernels less
+        e2 = float(eps) ** 2  # per norm and derivative order); overflows only for |v| > 1e154
+    except (TypeError, jax.errors.ConcretizationTypeError):
+        e2 = 0.0
+    if e2 > 0.0:
+        return jnp.sqrt(jnp.sum(v * v, axis=-1) + e2)
     e = jnp.broadcast_to(jnp.asarray(eps, dtype=_F), v.shape[:-1])[..., None]
     return safe_norm(jnp.concatenate([v, e], axis=-1))
 

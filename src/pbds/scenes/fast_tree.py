@@ -219,10 +219,17 @@ def fast_terms(
 
     visit(policy.children, (q, qd, jnp.zeros_like(q), None))
     if rows:
-        J = jnp.concatenate([x[0] for x in rows])
-        w = jnp.concatenate([x[1] for x in rows])
-        b = jnp.concatenate([x[2] for x in rows])
-        wJ = w[:, None] * J
-        P = P + J.T @ wJ
-        r = r + wJ.T @ b
+        dP, dr = _stacked_terms(rows)
+        P, r = P + dP, r + dr
     return P, r
+
+
+def _stacked_terms(rows: list[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
+    """(J^T diag(w) J, J^T diag(w) b) of the stacked rows [(J_i (n_i, m), w_i, b_i)], J laid
+    out transposed, (m, sum n_i), so that XLA's dot contracts the minor axis of both operands
+    (same-run A/B on the mug call, one CPU: 117 -> 103 us; the batched call unchanged)."""
+    JT = jnp.concatenate([x[0].T for x in rows], axis=1)
+    w = jnp.concatenate([x[1] for x in rows])
+    b = jnp.concatenate([x[2] for x in rows])
+    wJT = JT * w
+    return wJT @ JT.T, wJT @ b

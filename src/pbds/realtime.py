@@ -5,11 +5,12 @@ the process may run on when JAX starts. A policy call is a few hundred kernels o
 microsecond each; whenever the next kernel is handed to a thread on the other core, waking
 that thread costs more than the kernel itself. Pinning the process to one CPU *before JAX
 starts* gives a pool of one thread on the same core as the caller, and the kernels run back
-to back. Measured on the 2-core machine of ``docs/BENCHMARKS.md`` (``pbds bench perf``, same
-run): one mug-scene ``scene.acceleration`` call 250-300 us by default, about 170 us pinned.
-A control process is usually pinned anyway (``taskset``, ``isolcpus``); batch evaluation and
-training want every core and should not be pinned (``scene.batched_acceleration`` spreads its
-batch over the CPUs the process may use).
+to back. Measured on the 2-core machine of ``docs/BENCHMARKS.md`` (``pbds bench perf``): one
+mug-scene ``scene.acceleration`` call 135-230 us pinned; unpinned the same when the host was
+quiet and up to 730 us when it was busy; in the MuJoCo 1 kHz loop pinning cut the overruns of
+the period from 213 to 78. A control process is usually pinned anyway (``taskset``,
+``isolcpus``); batch evaluation and training want every core and should not be pinned
+(``scene.batched_acceleration`` spreads its batch over the CPUs the process may use).
 
     import pbds.realtime
     pbds.realtime.pin_cpu()        # first thing, before any JAX computation

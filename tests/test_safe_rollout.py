@@ -124,10 +124,14 @@ def test_stiffness_reference_is_needed():
 def test_paper_weight_blows_up_in_the_notch_at_every_dt():
     # eq. 13's weight: the continuous solution creeps into the corner (x ~ 1/t^2), its
     # stiffness ~ x^(-3/2) outgrows any fixed step; blow-up at a clearance ~ dt^(2/3)
+    # The blow-up time is a knife edge of the discontinuous toggle (rounding moves it: at
+    # dt = 0.01 measured at t = 19.2 s and at 4.6 s, at dt = 0.004 at 7.9 s and at 11.1 s,
+    # before and after a change of floating-point evaluation order only), so the horizon is
+    # three times the other rollouts' (60 s and 24 s), not tuned to one build.
     p = notch_policy(stiffness=np.inf)
     hit = {}
-    for dt in (0.01, 0.004):  # blow-ups at t = 19.2 and 9.9 s (at dt = 0.002: 6.2 s)
-        tr = pbds.rollout(p, X0, np.zeros(2), duration=N * dt, dt=dt, on_error="return")
+    for dt in (0.01, 0.004):
+        tr = pbds.rollout(p, X0, np.zeros(2), duration=3 * N * dt, dt=dt, on_error="return")
         speed = np.linalg.norm(tr.v, axis=1)
         assert np.nanmax(speed) > 1e3, dt
         k = int(np.argmax(~(speed < 100)))

@@ -23,8 +23,6 @@ w_k x a`` and ``addot = alpha_k x a + w_k x adot``. Per-link sums, then O(1) per
 
 from __future__ import annotations
 
-from typing import Any
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -83,15 +81,21 @@ class ArmJacobian:
         wrench = jnp.concatenate([jnp.cross(P, g), g], axis=-1)  # (K, 6)
         return jnp.sum(wrench[:, None, :] * screw[None, :, :], axis=-1)
 
+    def twists(self, rates: Array) -> tuple[Array, Array]:
+        """(w, v), each (J + 1, 3): every link's angular velocity and the linear velocity of
+        its point at the world origin, ``sum_{j<k} rates_j (z_j, m_j)``, at joint rates (J,)."""
+        tri = np.tril(np.ones((self.num_joints + 1, self.num_joints)), -1)  # j < k
+        return tri @ (self.Z * rates[:, None]), tri @ (self.M * rates[:, None])
+
+    def velocities(self, w: Array, v: Array) -> tuple[Array, Array]:
+        """(Pdot (S + 1, 3), adot (2, 3)) of the points and the frame axes for link twists
+        (w, v): ``w_k x P + v_k`` and ``w_k x a``."""
+        pl = np.asarray(self.link.array)
+        return jnp.cross(w[pl], self.points) + v[pl], jnp.cross(w[pl[-1]][None], self.axes)
+
     def apply(self, rates: Array) -> Array:
         """(3 S + 9,) J @ rates for joint rates (J,): the points' and axes' velocities."""
-        n_j = self.num_joints
-        tri = np.tril(np.ones((n_j + 1, n_j)), -1)
-        w = tri @ (self.Z * rates[:, None])
-        v = tri @ (self.M * rates[:, None])
-        pl = np.asarray(self.link.array)
-        p_dot = jnp.cross(w[pl], self.points) + v[pl]
-        a_dot = jnp.cross(w[pl[-1]][None], self.axes)
+        p_dot, a_dot = self.velocities(*self.twists(rates))
         return jnp.concatenate([p_dot.reshape(-1), a_dot.reshape(-1)])
 
     def dense(self) -> Array:
@@ -109,32 +113,21 @@ class ArmJacobian:
         )
 
 
-def screw_jet(
-    Z: Array, O: Array, points: Array, axes: Array, link: Any, qd: Array
-) -> tuple[Array, Array, ArmJacobian]:
-    """(ydot, Jdot qd, J) of the flat (points, axes) vector at joint rates qd (J,).
-
-    ``Z``, ``O`` (J, 3): world joint axes and origins; ``points`` (S + 1, 3) with the frame
-    origin last, ``axes`` (2, 3) the frame axes (on the last point's link); ``link`` a static
-    index of the points' links (see :class:`ArmJacobian`). Formulas in the module docstring.
-    """
-    n_j = Z.shape[0]
-    M = jnp.cross(O, Z)
-    tri = np.tril(np.ones((n_j + 1, n_j)), -1)  # tri[k, j] = 1 for j < k
-    w = tri @ (Z * qd[:, None])  # (L, 3) link angular velocities
-    v = tri @ (M * qd[:, None])  # (L, 3) link linear velocities at the world origin
-    z_dot = jnp.cross(w[:-1], Z)
+def screw_jet(J: ArmJacobian, O: Array, qd: Array) -> tuple[Array, Array]:
+    """(ydot, Jdot qd) of the flat (points, axes) vector at joint rates qd (J,), for its
+    Jacobian ``J`` in screw form and the world joint origins ``O`` (J, 3). Formulas in the
+    module docstring."""
+    w, v = J.twists(qd)
+    p_dot, a_dot = J.velocities(w, v)
+    z_dot = jnp.cross(w[:-1], J.Z)
     o_dot = jnp.cross(w[:-1], O) + v[:-1]
-    m_dot = jnp.cross(o_dot, Z) + jnp.cross(O, z_dot)
-    alpha = tri @ (z_dot * qd[:, None])
-    acc = tri @ (m_dot * qd[:, None])
-    pl = np.asarray(link.array)
-    wp = w[pl]
-    p_dot = jnp.cross(wp, points) + v[pl]
-    p_acc = jnp.cross(alpha[pl], points) + jnp.cross(wp, p_dot) + acc[pl]
+    m_dot = jnp.cross(o_dot, J.Z) + jnp.cross(O, z_dot)
+    # the same link sums of the rates of the screws: (alpha, a) = sum_{j<k} qd_j (zdot_j, mdot_j)
+    alpha, acc = ArmJacobian(z_dot, m_dot, J.points, J.axes, J.link).twists(qd)
+    pl = np.asarray(J.link.array)
+    p_acc = jnp.cross(alpha[pl], J.points) + jnp.cross(w[pl], p_dot) + acc[pl]
     wf, af = w[pl[-1]], alpha[pl[-1]]
-    a_dot = jnp.cross(wf[None], axes)
-    a_acc = jnp.cross(af[None], axes) + jnp.cross(wf[None], a_dot)
+    a_acc = jnp.cross(af[None], J.axes) + jnp.cross(wf[None], a_dot)
     u = jnp.concatenate([p_dot.reshape(-1), a_dot.reshape(-1)])
     k = jnp.concatenate([p_acc.reshape(-1), a_acc.reshape(-1)])
-    return u, k, ArmJacobian(Z, M, points, axes, link)
+    return u, k

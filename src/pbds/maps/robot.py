@@ -186,44 +186,38 @@ class ArmKinematics(Map):
         input Jacobian is the identity (``jet[3]`` None: the kinematics node at the root);
         the sphere-distance families form their rows from it without the dense matrix."""
         q, qd, k_in, J_in = jet
-        link, _, _, f_link = self._constants()
-        T = self._links(q)
-        centres, p, z, y = self._points(T)
-        axes_local = np.asarray(self.robot.joint_axis, dtype=np.float64)
-        Tc = T[1:]  # joint j rotates link j + 1 about its (world) axis z_j through o_j
-        zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)
-        oj = Tc[:, :3, 3]
-        points = jnp.concatenate([centres, p[None]])
-        axes = jnp.stack([z, y])
-        pl = FrozenIndex(np.concatenate([link, [f_link]]))
-        u, kk, J = screw_jet(zj, oj, points, axes, pl, qd)
-        out = jnp.concatenate([centres.reshape(-1), p, z, y])
+        out, J, origins = self._screw_form(q)
+        u, kk = screw_jet(J, origins, qd)
         kk = kk + J.apply(k_in)
         if J_in is None:
             return out, u, kk, J
         return out, u, kk, J.dense() @ J_in  # a non-identity input Jacobian: chain rule
 
+    def _screw_form(self, q: Array) -> tuple[Array, ArmJacobian, Array]:
+        """(FK(q) flat, its Jacobian in screw form, the world joint origins (J, 3))."""
+        link, _, _, f_link = self._constants()
+        T = self._links(q)  # (L, 4, 4): link k is moved by joints 0..k-1
+        centres, p, z, y = self._points(T)
+        axes_local = np.asarray(self.robot.joint_axis, dtype=np.float64)  # in joint frames
+        # Joint j rotates link j + 1 about its axis; the joint frame of a revolute joint is the
+        # child link frame up to the rotation about the axis itself (which leaves it fixed).
+        Tc = T[1:]
+        zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)  # (J, 3) world axes
+        oj = Tc[:, :3, 3]  # (J, 3) world origins
+        J = ArmJacobian(
+            zj,
+            jnp.cross(oj, zj),
+            jnp.concatenate([centres, p[None]]),
+            jnp.stack([z, y]),
+            FrozenIndex(np.concatenate([link, [f_link]])),
+        )
+        return jnp.concatenate([centres.reshape(-1), p, z, y]), J, oj
+
 
 def _analytic_tangent(m: ArmKinematics, q: Array, qd: Array) -> tuple[Array, Array]:
-    """(FK(q), D FK(q) qd) in closed form (see the module docstring)."""
-    link, _, _, f_link = m._constants()
-    T = m._links(q)  # (L, 4, 4): link k is moved by joints 0..k-1
-    centres, p, z, y = m._points(T)
-    axes_local = np.asarray(m.robot.joint_axis, dtype=np.float64)  # (J, 3) in joint frames
-    # Joint j rotates link j + 1 about its axis; the joint frame of a revolute joint is the
-    # child link frame up to the rotation about the axis itself (which leaves the axis fixed).
-    Tc = T[1:]
-    zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)  # (J, 3) world axes
-    oj = Tc[:, :3, 3]  # (J, 3) world origins
-    n_j = zj.shape[0]
-    moves = np.arange(n_j)[None, :] < np.concatenate([link, [f_link]])[:, None]  # (S+1, J)
-    pts = jnp.concatenate([centres, p[None]])  # (S+1, 3)
-    Jp = jnp.cross(zj[None], pts[:, None, :] - oj[None]) * moves[..., None]  # (S+1, J, 3)
-    Ja = jnp.cross(zj[None], jnp.stack([z, y])[:, None, :]) * moves[-1][None, :, None]
-    Jfull = jnp.concatenate([Jp, Ja], axis=0)  # (S+3, J, 3)
-    out = jnp.concatenate([centres.reshape(-1), p, z, y])
-    dout = jnp.einsum("sja,j->sa", Jfull, qd).reshape(-1)
-    return out, dout
+    """(FK(q), D FK(q) qd) in closed form (the screw form's J qd)."""
+    out, J, _ = m._screw_form(q)
+    return out, J.apply(qd)
 
 
 @jax.custom_jvp

@@ -25,7 +25,15 @@ import os
 
 from pbds.errors import ConfigurationError, DomainError
 
-__all__ = ["jax_started", "pin_cpu"]
+__all__ = ["jax_started", "pin_cpu", "usable_cpus"]
+
+
+def usable_cpus() -> int:
+    """The number of CPUs this process may run on (its affinity; all CPUs where the OS has no
+    affinity call)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def jax_started() -> bool:

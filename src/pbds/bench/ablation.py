@@ -29,13 +29,14 @@ median of the round medians), so the ratios hold on a loaded machine.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from pbds import realtime
 
 __all__ = ["run"]
 
@@ -221,7 +222,7 @@ def batched_rows(quick: bool = False) -> list[dict[str, Any]]:
     Q2 = np.asarray(S.scene.q0) + 0.05 * S.rng.normal(size=(B2, 7))
     QD2 = 0.1 * S.rng.normal(size=(B2, 7))
     T2 = np.linspace(0.5, 5.0, B2)
-    workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    workers = realtime.usable_cpus()
 
     def batch(w):
         return lambda: S.scene.batched_acceleration(Q2, QD2, T2, S.st, workers=w)[0]

@@ -33,7 +33,6 @@ and minimum clearances within 1 mm.
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -42,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from pbds import realtime
 from pbds.errors import ConstraintViolationError, DomainError, NonFiniteError, ShapeError
 from pbds.scenes.mug_core import MugState, _core, trace_counts
 from pbds.scenes.mug_data import (
@@ -267,7 +267,7 @@ class MugGraspScene:
         Validates shapes and joint limits like ``acceleration``.
 
         The batch is vmapped in chunks of ``chunk`` states and split over ``workers`` threads
-        (default: the CPUs this process may run on, ``os.sched_getaffinity``), each running
+        (default: the CPUs this process may run on, ``pbds.realtime.usable_cpus``), each running
         the same compiled program on its slice."""
         q = np.asarray(q, dtype=np.float64)
         qd = np.asarray(qd, dtype=np.float64)
@@ -281,7 +281,7 @@ class MugGraspScene:
         data = np.asarray(state.data, dtype=np.float64)
         data = np.broadcast_to(data, (B, data.shape[-1]))
         if workers is None:
-            workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+            workers = realtime.usable_cpus()
         if int(chunk) < 1 or int(workers) < 1:
             raise DomainError(f"chunk and workers must be >= 1, got {chunk} and {workers}")
         return self._core.batched_parallel(

@@ -17,6 +17,7 @@ from pbds.errors import (  # noqa: E402
     IllPosedPolicyError,
     NonFiniteError,
     OffManifoldError,
+    OutputError,
     PBDSError,
     ShapeError,
 )
@@ -33,6 +34,7 @@ __all__ = [
     "Node",
     "NonFiniteError",
     "OffManifoldError",
+    "OutputError",
     "PBDSError",
     "Policy",
     "ShapeError",

@@ -7,12 +7,20 @@ shows the traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from pbds.errors import OutputError
+from pbds.files import check_output_dir, check_output_file
 
 __all__ = ["main"]
 
@@ -36,16 +44,33 @@ class CLIError(Exception):
     """A user-facing error: printed as one line."""
 
 
-def _out_dir(path: str) -> Path:
-    out = Path(path)
+def _out_dir(path: str, flag: str = "--out") -> Path:
+    """The output folder, checked (not created, nothing written: see ``pbds.files``)."""
+    if not path:
+        raise CLIError(f"{flag} must not be empty")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".pbds-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise CLIError(f"cannot write to output directory {str(out)!r}: {e.strerror or e}") from e
-    return out
+        return check_output_dir(path)
+    except OutputError as e:
+        raise CLIError(f"{flag}: {e}") from e
+
+
+def _out_file(path: str, flag: str, suffix: str | None = None) -> Path:
+    """An output file named by the user, checked (not created)."""
+    if not path:
+        raise CLIError(f"{flag} must not be empty")
+    if suffix is not None and Path(path).suffix.lower() != suffix:
+        raise CLIError(f"{flag} must name a {suffix} file, got {path!r}")
+    try:
+        return check_output_file(path)
+    except OutputError as e:
+        raise CLIError(f"{flag}: {e}") from e
+
+
+def _reject(args: argparse.Namespace, flags: dict[str, str], where: str) -> None:
+    """A flag given that does not apply here is an error (flags: attribute -> spelling)."""
+    given = [f for a, f in flags.items() if getattr(args, a) is not None]
+    if given:
+        raise CLIError(f"{given[0]} does not apply to {where}")
 
 
 def _report(name: str, result: dict[str, Any], formatter: Callable[[dict], str], t0: float) -> None:
@@ -78,10 +103,35 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
+def _check_demo_flags(args: argparse.Namespace) -> None:
+    """Every demo flag validated before any work; flags of other demos are errors."""
     name = args.name
     if name not in DEMOS:
         raise CLIError(f"unknown demo {name!r}; choose from: {', '.join(DEMOS)}")
+    if name != "mug":
+        _reject(args, {"scenario": "--scenario", "sim": "--sim"}, f"the {name} demo")
+    if args.scenario is not None and args.scenario not in (1, 2, 3, 4, 5):
+        raise CLIError(f"--scenario must be 1..5, got {args.scenario}")
+    if args.sim is None:
+        _reject(args, {"video": "--video", "rate": "--rate"}, "a demo without --sim mujoco")
+    elif args.sim != "mujoco":
+        raise CLIError(f"unknown simulator {args.sim!r}; only 'mujoco' is supported")
+    if args.rate is not None and not (np.isfinite(args.rate) and 1.0 <= args.rate <= 1e5):
+        raise CLIError(f"--rate must be a control rate in Hz from 1 to 100000, got {args.rate}")
+    if args.video is not None:
+        _out_file(args.video, "--video", ".mp4")
+        _out_file(str(Path(args.video).with_suffix("")) + "_final.png", "--video's snapshot")
+        from pbds.sim.render import ffmpeg_executable, gl_backend, gl_backend_problem
+
+        if gl_backend() is None:
+            raise CLIError(f"--video: {gl_backend_problem()}")
+        if ffmpeg_executable() is None:
+            raise CLIError("--video: no ffmpeg (install Debian's ffmpeg or imageio-ffmpeg)")
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    _check_demo_flags(args)
+    name = args.name
     out = _out_dir(args.out)
     t0 = time.perf_counter()
     _progress(f"running demo {name} into {out}")
@@ -101,16 +151,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
         _report(name, velocity_metrics.run(out), velocity_metrics.format_table, t0)
         return 0
-    # mug
-    scenario = args.scenario
-    if scenario not in (1, 2, 3, 4, 5):
-        raise CLIError(f"--scenario must be 1..5, got {scenario}")
+    scenario = 5 if args.scenario is None else args.scenario
     if args.sim:
-        if args.sim != "mujoco":
-            raise CLIError(f"unknown simulator {args.sim!r}; only 'mujoco' is supported")
         from pbds.demos import sim
 
-        result = sim.run(scenario, out, video=args.video, rate=args.rate)
+        rate = 1000.0 if args.rate is None else args.rate
+        result = sim.run(scenario, out, video=args.video, rate=rate)
         _report("mug (MuJoCo)", result, sim.format_table, t0)
         return 0
     from pbds.demos import mug
@@ -119,34 +165,56 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+BENCH_FLAGS = {
+    "json": "--json",
+    "scenes": "--scenes",
+    "per_class": "--per-class",
+    "panda": "--panda",
+    "markdown": "--markdown",
+    "seed": "--seed",
+}
+BENCH_USES = {
+    "perf": ("json",),
+    "minima": ("scenes", "seed"),
+    "robustness": ("per_class", "panda", "markdown", "seed"),
+}
+"""Which of ``BENCH_FLAGS`` each benchmark reads (``--quick`` and ``--out``: all of them)."""
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     what = args.what or "perf"
     if what not in BENCHES:
         raise CLIError(f"unknown benchmark {what!r}; choose from: {', '.join(BENCHES)}")
+    other = {a: f for a, f in BENCH_FLAGS.items() if a not in BENCH_USES[what]}
+    _reject(args, other, f"pbds bench {what}")
     t0 = time.perf_counter()
+    seed = 0 if args.seed is None else args.seed
     if what == "minima":
-        from pbds.bench import minima
-
         if args.scenes is not None and args.scenes < 1:
             raise CLIError("--scenes must be >= 1")
         out = _out_dir(args.out)
+        from pbds.bench import minima
+
         n = args.scenes if args.scenes is not None else (20 if args.quick else 200)
-        result = minima.run(n, args.seed, out, quick=args.quick)
+        result = minima.run(n, seed, out, quick=args.quick)
         _report("bench minima", result, minima.format_table, t0)
         return 0
     if what == "robustness":
-        return _bench_robustness(args, t0)
+        return _bench_robustness(args, seed, t0)
+    if args.json is not None:
+        _out_file(args.json, "--json", ".json")
+    out = _out_dir(args.out)
     from pbds.bench import perf
 
-    out = _out_dir(args.out)
     result = perf.run(quick=args.quick, json_path=args.json, out_dir=str(out))
     _report("bench perf", result, perf.format_table, t0)
     return 0
 
 
-def _bench_robustness(args: argparse.Namespace, t0: float) -> int:
+def _bench_robustness(args: argparse.Namespace, seed: int, t0: float) -> int:
     """``pbds bench robustness``: the stress suite and the Panda perturbations; prints the
-    per-class tables and writes them into BENCHMARKS.md between the section's markers."""
+    per-class tables and, with ``--markdown PATH`` only, rewrites that file's robustness
+    section between its markers (no documentation file is written otherwise)."""
     per = args.per_class if args.per_class is not None else (2 if args.quick else None)
     if per is not None and per < 1:
         raise CLIError(f"--per-class must be >= 1, got {per}")
@@ -154,15 +222,13 @@ def _bench_robustness(args: argparse.Namespace, t0: float) -> int:
     if panda is not None and panda < 0:
         raise CLIError(f"--panda must be >= 0, got {panda}")
     md = args.markdown
-    if md is None and not args.quick and per is None and Path(DEFAULT_BENCHMARKS).is_file():
-        md = DEFAULT_BENCHMARKS  # the full run records itself; partial runs only on request
     if md is not None:
         from pbds.bench.robustness import MARK_BEGIN, MARK_END
 
-        path = Path(md)
+        path = _out_file(md, "--markdown", ".md")
         if not path.is_file():
             raise CLIError(f"--markdown: no such file {md!r}")
-        if not os.access(path, os.W_OK):
+        if not os.access(path, os.R_OK | os.W_OK):
             raise CLIError(f"--markdown: cannot write to {md!r}")
         text = path.read_text()
         if text.count(MARK_BEGIN) != 1 or text.count(MARK_END) != 1:
@@ -171,12 +237,12 @@ def _bench_robustness(args: argparse.Namespace, t0: float) -> int:
     from pbds.bench import panda_robustness, robustness
 
     _progress("stress suite: generating and rolling out the scenes")
-    result = robustness.run(out, seed=args.seed, n_per_class=per)
+    result = robustness.run(out, seed=seed, n_per_class=per)
     panda_result = None
     if panda != 0:
         _progress("Panda mug scene under perturbations")
         counts = None if panda is None else (panda,) * len(panda_robustness.CLASSES)
-        panda_result = panda_robustness.run(args.seed, counts)
+        panda_result = panda_robustness.run(seed, counts)
     command = "pbds bench robustness " + " ".join(args.argv_tail)
     section = robustness.markdown_section(result, panda_result, command.strip())
     print(section)
@@ -187,9 +253,6 @@ def _bench_robustness(args: argparse.Namespace, t0: float) -> int:
         print(f"  {f}")
     print(f"({time.perf_counter() - t0:.1f} s)")
     return 0
-
-
-DEFAULT_BENCHMARKS = "docs/BENCHMARKS.md"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -225,18 +288,20 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="run a demo and write its figures")
     d.add_argument("name", metavar="NAME", help=f"one of: {', '.join(DEMOS)}")
     d.add_argument("--out", default="outputs", help="output directory (default: outputs)")
-    d.add_argument("--scenario", type=int, default=5, help="mug scenario 1..5 (default 5)")
-    d.add_argument("--sim", default=None, metavar="ENGINE", help="run in a simulator: mujoco")
-    d.add_argument("--video", default=None, metavar="PATH", help="MP4 of the simulated run")
-    d.add_argument("--rate", type=float, default=1000.0, help="control rate in Hz (--sim)")
+    d.add_argument("--scenario", type=int, default=None, help="mug: scenario 1..5 (default 5)")
+    d.add_argument("--sim", default=None, metavar="ENGINE", help="mug: run in a simulator: mujoco")
+    d.add_argument("--video", default=None, metavar="PATH", help="--sim: MP4 of the simulated run")
+    d.add_argument(
+        "--rate", type=float, default=None, help="--sim: control rate in Hz (default 1000)"
+    )
     d.set_defaults(func=cmd_demo)
 
     b = sub.add_parser("bench", help="run a benchmark (default: perf)")
     b.add_argument("what", nargs="?", metavar="WHAT", help=f"one of: {', '.join(BENCHES)}")
     b.add_argument("--quick", action="store_true", help="a short run (used by the tests)")
-    b.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
+    b.add_argument("--json", default=None, metavar="PATH", help="perf: write the results as JSON")
     b.add_argument("--scenes", type=int, default=None, help="minima: number of random scenes")
-    b.add_argument("--seed", type=int, default=0, help="random seed")
+    b.add_argument("--seed", type=int, default=None, help="minima, robustness: seed (default 0)")
     b.add_argument("--out", default="outputs/bench", help="output directory for files")
     b.add_argument(
         "--per-class",
@@ -256,14 +321,52 @@ def build_parser() -> argparse.ArgumentParser:
         "--markdown",
         default=None,
         metavar="PATH",
-        help="robustness: BENCHMARKS.md whose robustness section to rewrite (default: "
-        f"{DEFAULT_BENCHMARKS} for a full run, when it exists)",
+        help="robustness: a BENCHMARKS.md whose robustness section to rewrite (without it "
+        "no documentation file is written)",
     )
     b.set_defaults(func=cmd_bench)
     return p
 
 
+class _Interrupt:
+    """SIGINT while a command runs: the first raises KeyboardInterrupt where Python is (so
+    ``pbds.files.atomic_path`` removes its partial file) and is remembered, since a library
+    interrupted mid-call may turn it into another exception; a second one exits at once."""
+
+    def __init__(self) -> None:
+        self.seen = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        if self.seen:
+            _exit_interrupted()
+        self.seen = True
+        raise KeyboardInterrupt
+
+    def caused(self, e: BaseException) -> bool:
+        """Whether e is the interrupt, or was raised while handling it."""
+        chain: BaseException | None = e
+        while chain is not None:
+            if isinstance(chain, KeyboardInterrupt):
+                return True
+            chain = chain.__context__
+        return self.seen
+
+
+def _exit_interrupted() -> None:
+    """``pbds: interrupted`` and exit status 130 without the interpreter's teardown (JAX's
+    and XLA's threads, caught mid-computation, may crash it)."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    with contextlib.suppress(Exception):
+        os.write(2, b"pbds: interrupted\n")
+    os._exit(130)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; ``argv`` None means ``sys.argv[1:]`` (the program itself: then
+    an interrupt exits the process with status 130 at once)."""
+    program = argv is None
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
@@ -272,21 +375,34 @@ def main(argv: list[str] | None = None) -> int:
         from pbds import progress
 
         progress.set_enabled(False)
+    interrupt = _Interrupt()
+    previous = None
+    if program and threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, interrupt)
     try:
         if args.pin_cpu:
             from pbds import realtime
 
             realtime.pin_cpu()
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("pbds: interrupted", file=sys.stderr)
-        return 130
-    except Exception as e:  # one clear line unless --debug
+    except BaseException as e:
+        if isinstance(e, SystemExit):
+            raise
+        if interrupt.caused(e):
+            if program:
+                _exit_interrupted()
+            print("pbds: interrupted", file=sys.stderr)
+            return 130
+        if not isinstance(e, Exception):
+            raise
         if args.debug or os.environ.get("PBDS_DEBUG"):
             raise
         kind = "" if isinstance(e, CLIError) else f"{type(e).__name__}: "
         print(f"pbds: error: {kind}{e}".splitlines()[0], file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ __all__ = [
     "IllPosedPolicyError",
     "NonFiniteError",
     "OffManifoldError",
+    "OutputError",
     "PBDSError",
     "ShapeError",
 ]
@@ -44,3 +45,7 @@ class ConstraintViolationError(PBDSError, ValueError):
 
 class ConfigurationError(PBDSError, RuntimeError):
     """A setting that cannot take effect now (e.g. pinning after JAX's CPU runtime started)."""
+
+
+class OutputError(PBDSError, OSError):
+    """An output file or folder cannot be written safely (missing, read-only, a link, ...)."""

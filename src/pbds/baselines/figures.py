@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from pbds.files import atomic_path
+
 __all__ = ["SCHEME_COLOURS", "consistency_figure", "consistency_figures"]
 
 SCHEME_COLOURS = {"south": "tab:red", "north": "tab:blue", "switch": "tab:purple"}
@@ -37,7 +39,6 @@ def consistency_figure(
     """Plot one ``pbds.baselines.consistency`` result to ``path`` (PNG)."""
     plt = _pyplot()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(6.4, 6.4), dpi=120)
     ax = fig.add_subplot(projection="3d")
     u, v = np.mgrid[0 : 2 * np.pi : 60j, 0 : np.pi : 30j]
@@ -93,7 +94,8 @@ def consistency_figure(
     )
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
     plt.close(fig)
     return path
 

@@ -43,6 +43,7 @@ from pbds import manifolds, maps, tasks
 from pbds.baselines import APF, RMPflow
 from pbds.bench._json import jsonable as _jsonable
 from pbds.bench.scenes2d import Scene2D, classic_traps, random_scenes
+from pbds.files import atomic_path
 from pbds.policy import Policy
 from pbds.rollout import rollout_policies
 
@@ -276,11 +277,10 @@ def run(
     }
     if out_dir is not None:
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
         png = plot_examples(scenes, paths, records, out / "minima.png")
         result["files"] = {"json": str(out / "minima.json"), "png": str(png)}
-        with open(out / "minima.json", "w") as fh:
-            json.dump(_jsonable(result), fh, indent=1)
+        with atomic_path(out / "minima.json") as tmp:
+            tmp.write_text(json.dumps(_jsonable(result), indent=1))
     return result
 
 
@@ -424,6 +424,7 @@ def plot_examples(
     )
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
     path = Path(path)
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
     plt.close(fig)
     return path

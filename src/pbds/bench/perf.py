@@ -25,6 +25,7 @@ import numpy as np
 import pbds
 from pbds import manifolds, maps, tasks
 from pbds.bench.reference import NumpyPlanarPBDS, NumpyPlanarRMPflow, NumpySphereAttractor
+from pbds.files import atomic_path
 from pbds.policy import jit
 
 __all__ = ["format_table", "run", "time_calls"]
@@ -337,8 +338,8 @@ def _scaling_plot(res: dict[str, Any], path: Path) -> Path:
     a2.set_ylabel("time [us]")
     a2.legend()
     a2.grid(True, which="both", alpha=0.3)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
     return path
 
 
@@ -386,8 +387,8 @@ def run(
         "quick": quick,
     }
     if json_path:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(result, indent=2, default=float))
+        with atomic_path(json_path) as tmp:
+            tmp.write_text(json.dumps(result, indent=2, default=float))
     return result
 
 

@@ -51,6 +51,7 @@ from pbds import safe
 from pbds.bench import stress_scenes as ss
 from pbds.bench._json import jsonable as _jsonable
 from pbds.energy import embedding_lyapunov
+from pbds.files import atomic_path
 from pbds.rollout import _rollout_core
 
 __all__ = [
@@ -66,7 +67,10 @@ __all__ = [
     "write_markdown_section",
 ]
 
-MARK_BEGIN = "<!-- robustness:begin (written by `pbds bench robustness`; edits are overwritten) -->"
+MARK_BEGIN = (
+    "<!-- robustness:begin (written by `pbds bench robustness --markdown PATH`; "
+    "edits are overwritten) -->"
+)
 MARK_END = "<!-- robustness:end -->"
 
 CONFIGURATIONS = ("recommended", "fixed-step", "paper")
@@ -356,10 +360,10 @@ def run(
     }
     if out_dir is not None:
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "robustness.md").write_text(format_table(result) + "\n")
-        with open(out / "robustness.json", "w") as fh:
-            json.dump(_jsonable(result), fh, indent=1)
+        with atomic_path(out / "robustness.md") as tmp:
+            tmp.write_text(format_table(result) + "\n")
+        with atomic_path(out / "robustness.json") as tmp:
+            tmp.write_text(json.dumps(_jsonable(result), indent=1))
         result["files"] = {"json": str(out / "robustness.json"), "md": str(out / "robustness.md")}
     return result
 
@@ -463,4 +467,5 @@ def write_markdown_section(path: str | Path, text: str) -> None:
             f"{str(p)!r} has no single '{MARK_BEGIN[:24]}...' / '{MARK_END}' marker pair"
         )
     new = content[: i + len(MARK_BEGIN)] + "\n" + text.rstrip() + "\n" + content[j:]
-    p.write_text(new)
+    with atomic_path(p) as tmp:
+        tmp.write_text(new)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from pbds import progress
+from pbds.files import atomic_path
 
 __all__ = ["THRESHOLDS", "format_table", "run"]
 
@@ -53,7 +54,6 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
     from pbds import scenes
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     bar = progress.bar(4 if page else 3, f"mug scenario {scenario}")
     bar.stage("build, compile, roll out")
@@ -65,17 +65,18 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
     figures = scene.evaluate(traj)
     stem = f"mug_scenario{scenario}"
     npz = out / f"{stem}.npz"
-    np.savez(
-        npz,
-        t=traj.t,
-        q=traj.x,
-        qd=traj.v,
-        qdd=traj.a,
-        mode=traj.mode,
-        azimuth=traj.azimuth,
-        mug=traj.mug,
-        **{k: v for k, v in series.items() if k not in ("t", "mode")},
-    )
+    with atomic_path(npz) as tmp:
+        np.savez(
+            tmp,
+            t=traj.t,
+            q=traj.x,
+            qd=traj.v,
+            qdd=traj.a,
+            mode=traj.mode,
+            azimuth=traj.azimuth,
+            mug=traj.mug,
+            **{k: v for k, v in series.items() if k not in ("t", "mode")},
+        )
     bar.stage("plot")
     files = [str(npz), str(_plot(series, out / f"{stem}.png", scenario, figures))]
     if page:

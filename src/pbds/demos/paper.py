@@ -16,6 +16,7 @@ import numpy as np
 
 import pbds
 from pbds import manifolds, maps, progress, tasks
+from pbds.files import atomic_path
 from pbds.manifolds import so3_exp
 
 __all__ = ["format_table", "run_consistency", "run_planar", "run_so3", "run_sphere"]
@@ -103,7 +104,8 @@ def run_sphere(out_dir: str | Path, n: int = 50) -> dict[str, Any]:
     )
     clearance = np.linalg.norm(traj.x[:, :, None] - centres, axis=-1) - radii
     final = np.linalg.norm(traj.x[:, -1] - GOAL, axis=1)
-    np.savez(out / "sphere_fan.npz", t=traj.t[0], x=traj.x, v=traj.v)
+    with atomic_path(out / "sphere_fan.npz") as tmp:
+        np.savez(tmp, t=traj.t[0], x=traj.x, v=traj.v)
     bar.stage("3D page")
     page = _sphere_page(out / "sphere_fan.html", traj.t[0], traj.x, centres, radii)
     bar.close()

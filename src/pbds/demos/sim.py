@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from pbds.files import atomic_path
+
 # Acceptance of the simulated run (issue 8): looser than the kinematic scene's 5 mm / 10 deg.
 SIM_RIM_TOL = 0.01  # m
 SIM_ANGLE_TOL = 15.0  # deg
@@ -269,28 +271,28 @@ def run(
     rec = result["record"]
     files: dict[str, str] = {}
     if out_dir:
-        os.makedirs(out_dir, exist_ok=True)
         npz = os.path.join(out_dir, f"sim_scenario{int(scenario)}.npz")
-        np.savez_compressed(
-            npz,
-            t=rec.t_all,
-            q=rec.q,
-            qd=rec.qd,
-            qdd_cmd=rec.qdd_cmd,
-            qdd_real=rec.qdd_real,
-            tau=rec.tau,
-            tau_compensation=rec.tau_compensation,
-            tau_motor=rec.tau_motor,
-            policy_time=rec.policy_time,
-            step_time=rec.step_time,
-            policy_cpu=rec.policy_cpu,
-            step_cpu=rec.step_cpu,
-            mug=rec.mug,
-            contacts_obstacle=rec.contacts_obstacle,
-            contacts_self=rec.contacts_self,
-            clearance=rec.clearance,
-            limit_active=rec.limit_active,
-        )
+        with atomic_path(npz) as tmp:
+            np.savez_compressed(
+                tmp,
+                t=rec.t_all,
+                q=rec.q,
+                qd=rec.qd,
+                qdd_cmd=rec.qdd_cmd,
+                qdd_real=rec.qdd_real,
+                tau=rec.tau,
+                tau_compensation=rec.tau_compensation,
+                tau_motor=rec.tau_motor,
+                policy_time=rec.policy_time,
+                step_time=rec.step_time,
+                policy_cpu=rec.policy_cpu,
+                step_cpu=rec.step_cpu,
+                mug=rec.mug,
+                contacts_obstacle=rec.contacts_obstacle,
+                contacts_self=rec.contacts_self,
+                clearance=rec.clearance,
+                limit_active=rec.limit_active,
+            )
         files["record"] = npz
     if video:
         from pbds.sim.render import render_video
@@ -302,8 +304,8 @@ def run(
     if out_dir:
         js = os.path.join(out_dir, f"sim_scenario{int(scenario)}.json")
         files["summary"] = js
-        with open(js, "w") as f:
-            json.dump(to_json(result), f, indent=2)
+        with atomic_path(js) as tmp:
+            tmp.write_text(json.dumps(to_json(result), indent=2))
     if verbose:
         print(format_table(result))
     return result

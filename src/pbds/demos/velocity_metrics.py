@@ -37,6 +37,7 @@ import numpy as np
 import pbds
 from pbds import manifolds, maps, tasks
 from pbds._pytree import pytree, static
+from pbds.files import atomic_path
 from pbds.tangent import TangentPolicy, TangentTask, VelocityBarrierMetric
 from pbds.tasks.components import LinearDamping, Potential, Weight
 
@@ -272,7 +273,6 @@ def _figure(p: Params, res: dict[str, Any], out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
     colors = {"tangent": "#d62728", "base": "#1f77b4"}
     names = {
         "tangent": "velocity-barrier metric (tangent bundle)",
@@ -320,7 +320,8 @@ def _figure(p: Params, res: dict[str, Any], out: Path) -> Path:
     fig.suptitle("Sec. IV-B: velocity limit by a velocity-dependent metric vs. a toggled weight")
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     path = out / "velocity_metrics.png"
-    fig.savefig(path, dpi=130)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
     plt.close(fig)
     return path
 

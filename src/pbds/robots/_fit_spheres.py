@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from pbds.files import atomic_path
+
 # Our body name -> MuJoCo body name in the model built by load_mujoco_panda (finger names are
 # swapped in the dm_robotics model: its "leftfinger" sits at -y of the hand).
 MJ_BODY = {
@@ -299,8 +301,8 @@ def _write(spheres: dict[str, np.ndarray], pairs: np.ndarray, path: str) -> None
     for k in range(0, len(pairs), 8):
         lines.append("    " + " ".join(f"({i}, {j})," for i, j in pairs[k : k + 8]))
     lines += [")", "# fmt: on", ""]
-    with open(path, "w") as f:
-        f.write("\n".join(lines))
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines))
 
 
 def main() -> None:

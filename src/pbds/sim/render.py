@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from pbds import progress
+from pbds.files import atomic_path
 from pbds.sim.loop import SimRecord
 from pbds.sim.model import SimModel
 
@@ -243,25 +244,25 @@ def write_mp4(frames: Any, path: str, fps: float = 30.0, crf: int = 23) -> str:
     h, w = first.shape[:2]
     if h % 2 or w % 2:
         raise ValueError(f"frame size must be even for yuv420p, got {w}x{h}")
-    os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
-    cmd = [
-        exe, "-y", "-loglevel", "error",
-        "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "-",
-        "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", str(crf),
-        "-movflags", "+faststart", path,
-    ]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert proc.stdin is not None
-    try:
-        proc.stdin.write(np.ascontiguousarray(first).tobytes())
-        for f in it:
-            proc.stdin.write(np.ascontiguousarray(f).tobytes())
-    finally:
-        proc.stdin.close()
-        err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
-        rc = proc.wait()
-    if rc != 0:
-        raise RuntimeError(f"ffmpeg failed ({rc}): {err.strip()}")
+    with atomic_path(path) as tmp:
+        cmd = [
+            exe, "-y", "-loglevel", "error",
+            "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", f"{fps}", "-i", "-",
+            "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", str(crf),
+            "-movflags", "+faststart", str(tmp),
+        ]  # fmt: skip
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        assert proc.stdin is not None
+        try:
+            proc.stdin.write(np.ascontiguousarray(first).tobytes())
+            for f in it:
+                proc.stdin.write(np.ascontiguousarray(f).tobytes())
+        finally:
+            proc.stdin.close()
+            err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+            rc = proc.wait()
+        if rc != 0:
+            raise RuntimeError(f"ffmpeg failed ({rc}): {err.strip()}")
     return path
 
 
@@ -302,5 +303,6 @@ def render_video(
     if snapshot and last:
         import matplotlib.image
 
-        matplotlib.image.imsave(snapshot, last[0])
+        with atomic_path(snapshot) as tmp:
+            matplotlib.image.imsave(tmp, last[0], format="png")
     return path

@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from pbds.files import atomic_path
 from pbds.viz._style import (  # noqa: F401  (re-exported)
     GOAL_COLOR,
     OBSTACLE_COLOR,
@@ -42,8 +43,8 @@ def save_png(fig: Figure, path: str | Path, dpi: int = DPI) -> Path:
     and pixel sizes are predictable.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, format="png", metadata=PNG_METADATA)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png", metadata=PNG_METADATA)
     return path
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from pbds.files import atomic_path
 from pbds.viz import _webpage
 
 
@@ -137,8 +138,8 @@ def write_page(
     text = text[:head] + status + text[head:]
     text = text.replace("<title>Viser</title>", f"<title>{_escape(title)}</title>", 1)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return path
 
 

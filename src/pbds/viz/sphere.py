@@ -17,6 +17,7 @@ from matplotlib.colors import Normalize
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from pbds.files import atomic_path
 from pbds.viz._common import (
     GOAL_COLOR,
     OBSTACLE_COLOR,
@@ -283,9 +284,8 @@ def plot_sphere_fan(
         )
         ends = np.unique(np.linspace(1, N, n_frames).round().astype(int))
         gif = Path(path_gif)
-        gif.parent.mkdir(parents=True, exist_ok=True)
         writer = PillowWriter(fps=fps)
-        with writer.saving(fig, str(gif), dpi=75):
+        with atomic_path(gif) as tmp, writer.saving(fig, str(tmp), dpi=75):
             for k in ends:
                 for b in range(B):
                     f, bk = _split(x[b, :k], eye)

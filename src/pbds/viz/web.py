@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from pbds.files import atomic_path
 from pbds.viz import _geom, _style, _webpage
 
 __all__ = [
@@ -519,8 +520,8 @@ def scene_page(
         return _viser.write_page(path, t[keep], raw, str(title), cam, grid_spec)
     blob = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(_webpage.page(html.escape(str(title)), blob), encoding="utf-8")
+    with atomic_path(path) as tmp:
+        tmp.write_text(_webpage.page(html.escape(str(title)), blob), encoding="utf-8")
     return path
 
 

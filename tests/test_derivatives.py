@@ -78,18 +78,81 @@ def test_pulled_back_round_metric_geodesic_matches_generic():
         )
 
 
-def test_xi_sign_gives_geodesics():
-    """With only the round-metric damping task at zero gain, the policy is the geodesic flow:
-    in R^3 the acceleration is -|v|^2 x (great circles). The printed sign of eq. 8 would not."""
-    S2 = manifolds.Sphere(2)
-    policy = pbds.Policy(S2, [tasks.Damping(maps.Identity(S2), gain=0.0)])
+def _sphere_state():
     x = np.array([0.3, -0.5, 0.8])
     x /= np.linalg.norm(x)
     v = np.array([1.0, 0.4, -0.2])
     v -= (v @ x) * x
+    return x, v
+
+
+def test_extrinsic_round_metric_gives_geodesics():
+    """Automatic task chart: the round-metric damping task takes the extrinsic shortcut
+    (``Task.extrinsic``, no Christoffel term), so this checks that shortcut, not the sign of
+    Xi (``test_xi_sign_gives_geodesics`` does)."""
+    S2 = manifolds.Sphere(2)
+    task = tasks.Damping(maps.Identity(S2), gain=0.0)
+    assert task.extrinsic
+    policy = pbds.Policy(S2, [task])
+    x, v = _sphere_state()
     for chart in ("north", "south"):
         a = policy.acceleration(x, v, chart=chart)
         np.testing.assert_allclose(a, -(v @ v) * x, atol=1e-12)
+
+
+@pytest.mark.parametrize("task_chart", [0, 1], ids=["task_north", "task_south"])
+@pytest.mark.parametrize("robot_chart", ["north", "south"])
+def test_xi_sign_gives_geodesics(robot_chart, task_chart):
+    """The sign of Xi (eq. 8, derived form -(Jdot + Xi) qd): with only the round-metric task
+    on S^2 and no forces, forced through a stereographic chart of the task (``task_charts``,
+    so ``Task.terms`` and its Christoffel term Gamma(ydot, ydot) are used, not the extrinsic
+    shortcut), the policy is the geodesic flow: a great circle, a = -|v|^2 x in R^3. With
+    eq. 8's printed sign (+Gamma) the result depends on the task chart and misses -|v|^2 x by
+    up to 6.3 (task chart north) and 0.66 (south) here, measured by flipping the source."""
+    S2 = manifolds.Sphere(2)
+    policy = pbds.Policy(S2, [tasks.Damping(maps.Identity(S2), gain=0.0)])
+    x, v = _sphere_state()
+    # the chart path's Christoffel term is far from zero here, so a sign error shows
+    y, ydot = S2.tangent_to_chart(task_chart, jnp.asarray(x), jnp.asarray(v))
+    gamma = policy.tasks[0]._chart_metric(task_chart)[2](y, ydot)
+    assert np.linalg.norm(np.asarray(gamma)) > 0.1
+    a = policy.acceleration(x, v, chart=robot_chart, task_charts=(task_chart,))
+    np.testing.assert_allclose(a, -(v @ v) * x, atol=1e-12)
+
+
+def polar_metric(y):
+    """The Euclidean metric of the plane in polar coordinates y = (r, theta)."""
+    return jnp.diag(jnp.array([1.0, y[0] ** 2]))
+
+
+def test_xi_sign_polar_metric_gives_straight_lines():
+    """The sign of Xi with a non-constant metric (Christoffel symbols by autodiff,
+    ``geodesic_term``): on R^2 with coordinates q = (r, theta) and the task metric
+    diag(1, r^2), the geodesics are straight lines of the plane, so with no forces qdd must be
+    the second derivative of (|p + t u|, atan2) along a Cartesian straight line p + t u,
+    computed here without any Christoffel symbol (r'' = r theta'^2, theta'' = -2 r' theta' / r).
+    The printed sign of eq. 8 gives exactly -qdd.
+    """
+    R2 = manifolds.Euclidean(2)
+    task = tasks.Task(maps.Identity(R2), metric=polar_metric)
+    assert not task.extrinsic
+    policy = pbds.Policy(R2, [task])
+    q = np.array([1.3, 0.4])
+    qd = np.array([-0.7, 0.9])
+    p = q[0] * np.array([np.cos(q[1]), np.sin(q[1])])
+    u = qd[0] * np.array([np.cos(q[1]), np.sin(q[1])]) + q[0] * qd[1] * np.array(
+        [-np.sin(q[1]), np.cos(q[1])]
+    )
+
+    def polar_along_line(t):
+        z = jnp.asarray(p) + t * jnp.asarray(u)
+        return jnp.stack([jnp.linalg.norm(z), jnp.arctan2(z[1], z[0])])
+
+    velocity = lambda t: jax.jvp(polar_along_line, (t,), (1.0,))[1]  # noqa: E731
+    np.testing.assert_allclose(np.asarray(velocity(0.0)), qd, rtol=1e-14)
+    expected = np.asarray(jax.jvp(velocity, (0.0,), (1.0,))[1])
+    np.testing.assert_allclose(expected, [q[0] * qd[1] ** 2, -2 * qd[0] * qd[1] / q[0]], rtol=1e-14)
+    np.testing.assert_allclose(policy.acceleration(q, qd), expected, rtol=1e-12)
 
 
 def _fd_jdot(f, q, qd, h=1e-6):

@@ -16,6 +16,7 @@ import pytest
 import pbds
 from pbds import realtime
 from pbds.maps.arm_jacobian import ArmJacobian
+from pbds.maps.jacobian import Dense, Identity
 from pbds.maps.robot import (
     ArmKinematics,
     SphereBoxDistances,
@@ -41,7 +42,7 @@ def _states(robot, n, seed=0):
 def test_screw_jacobian_and_jet_equal_autodiff(panda):
     kin = ArmKinematics(panda)
     ref = ArmKinematics(panda, analytic=False)
-    struct = jax.jit(lambda q, qd, k: kin.structured_jet((q, qd, k, None)))
+    struct = jax.jit(lambda q, qd, k: kin.jet((q, qd, k, Identity(7))))
     auto = jax.jit(lambda q, qd, k: push_jet(ref, (q, qd, k, jnp.eye(7))))
     rng = np.random.default_rng(1)
     for q, qd in _states(panda, 4):
@@ -56,9 +57,11 @@ def test_screw_jacobian_and_jet_equal_autodiff(panda):
         rates = jnp.asarray(rng.normal(size=7))
         np.testing.assert_allclose(J.apply(rates), J_r @ rates, atol=1e-12)
         # the dense jet and a non-identity incoming Jacobian (the chain rule)
-        np.testing.assert_allclose(kin.jet((q, qd, k_in, None))[3], J_r, atol=1e-12)
+        np.testing.assert_allclose(kin.jet((q, qd, k_in, Identity(7)))[3].dense(), J_r, atol=1e-12)
         A = jnp.asarray(rng.normal(size=(7, 3)))
-        got = kin.jet((q, A @ qd[:3], k_in, A))
+        got = kin.jet((q, A @ qd[:3], k_in, Dense(A)))
+        assert isinstance(got[3], Dense)  # the chain rule makes it dense
+        got = (*got[:3], got[3].dense())
         want = push_jet(ref, (q, A @ qd[:3], k_in, A))
         for a, b in zip(got, want, strict=True):
             np.testing.assert_allclose(a, b, atol=1e-11)
@@ -69,17 +72,25 @@ def test_point_and_pair_rows_equal_dense_rows(panda):
     rng = np.random.default_rng(2)
     S = kin.layout.num_spheres
     for q, qd in _states(panda, 3, seed=3):
-        y, _, _, J = kin.structured_jet((q, qd, jnp.zeros(7), None))
+        y, _, _, J = kin.jet((q, qd, jnp.zeros(7), Identity(7)))
         Jd = np.asarray(J.dense())[: 3 * S].reshape(S, 3, 7)
         c = np.asarray(y)[: 3 * S].reshape(S, 3)
         idx = rng.integers(0, S, 20)
         g = rng.normal(size=(20, 3))
         np.testing.assert_allclose(
-            J.point_rows(idx, jnp.asarray(g)), np.einsum("ka,kam->km", g, Jd[idx]), atol=1e-12
+            J.block_rows(idx, jnp.asarray(g), jnp.asarray(c[idx])),
+            np.einsum("ka,kam->km", g, Jd[idx]),
+            atol=1e-12,
+        )
+        # the generic rows of any Jacobian (the protocol's default on the dense matrix)
+        np.testing.assert_allclose(
+            Dense(J.dense()).block_rows(idx, jnp.asarray(g), None),
+            np.einsum("ka,kam->km", g, Jd[idx]),
+            atol=1e-12,
         )
         ia, ib = rng.integers(0, S, 20), rng.integers(0, S, 20)
         e = c[ia] - c[ib]  # rows along the pair's own direction (a distance gradient)
-        rows = J.pair_rows(ia, ib, jnp.asarray(e), jnp.asarray(c[ia]))
+        rows = J.block_pair_rows(ia, ib, jnp.asarray(e), jnp.asarray(c[ia]), jnp.asarray(c[ib]))
         want = np.einsum("ka,kam->km", e, Jd[ia] - Jd[ib])
         np.testing.assert_allclose(rows, want, atol=1e-12)
 
@@ -100,10 +111,11 @@ def test_families_give_the_same_jet_from_either_jacobian(panda):
         SpherePairDistances(L, sph[:-1], sph[1:], r[sph[:-1]] + r[sph[1:]]),
     ]
     for q, qd in _states(panda, 3, seed=5):
-        jet_s = kin.structured_jet((q, qd, jnp.zeros(7), None))
-        jet_d = (*jet_s[:3], jet_s[3].dense())
+        jet_s = kin.jet((q, qd, jnp.zeros(7), Identity(7)))
+        jet_d = (*jet_s[:3], Dense(jet_s[3].dense()))
         for f in fams:
-            for a, b in zip(f.jet(jet_s), f.jet(jet_d), strict=True):
+            got, want = f.jet(jet_s), f.jet(jet_d)
+            for a, b in zip((*got[:3], got[3].dense()), (*want[:3], want[3].dense()), strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
 
 

@@ -13,10 +13,10 @@ import pytest
 import pbds
 from pbds import geometry
 from pbds.errors import DomainError, NonFiniteError, PBDSError, ShapeError
+from pbds.maps.jacobian import Dense, Identity
 from pbds.maps.robot import ArmKinematics
 from pbds.policy import push_jet
 from pbds.scenes import MugState, mug_grasp, scene_boxes
-from pbds.scenes.fast_tree import fast_terms
 from pbds.scenes.mug_tasks import flatten_policy, set_inputs
 
 mg = sys.modules["pbds.scenes.mug_grasp"]
@@ -76,10 +76,20 @@ def _qdd(P, r):
     return np.linalg.solve(np.asarray(P), np.asarray(r))
 
 
-def test_tree_flat_and_fast_evaluations_agree(scene5):
+def test_tree_flat_and_shared_jet_evaluations_agree(scene5):
+    """The tree, the flat policy (every map composed to the root, pushed by nested forward
+    mode) and the tree evaluated with the kinematics jet handed in (the scene's call) agree.
+    The engine also equalled the deleted hand-fused evaluator (scenes/fast_tree.py) bit for
+    bit on the mug scenes' calls before it was removed (see CHANGELOG)."""
     base = scene5._core.policy
     tree_fn = jax.jit(lambda pol, q, qd: pol.chart_terms(0, q, qd))  # also the flat policy
-    fast_fn = jax.jit(lambda pol, q, qd: fast_terms(pol, q, qd))
+    node = base.children[-1]
+
+    def shared(pol, q, qd):
+        kin = node.map.jet((q, qd, jnp.zeros_like(q), Identity(7)))
+        return pol.chart_terms(0, q, qd, pushed={node.name: kin})
+
+    fast_fn = jax.jit(shared)
     for q, qd, p, v, mode in _states(scene5, 4, seed=3):
         az = jnp.asarray([np.cos(1.0 + mode), np.sin(1.0 + mode)])
         pol = set_inputs(base, jnp.asarray(p), jnp.asarray(mode), az, jnp.asarray(v))
@@ -94,15 +104,19 @@ def test_tree_flat_and_fast_evaluations_agree(scene5):
         assert np.linalg.norm(a_fast - a_tree) <= 1e-10 * scale
 
 
+def _dense(jet):
+    return (*jet[:3], jet[3].dense())
+
+
 def test_analytic_jets_match_autodiff(scene5):
     robot = scene5.robot
     node = scene5.policy.children[-1]
     ref = ArmKinematics(robot, None, analytic=False)
     rng = np.random.default_rng(0)
     lo, hi = robot.joint_limits
-    kin_fn = jax.jit(lambda q, qd: node.map.jet((q, qd, jnp.zeros(7), None)))
+    kin_fn = jax.jit(lambda q, qd: _dense(node.map.jet((q, qd, jnp.zeros(7), Identity(7)))))
     ad_fn = jax.jit(lambda m, q, qd: push_jet(m, (q, qd, jnp.zeros(7), jnp.eye(7))))
-    fam_jet = jax.jit(lambda m, kin: m.jet(kin))
+    fam_jet = jax.jit(lambda m, kin: _dense(m.jet((*kin[:3], Dense(kin[3])))))
     fam_ad = jax.jit(lambda m, kin: push_jet(m, kin))
     for _ in range(3):
         q = jnp.asarray(rng.uniform(lo, hi))

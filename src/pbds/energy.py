@@ -63,7 +63,7 @@ def chart_lyapunov(policy: Any, chart: Any, q: Array, qd: Array) -> Array:
             kin, pot = _task_energy(child, jet)
             total = total + kin + pot
 
-    visit(policy.children, policy.root_jet(chart, q, qd))
+    visit(policy.children, policy.array_root_jet(chart, q, qd))
     return total
 
 

@@ -19,7 +19,8 @@ equal the flat policy, in which every task's map is composed down to the root.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import jax
@@ -34,8 +35,10 @@ from pbds.errors import (
     OffManifoldError,
     ShapeError,
 )
+from pbds.fold import Node, check_children, fold, leaves
 from pbds.manifolds import Manifold
-from pbds.maps.base import Map
+from pbds.maps.base import Map, push_jet
+from pbds.maps.jacobian import Dense, Identity
 from pbds.tasks.task import Task
 
 __all__ = [
@@ -58,14 +61,18 @@ __all__ = [
 ]
 
 Array = jax.Array
-Jet = tuple[Array, Array, Array, Array]
-"""(y, ydot, Jdot qd, J): position, velocity, second-order term and Jacobian w.r.t. q."""
+Jet = tuple[Array, Array, Array, Any]
+"""(y, ydot, Jdot qd, J): position, velocity, second-order term and Jacobian w.r.t. q (an
+array in the reference functions, a :class:`pbds.maps.jacobian.Jacobian` in the engine)."""
 
 MANIFOLD_TOL = 1e-6
 """Largest accepted distance of an input point from the manifold (and relative tangent error)."""
 
+Options = Mapping[str, Any]
 
-SEQUENTIAL_SCHEDULE = {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTIMIZED"}
+SEQUENTIAL_SCHEDULE: Options = MappingProxyType(
+    {"xla_cpu_scheduler_type": "CPU_SCHEDULER_TYPE_MEMORY_OPTIMIZED"}
+)
 """XLA's memory-optimised CPU schedule. XLA's default CPU schedule orders a program for
 concurrency and its thunk executor then runs independent kernels on several threads; a policy
 call is a few hundred kernels of a microsecond each, for which the hand-offs between threads
@@ -76,13 +83,13 @@ With it, XLA 0.10.2's CPU runtime deadlocked (every thread waiting, reproducibly
 call of 4096 Panda states x 100 tasks; never seen on single-state calls. Hence it applies to
 single-state calls only (:func:`jit`); batched calls and rollout scans use XLA's defaults."""
 
-NO_YNN_FUSION = {"xla_cpu_experimental_ynn_fusion_type": ""}
+NO_YNN_FUSION: Options = MappingProxyType({"xla_cpu_experimental_ynn_fusion_type": ""})
 """XLA 0.10's CPU backend hands some small fusions (reductions over a length-3 axis, tiny
 dots) to its YNN library; for policy calls these run slower than XLA's own loops. Measured
 on the 1024-state mug batch (same run, A/B): 137 -> 110 ms CPU time, 86 -> 70 ms wall; single
 calls: see ``CPU_COMPILE_OPTIONS``."""
 
-LOOP_EMITTERS = {"xla_cpu_use_fusion_emitters": False}
+LOOP_EMITTERS: Options = MappingProxyType({"xla_cpu_use_fusion_emitters": False})
 """XLA's CPU loop emitters instead of its newer fusion emitters: fewer, larger kernels for the
 mug scene's fusions, more time for other policies. Measured (same run, interleaved, one CPU),
 on top of ``SEQUENTIAL_SCHEDULE`` and ``NO_YNN_FUSION``: the mug-scene call 148 -> 126 us back
@@ -91,63 +98,58 @@ faster); the Panda scaling policy (a ``FunctionMap`` kinematics node) 33 -> 45 u
 332 -> 176 us at 1000 tasks (no gain there over ``NO_YNN_FUSION`` alone). Hence it is in
 ``ARM_COMPILE_OPTIONS`` and ``BATCHED_COMPILE_OPTIONS``, not in the engine's default."""
 
-CPU_COMPILE_OPTIONS: dict[str, Any] = {**SEQUENTIAL_SCHEDULE, **NO_YNN_FUSION}
-"""XLA options of the single-state calls compiled by :func:`jit` on the CPU (``clear()`` it
-before the first call of a policy to get XLA's defaults). ``NO_YNN_FUSION`` measured on the
-Panda scaling policy (same run, one CPU): 323 -> 99 us at 1000 tasks, 45 -> 42 us at 100,
-unchanged at 1; on the mug-scene call 186 -> 148 us."""
+CPU_COMPILE_OPTIONS: Options = MappingProxyType({**SEQUENTIAL_SCHEDULE, **NO_YNN_FUSION})
+"""XLA options of the single-state calls compiled by :func:`jit` on the CPU (read-only; pass
+``jit(fn, options={})`` for XLA's defaults). ``NO_YNN_FUSION`` measured on the Panda scaling
+policy (same run, one CPU): 323 -> 99 us at 1000 tasks, 45 -> 42 us at 100, unchanged at 1;
+on the mug-scene call 186 -> 148 us."""
 
-ARM_COMPILE_OPTIONS: dict[str, Any] = {**CPU_COMPILE_OPTIONS, **LOOP_EMITTERS}
+ARM_COMPILE_OPTIONS: Options = MappingProxyType({**CPU_COMPILE_OPTIONS, **LOOP_EMITTERS})
 """XLA options of the mug scene's single-state call (``scene.acceleration``): measured best
-there (see ``LOOP_EMITTERS``). A copy, not a view: ``clear()`` it too for XLA's defaults."""
+there (see ``LOOP_EMITTERS``)."""
 
-BATCHED_COMPILE_OPTIONS: dict[str, Any] = {**LOOP_EMITTERS, **NO_YNN_FUSION}
+BATCHED_COMPILE_OPTIONS: Options = MappingProxyType({**LOOP_EMITTERS, **NO_YNN_FUSION})
 """XLA options of the batched calls compiled with ``jit(fn, options=BATCHED_COMPILE_OPTIONS)``
 (the mug scene's ``batched_acceleration``; no ``SEQUENTIAL_SCHEDULE``, see there)."""
 
 
-def compile_options(options: dict[str, Any] | None = None) -> dict[str, Any]:
+def compile_options(options: Options | None = None) -> dict[str, Any]:
     """``options`` (default ``CPU_COMPILE_OPTIONS``) when there are any, the default backend
     is the CPU and this XLA accepts them, else ``{}``."""
     opts = dict(CPU_COMPILE_OPTIONS if options is None else options)
     if not opts:
         return {}
-    key = tuple(sorted(opts.items()))
-    if key not in _ACCEPTED:
-        try:
-            ok = jax.default_backend() == "cpu"
-            if ok:
-                jax.jit(lambda x: x + 1.0, compiler_options=opts).lower(1.0).compile()
-        except Exception:  # an XLA without these options: keep its defaults
-            ok = False
-        _ACCEPTED[key] = ok
-    return opts if _ACCEPTED[key] else {}
+    return opts if _accepted(tuple(sorted(opts.items()))) else {}
 
 
-_ACCEPTED: dict[tuple, bool] = {}
-
-
-def _top_level() -> bool:
-    """True outside any JAX trace (jit, vmap, grad, ...)."""
+@functools.cache
+def _accepted(items: tuple[tuple[str, Any], ...]) -> bool:
+    """Whether this backend is the CPU and its XLA compiles with the options (memoised)."""
     try:
-        from jax._src.core import trace_state_clean
-
-        return bool(trace_state_clean())
-    except Exception:  # pragma: no cover - a JAX without it: never use the options
+        if jax.default_backend() != "cpu":
+            return False
+        jax.jit(lambda x: x + 1.0, compiler_options=dict(items)).lower(1.0).compile()
+    except Exception:  # an XLA without these options: keep its defaults
         return False
+    return True
+
+
+def _traced(args: Any) -> bool:
+    """True when any argument is a tracer (the call happens inside a user's jit, vmap, ...)."""
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(args))
 
 
 class _Jit:
-    """``jax.jit(fn)`` compiled with :func:`compile_options` when called at the top level
-    (XLA options may only be given to a top-level computation); inside another trace (a
-    user's ``jit`` or ``vmap`` of it) the same function without them. The options are looked
-    up at the first top-level call, so importing pbds does not start a backend."""
+    """``jax.jit(fn)`` compiled with :func:`compile_options` at the top level (XLA options may
+    only be given to a top-level computation); inside another trace (a user's ``jit`` or
+    ``vmap`` of it) the same function without them. The options are looked up at the first
+    top-level call, so importing pbds does not start a backend."""
 
-    def __init__(self, fn: Any, kwargs: dict[str, Any], options: dict[str, Any]) -> None:
+    def __init__(self, fn: Any, kwargs: dict[str, Any], options: Options) -> None:
         # Name and docstring only: merging fn.__dict__ would copy the attributes of a wrapped
         # _Jit (e.g. under jax.vmap) over this one's.
         functools.update_wrapper(self, fn, updated=())
-        self._fn, self._kwargs, self._options = fn, kwargs, options
+        self._fn, self._kwargs, self._options = fn, kwargs, MappingProxyType(dict(options))
         self._plain = jax.jit(fn, **kwargs)
         self._fast: Any = None
 
@@ -159,19 +161,28 @@ class _Jit:
             )
         return self._fast
 
+    def _pick(self, args: Any) -> Any:
+        return self._plain if _traced(args) else self._top()
+
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        if _top_level():
-            return self._top()(*args, **kwargs)
-        return self._plain(*args, **kwargs)
+        fn = self._pick((args, kwargs))
+        if fn is self._plain:
+            return fn(*args, **kwargs)
+        try:
+            return fn(*args, **kwargs)
+        except ValueError as e:  # inside a trace that closes over concrete arguments
+            if "compiler_options" not in str(e):
+                raise
+            return self._plain(*args, **kwargs)
 
     def lower(self, *args: Any, **kwargs: Any) -> Any:
-        return (self._top() if _top_level() else self._plain).lower(*args, **kwargs)
+        return self._pick((args, kwargs)).lower(*args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._plain, name)
 
 
-def jit(fn: Any = None, *, options: dict[str, Any] | None = None, **kwargs: Any) -> Any:
+def jit(fn: Any = None, *, options: Options | None = None, **kwargs: Any) -> Any:
     """``jax.jit`` with :func:`compile_options` of ``options`` (default
     ``CPU_COMPILE_OPTIONS``, read at the first call) at the top level (see ``_Jit``); usable
     as a decorator, with or without ``jax.jit``'s keyword arguments."""
@@ -180,36 +191,10 @@ def jit(fn: Any = None, *, options: dict[str, Any] | None = None, **kwargs: Any)
     return _Jit(fn, kwargs, CPU_COMPILE_OPTIONS if options is None else options)
 
 
-def push(f: Any, jet: Any) -> Jet:
-    """Push a jet through the map f: its own closed form ``f.jet(jet)`` where it has one
-    (e.g. ``pbds.maps.robot.ArmKinematics`` and the sphere-distance families: analytic
-    kinematics instead of nested forward-mode differentiation), else :func:`push_jet`.
-    ``jet[3]`` None stands for the identity Jacobian (the root of a Euclidean robot), which
-    a closed form skips and :func:`push_jet` materialises."""
-    if hasattr(f, "jet"):
-        y, u, k, J = f.jet(jet)
-        if J is None:
-            J = jnp.eye(jnp.shape(y)[-1], dtype=jnp.result_type(y))
-        return y, u, k, J
-    y, u, k, J = jet
-    if J is None:
-        J = jnp.eye(y.shape[0], dtype=y.dtype)
-    return push_jet(f, (y, u, k, J))
-
-
-def push_jet(f: Any, jet: Jet) -> Jet:
-    """Push a jet through f by nested forward-mode differentiation (the reference form).
-
-    y' = f(y), y'dot = Df ydot, k' = Df k + D^2 f(ydot, ydot), J' = Df J.
-    """
-    y, u, k, J = jet
-
-    def f_dot(y_, u_):
-        return jax.jvp(f, (y_,), (u_,))
-
-    (y1, u1), (_, k1) = jax.jvp(f_dot, (y, u), (u, k))
-    J1 = jax.vmap(lambda t: jax.jvp(f, (y,), (t,))[1], in_axes=-1, out_axes=-1)(J)
-    return y1, u1, k1, J1
+def push(f: Map, jet: Jet) -> Jet:
+    """Push an engine jet (J a :class:`~pbds.maps.jacobian.Jacobian`) through the map f:
+    ``f.jet(jet)`` (nested forward mode unless f has a closed form)."""
+    return f.jet(jet)
 
 
 def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
@@ -240,50 +225,8 @@ def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
     return jax.lax.cond(ok, cholesky_branch, eigen_branch, None)
 
 
-@pytree
-class Node:
-    """An intermediate node of a task tree: an edge map from its parent and its children.
-
-    Intermediate coordinates are the embedding coordinates of ``map.codomain`` (no metric
-    lives there), e.g. the stacked collision-sphere centres of a robot from one kinematics
-    pass feeding many obstacle tasks.
-    """
-
-    map: Map
-    children: tuple[Any, ...]
-    name: str = static(default="node")
-
-    def __init__(self, map: Map, children: Sequence[Any], name: str = "node") -> None:
-        if map.batch is not None:
-            raise DomainError("an intermediate node's map must not be a family")
-        children = tuple(children)
-        _check_children(children, map.codomain.embed_dim, name)
-        object.__setattr__(self, "map", map)
-        object.__setattr__(self, "children", children)
-        object.__setattr__(self, "name", name)
-
-
-def _check_children(children: tuple[Any, ...], embed_dim: int, where: str) -> None:
-    if not children:
-        raise DomainError(f"{where}: the task list is empty")
-    for c in children:
-        if isinstance(c, Task):
-            c.map.check_domain(embed_dim, where)
-        elif isinstance(c, Node):
-            c.map.check_domain(embed_dim, where)
-        else:
-            raise DomainError(f"{where}: children must be Task or Node, got {type(c).__name__}")
-
-
-def _leaves(children: tuple[Any, ...]) -> list[Task]:
-    out: list[Task] = []
-    for c in children:
-        out.extend([c] if isinstance(c, Task) else _leaves(c.children))
-    return out
-
-
 def _leaf_chart_jet(task: Task, jet: Jet, chart: Any) -> tuple[Any, Jet]:
-    """Chart of N (forced or chosen at y) and the jet in that chart, for one task."""
+    """Chart of N (forced or chosen at y) and the array jet in that chart, for one task."""
     N = task.manifold
     if N.is_euclidean:
         return 0, jet
@@ -291,31 +234,86 @@ def _leaf_chart_jet(task: Task, jet: Jet, chart: Any) -> tuple[Any, Jet]:
     return c, push_jet(lambda z: N.embedding_to_chart(c, z), jet)
 
 
-def _leaf_contribution(task: Task, jet: Jet, chart: Any) -> tuple[Array, Array, Array, Array]:
-    """(J^T W J, J^T W A, kinetic, potential) summed over a task (family)."""
+def _task_terms(task: Task, jet: Jet, chart: Any) -> tuple[Array, ...]:
+    """(J (n, m), W (n, n), b (n,), kinetic, potential) of one task (not a family) from the
+    array jet of its embedding coordinates: J^T W J and J^T W b are its shares of eq. 7.
+    Extrinsic tasks (``Task.extrinsic``) without a forced chart are evaluated in embedding
+    coordinates; all others in a chart of N (b = A - Jdot qd there, eq. 8)."""
+    if task.extrinsic and chart is None:
+        x, xd, k, J = jet
+        W, b = task.extrinsic_terms(x, xd, k)
+        kin, pot = task.extrinsic_energy(x, xd)
+        return J, W, b, kin, pot
+    c, (y, u, k, J) = _leaf_chart_jet(task, jet, chart)
+    W, a = task.terms(c, y, u)
+    kin, pot = task.energy(c, y, u)
+    return J, W, a - k, kin, pot
 
-    def one(jet_):
-        if task.extrinsic and chart is None:
-            x, xd, k, J = jet_
-            P, r = task.extrinsic_terms(x, xd, k, J)
-            kin = task.metric.kinetic(x, xd)
-            pot = jnp.zeros(()) if task.potential is None else task.potential(x)
-            return P, r, kin, pot
-        c, (y, u, k, J) = _leaf_chart_jet(task, jet_, chart)
-        W, a = task.terms(c, y, u)
-        WJ = W @ J
-        kin, pot = task.energy(c, y, u)
-        return J.T @ WJ, WJ.T @ (a - k), kin, pot
 
-    y, u, k, J = push(task.map, jet)
+@pytree
+class Share:
+    """One leaf task's (or family's) share of the sums of eq. 7 and of eq. 9.
+
+    Diagonal weights give ``rows``: Jacobian rows J (R, m), weights w (R,) and targets b (R,)
+    (stacked over the whole tree into one Gram product, J^T diag(w) J and J^T diag(w) b);
+    other tasks their summed ``P`` (m, m) and ``r`` (m,). ``kinetic`` is a logarithm for
+    barrier metrics (``log_kinetic``), ``potential`` the summed potentials.
+    """
+
+    rows: tuple[Array, Array, Array] | None
+    P: Array | None
+    r: Array | None
+    kinetic: Array
+    potential: Array
+    barrier: bool = static(default=False)
+
+
+def leaf_share(task: Task, jet: Jet, chart: Any = None) -> Share:
+    """The share of ``task`` (a family: vmapped over its members) at the engine jet ``jet``
+    of its parent (J a :class:`~pbds.maps.jacobian.Jacobian`), in chart ``chart`` of N
+    (None: chosen per member)."""
+    y, u, k, Jac = task.map.jet(jet)
+    J = Jac.dense()
     if task.batch is None:
-        return one((y, u, k, J))
-    P, r, kin, pot = jax.vmap(one)((y, u, k, J))
-    if task.metric.is_barrier:
-        kin = jax.scipy.special.logsumexp(kin)
+        J, W, b, kin, pot = (a[None] for a in _task_terms(task, (y, u, k, J), chart))
     else:
-        kin = jnp.sum(kin)
-    return jnp.sum(P, 0), jnp.sum(r, 0), kin, jnp.sum(pot)
+        J, W, b, kin, pot = jax.vmap(lambda *j: _task_terms(task, j, chart))(y, u, k, J)
+    barrier = task.metric.is_barrier
+    kin = jax.scipy.special.logsumexp(kin) if barrier else jnp.sum(kin)
+    pot = jnp.sum(pot)
+    if task.diagonal_weight and (task.manifold.is_euclidean or chart is None):
+        m = J.shape[-1]
+        w = jnp.diagonal(W, axis1=-2, axis2=-1)
+        rows = (J.reshape(-1, m), w.reshape(-1), b.reshape(-1))
+        return Share(rows, None, None, kin, pot, barrier)
+    WJ = jnp.einsum("kab,kbm->kam", W, J)
+    P = jnp.einsum("kam,kan->mn", J, WJ)
+    r = jnp.einsum("kam,ka->m", WJ, b)
+    return Share(None, P, r, kin, pot, barrier)
+
+
+def sum_shares(shares: Sequence[Share], m: int) -> tuple[Array, Array, Array, Array]:
+    """(P, r, V, log_barrier): the sums of eq. 7 over the shares (the rows stacked, J laid
+    out transposed (m, R), so that XLA's dot contracts the minor axis of both operands:
+    same-run A/B on the mug call, one CPU, 117 -> 103 us), eq. 9's V over the non-barrier
+    tasks and the log of the barrier tasks' kinetic energy (-inf when there are none)."""
+    P = jnp.zeros((m, m))
+    r = jnp.zeros(m)
+    rows = [s.rows for s in shares if s.rows is not None]
+    if rows:
+        JT = jnp.concatenate([x[0].T for x in rows], axis=1)
+        w = jnp.concatenate([x[1] for x in rows])
+        b = jnp.concatenate([x[2] for x in rows])
+        wJT = JT * w
+        P, r = P + wJT @ JT.T, r + wJT @ b
+    for s in shares:
+        if s.P is not None:
+            P, r = P + s.P, r + s.r
+    V = sum((s.kinetic + s.potential for s in shares if not s.barrier), jnp.zeros(()))
+    V = V + sum((s.potential for s in shares if s.barrier), jnp.zeros(()))
+    logs = [s.kinetic for s in shares if s.barrier]
+    log_barrier = jax.scipy.special.logsumexp(jnp.stack(logs)) if logs else -jnp.inf
+    return P, r, V, jnp.asarray(log_barrier)
 
 
 class PolicyBase:
@@ -330,12 +328,20 @@ class PolicyBase:
     ill_posed_hint = "add a damping task on the whole manifold to regularise the policy"
 
     def root_jet(self, chart: Any, q: Array, qd: Array) -> Jet:
-        """The jet of the robot's embedding coordinates along (q, qd) in chart ``chart``."""
+        """The engine jet of the robot's embedding coordinates along (q, qd) in chart
+        ``chart``: the identity Jacobian for a Euclidean robot (never multiplied), the
+        chart parametrisation's otherwise."""
         m = self.manifold.dim
-        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
         if self.manifold.is_euclidean:
-            return jet
-        return push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
+            return q, qd, jnp.zeros_like(q), Identity(m)
+        jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
+        y, u, k, J = push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
+        return y, u, k, Dense(J)
+
+    def array_root_jet(self, chart: Any, q: Array, qd: Array) -> Jet:
+        """:meth:`root_jet` with its Jacobian as an (m, m) array (for :func:`push_jet`)."""
+        y, u, k, J = self.root_jet(chart, q, qd)
+        return y, u, k, J.dense()
 
     def chart_acceleration(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
         raise NotImplementedError
@@ -362,26 +368,36 @@ class PolicyBase:
 
         ``chart`` forces the robot's chart (default: the manifold's choice at x);
         ``task_charts`` forces task charts (one entry per leaf task, None for automatic).
-        Raises ShapeError / OffManifoldError / NonFiniteError on bad input,
-        IllPosedPolicyError when (A2) fails (the summed metric is singular).
+        Raises ShapeError / OffManifoldError / NonFiniteError on bad input or a non-finite
+        result (naming the task), IllPosedPolicyError when (A2) fails (the summed metric is
+        singular). The checks of the state run inside the same compiled call as the policy
+        (one dispatch): the point is projected onto M there and its distance reported.
         """
-        x, v = validate_state(self.manifold, x, v)
-        c = None if chart is None else self.manifold.chart_index(chart)
+        M = self.manifold
+        x, v = _as_state(M, x, v)
+        c = None if chart is None else M.chart_index(chart)
         tc = (
             task_charts
             if task_charts is None or isinstance(task_charts, (str, int))
             else tuple(task_charts)
         )
-        a, cond = _jit_embedding_acceleration(self, x, v, c, tc)
-        a, cond = np.asarray(a), float(cond)
+        out = np.asarray(_jit_checked_acceleration(self, x, v, c, tc))
+        d = M.embed_dim
+        a, (cond, dist, res) = out[:d], out[d:]
+        _check_on_manifold(M, x, v, dist, res)
+        if not (np.all(np.isfinite(a)) and np.isfinite(cond)):
+            raise NonFiniteError(f"non-finite acceleration at x={x}{self.nonfinite_cause(x)}")
         if not cond > self.rcond:
             raise IllPosedPolicyError(
-                f"(A2) fails at x={np.asarray(x)}: the summed metric is singular "
+                f"(A2) fails at x={x}: the summed metric is singular "
                 f"(rcond={cond:.2e}); {self.ill_posed_hint}"
             )
-        if not np.all(np.isfinite(a)):
-            raise NonFiniteError(f"non-finite acceleration at x={np.asarray(x)}")
         return a
+
+    def nonfinite_cause(self, x: np.ndarray) -> str:
+        """A clause naming what made the acceleration at x non-finite (for error messages);
+        the default knows nothing more."""
+        return ""
 
     def jit(self, chart: int | str | None = None):
         """A compiled ``(x, v) -> a`` closure for control loops (no validation)."""
@@ -396,6 +412,12 @@ class Policy(PolicyBase):
     ``tasks`` is a list of ``Task`` (a flat policy) and/or ``Node`` (a computational tree,
     Appx. B); each child's map takes the embedding coordinates of its parent. Points and
     velocities cross the public methods in embedding coordinates of M.
+
+    Evaluation (the engine): one :func:`pbds.fold.fold` over the tree pushes the jet of the
+    robot's coordinates through every node's map once (``Map.jet``: closed forms where a map
+    has one, a structured Jacobian where its children can read it) and gives each leaf's
+    :class:`Share`; diagonal-weight shares are stacked into one Gram product
+    (:func:`sum_shares`).
     """
 
     manifold: Manifold = static()
@@ -407,70 +429,90 @@ class Policy(PolicyBase):
             raise DomainError(f"Policy needs a Manifold, got {type(manifold).__name__}")
         if isinstance(tasks, (Task, Node)):
             tasks = [tasks]
+        if tasks is None or isinstance(tasks, (str, bytes)) or not isinstance(tasks, Sequence):
+            raise DomainError(
+                f"Policy needs a list of tasks (Task or Node), got {type(tasks).__name__}"
+            )
         children = tuple(tasks)
-        _check_children(children, manifold.embed_dim, f"Policy on {manifold!r}")
+        check_children(children, manifold.embed_dim, f"Policy on {manifold!r}")
+        rc = float(rcond) if isinstance(rcond, (int, float, np.floating)) else np.nan
+        if not (0.0 <= rc < 1.0):
+            raise DomainError(f"rcond must be a number in [0, 1), got {rcond!r}")
         object.__setattr__(self, "manifold", manifold)
         object.__setattr__(self, "children", children)
-        object.__setattr__(self, "rcond", float(rcond))
+        object.__setattr__(self, "rcond", rc)
 
     @property
     def tasks(self) -> list[Task]:
         """The leaf tasks, depth first."""
-        return _leaves(self.children)
+        return leaves(self.children)
 
     # -- pure, jit-able core (chart coordinates) -------------------------------------------
-    def _accumulate(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
-        leaves = self.tasks
+    def shares(
+        self,
+        chart: Any,
+        q: Array,
+        qd: Array,
+        task_charts: Any = None,
+        pushed: Mapping[str, Jet] | None = None,
+    ) -> list[Share]:
+        """Every leaf's :class:`Share` at (q, qd) in chart ``chart`` of M, depth first.
+
+        ``task_charts``: one chart per leaf task (None: automatic); ``pushed``: engine jets
+        already pushed through the maps of the nodes of these names (e.g. a kinematics jet a
+        controller computed for its own use), used instead of pushing again.
+        """
+        n = len(self.tasks)
         if task_charts is None:
-            task_charts = (None,) * len(leaves)
-        elif len(task_charts) != len(leaves):
-            raise DomainError(f"task_charts needs {len(leaves)} entries")
+            task_charts = (None,) * n
+        elif len(task_charts) != n:
+            raise DomainError(f"task_charts needs {n} entries, got {len(task_charts)}")
         charts = iter(task_charts)
-        m = self.manifold.dim
-        P = jnp.zeros((m, m))
-        r = jnp.zeros(m)
-        kin_regular = jnp.zeros(())
-        kin_barrier = []
-        pot = jnp.zeros(())
+        pushed = {} if pushed is None else pushed
 
-        def visit(children, jet):
-            nonlocal P, r, kin_regular, pot
-            for child in children:
-                if isinstance(child, Node):
-                    visit(child.children, push(child.map, jet))
-                    continue
-                dP, dr, kin, phi = _leaf_contribution(child, jet, next(charts))
-                P, r, pot = P + dP, r + dr, pot + phi
-                if child.metric.is_barrier:
-                    kin_barrier.append(kin)
-                else:
-                    kin_regular = kin_regular + kin
+        def edge(node: Node, jet: Jet) -> Jet:
+            if node.name in pushed:
+                return pushed[node.name]
+            with jax.named_scope(node.name):
+                return node.map.jet(jet)
 
-        root = self.root_jet(chart, q, qd)
-        if self.manifold.is_euclidean:  # identity Jacobian: skipped by closed-form jets
-            root = (*root[:3], None)
-        visit(self.children, root)
-        log_barrier = (
-            jax.scipy.special.logsumexp(jnp.stack(kin_barrier)) if kin_barrier else -jnp.inf
-        )
-        return P, r, kin_regular + pot, jnp.asarray(log_barrier)
+        def leaf(task: Task, jet: Jet) -> Share:
+            with jax.named_scope(task.name):  # names the task's kernels in profiles
+                return leaf_share(task, jet, next(charts))
 
-    def chart_terms(self, chart: Any, q: Array, qd: Array, task_charts: Any = None):
-        """(P, r) = (sum J^T W J, sum J^T W A) in chart ``chart`` of M."""
-        P, r, _, _ = self._accumulate(chart, q, qd, task_charts)
+        return fold(self.children, self.root_jet(chart, q, qd), edge, leaf)
+
+    def chart_terms(
+        self,
+        chart: Any,
+        q: Array,
+        qd: Array,
+        task_charts: Any = None,
+        pushed: Mapping[str, Jet] | None = None,
+    ) -> tuple[Array, Array]:
+        """(P, r) = (sum J^T W J, sum J^T W A) in chart ``chart`` of M (see :meth:`shares`)."""
+        P, r, _, _ = sum_shares(self.shares(chart, q, qd, task_charts, pushed), self.manifold.dim)
         return P, r
 
     def chart_acceleration(
         self, chart: Any, q: Array, qd: Array, task_charts: Any = None
     ) -> tuple[Array, Array]:
-        """(qdd, rcond) in chart coordinates; rcond = lambda_min / lambda_max of P."""
+        """(qdd, rcond) in chart coordinates; rcond estimates lambda_min / lambda_max of P."""
         P, r = self.chart_terms(chart, q, qd, task_charts)
         return pinv_solve(P, r)
 
     def chart_lyapunov(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
         """Eq. 9 split as (V of all non-barrier tasks, log of the barrier tasks' kinetic energy)."""
-        _, _, V, log_barrier = self._accumulate(chart, q, qd)
+        _, _, V, log_barrier = sum_shares(self.shares(chart, q, qd), self.manifold.dim)
         return V, log_barrier
+
+    def nonfinite_cause(self, x: np.ndarray) -> str:
+        """Names the first leaf task whose map value at x is non-finite, if any."""
+        vals = _jit_task_values(self, jnp.asarray(x))
+        for task, val in zip(self.tasks, vals, strict=True):
+            if not np.all(np.isfinite(np.asarray(val))):
+                return f": task {task.name!r} ({type(task.map).__name__}) maps it to {val}"
+        return ": every task's value is finite there (a metric, force or weight is not)"
 
     # -- validated public API --------------------------------------------------------------
     def lyapunov(self, x: Any, v: Any, chart: int | str | None = None) -> tuple[float, float]:
@@ -489,8 +531,13 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
 
 
 @jit(static_argnums=(3, 4))
-def _jit_embedding_acceleration(policy: PolicyBase, x, v, chart, task_charts):
-    return policy.embedding_acceleration(x, v, chart, task_charts)
+def _jit_checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
+    """(a, rcond, distance of x from M, relative tangent error of v) in one vector: the
+    state is projected onto M (and v onto its tangent space) before the policy runs."""
+    M = policy.manifold
+    xp, vp, dist, res = _project_state(M, x, v)
+    a, cond = policy.embedding_acceleration(xp, vp, chart, task_charts)
+    return jnp.concatenate([a, jnp.stack([cond, dist, res])])
 
 
 @jit
@@ -498,20 +545,49 @@ def _jit_lyapunov(policy: Policy, chart, q, qd):
     return policy.chart_lyapunov(chart, q, qd)
 
 
-def validate_state(M: Manifold, x: Any, v: Any) -> tuple[Array, Array]:
-    """Check shape, finiteness and manifold membership; return projected (x, v) arrays."""
-    x = np.asarray(x, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
+@jax.jit
+def _jit_task_values(policy: Policy, x):
+    return fold(policy.children, x, lambda node, y: node.map(y), lambda task, y: task.map(y))
+
+
+def _project_state(M: Manifold, x: Array, v: Array) -> tuple[Array, Array, Array, Array]:
+    dist = M.distance_to_manifold(x)
+    xp = M.project(x)
+    res = M.tangent_residual(xp, v)
+    return xp, M.project_tangent(xp, v), dist, res
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _jit_project_state(M: Manifold, x: Array, v: Array):
+    return _project_state(M, x, v)
+
+
+def _as_state(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(x, v) as float64 arrays of shape (M.embed_dim,), finite (NumPy checks only)."""
     d = M.embed_dim
+    try:
+        x = np.asarray(x, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(f"{M!r} expects x and v as arrays of {d} numbers: {e}") from None
     if x.shape != (d,) or v.shape != (d,):
         raise ShapeError(f"{M!r} expects x and v of shape ({d},), got {x.shape} and {v.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
         raise NonFiniteError(f"non-finite state: x={x}, v={v}")
-    dist = float(M.distance_to_manifold(jnp.asarray(x)))
-    if dist > MANIFOLD_TOL:
+    return x, v
+
+
+def _check_on_manifold(M: Manifold, x: Any, v: Any, dist: float, res: float) -> None:
+    if not dist <= MANIFOLD_TOL:
         raise OffManifoldError(f"x={x} is {dist:.2e} from {M!r} (tolerance {MANIFOLD_TOL:g})")
-    xp = M.project(jnp.asarray(x))
-    res = float(M.tangent_residual(xp, jnp.asarray(v)))
-    if res > MANIFOLD_TOL:
+    if not res <= MANIFOLD_TOL:
         raise OffManifoldError(f"v={v} is not tangent to {M!r} at x (relative error {res:.2e})")
-    return xp, M.project_tangent(xp, jnp.asarray(v))
+
+
+def validate_state(M: Manifold, x: Any, v: Any) -> tuple[Array, Array]:
+    """Check shape, finiteness and manifold membership; return projected (x, v) arrays (one
+    compiled call for the manifold checks)."""
+    x, v = _as_state(M, x, v)
+    xp, vp, dist, res = _jit_project_state(M, x, v)
+    _check_on_manifold(M, x, v, float(dist), float(res))
+    return xp, vp

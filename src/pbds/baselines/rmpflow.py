@@ -354,7 +354,7 @@ class RMPflow(PolicyBase):
                     dP, dr, e = dP.sum(0), dr.sum(0), e.sum()
                 B, rB, energy = B + dP, rB + dr, energy + e
 
-        visit(self.children, self.root_jet(chart, q, qd))
+        visit(self.children, self.array_root_jet(chart, q, qd))
         if heavy:
             stacked = tuple(jnp.concatenate(parts) for parts in zip(*heavy, strict=True))
         else:

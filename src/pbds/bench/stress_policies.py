@@ -143,7 +143,7 @@ class MovingObstaclePolicy(TimeVaryingPolicy):
         return self.p0 + self.p1 * s
 
     def _moving_terms(self, chart, q, qd, t):
-        x, xd, k, J = self.base.root_jet(chart, q, qd)
+        x, xd, k, J = self.base.array_root_jet(chart, q, qd)
         z = (
             jnp.concatenate([x, t[None]]),
             jnp.concatenate([xd, jnp.ones(1)]),

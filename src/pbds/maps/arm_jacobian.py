@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import FrozenIndex, pytree, static
+from pbds.maps.jacobian import Jacobian
 
 __all__ = ["ArmJacobian", "screw_jet"]
 
@@ -35,7 +36,7 @@ Array = jax.Array
 
 
 @pytree
-class ArmJacobian:
+class ArmJacobian(Jacobian):
     """dy/dq of ``ArmKinematics`` (y = (c_0, ..., c_{S-1}, p, z, y) flat) in screw form.
 
     ``Z``, ``M`` (J, 3): world joint axes and moments o_j x z_j; ``points`` (S + 1, 3): the
@@ -59,18 +60,19 @@ class ArmJacobian:
         link = np.asarray(self.link.array)[np.asarray(idx)]
         return (np.arange(self.num_joints)[None, :] < link[:, None]).astype(np.float64)
 
-    def point_rows(self, idx: np.ndarray, g: Array, P: Array | None = None) -> Array:
-        """(K, J) rows g_k^T dP_k/dq of the points idx (K,) along directions g (K, 3);
-        ``P`` (K, 3) their positions (default: ``points[idx]``)."""
-        P = self.points[np.asarray(idx)] if P is None else P
-        return self._screw_rows(g, P) * self.masks(idx)
+    def block_rows(self, blocks: np.ndarray, g: Array, P: Array) -> Array:
+        """(K, J) rows g_k^T dP_k/dq of the points ``blocks`` (K,) (block i of y is point i:
+        the sphere centres, then the frame origin) along directions g (K, 3) at their
+        positions P (K, 3): ``mask_k * (Z (P x g) + M g)``."""
+        return self._screw_rows(g, P) * self.masks(blocks)
 
-    def pair_rows(self, ia: np.ndarray, ib: np.ndarray, g: Array, P: Array) -> Array:
-        """(K, J) rows g_k^T (dP_a/dq - dP_b/dq) of point pairs (ia, ib) along g_k parallel
-        to P_a - P_b (a distance's gradient), P (K, 3) the first points' positions: with
-        P_b = P_a - s g, P_b x g = P_a x g, so one screw product per pair and the static
-        difference of the two masks."""
-        return self._screw_rows(g, P) * (self.masks(ia) - self.masks(ib))
+    def block_pair_rows(
+        self, blocks_a: np.ndarray, blocks_b: np.ndarray, g: Array, P_a: Array, P_b: Array
+    ) -> Array:
+        """(K, J) rows g_k^T (dP_a/dq - dP_b/dq) of point pairs along g_k parallel to
+        P_a - P_b (a distance's gradient): with P_b = P_a - s g, P_b x g = P_a x g, so one
+        screw product per pair and the static difference of the two masks."""
+        return self._screw_rows(g, P_a) * (self.masks(blocks_a) - self.masks(blocks_b))
 
     def _screw_rows(self, g: Array, P: Array) -> Array:
         """(K, J) rows (P x g, g) . (z_j, m_j) without the mask. As a broadcast product and a

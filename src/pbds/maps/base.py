@@ -6,8 +6,12 @@ shape ``(N.embed_dim,)``, or ``(batch, N.embed_dim)`` for a *family* of ``batch`
 maps (one per obstacle, sphere pair, joint, ...). Families are single objects whose parameters
 carry a leading axis, so the policy vectorises over them instead of unrolling Python loops.
 
-Jacobians and J-dot q-dot are never written per map: the policy obtains them generically with
-nested ``jax.jvp`` (see ``pbds.policy``). Charts of M and N are composed automatically.
+Jacobians and J-dot q-dot are never written per map: :meth:`Map.jet` pushes the policy's
+second-order jet through any map by nested ``jax.jvp`` (:func:`push_jet`). A map with a
+cheaper closed form overrides ``jet`` (the arm's kinematics and the sphere-distance families
+of :mod:`pbds.maps.robot`); Jacobians travel as :class:`pbds.maps.jacobian.Jacobian` objects,
+so a structured one (the arm's screw form) reaches the children that can read it. Charts of
+M and N are composed automatically.
 """
 
 from __future__ import annotations
@@ -22,14 +26,34 @@ import numpy as np
 from pbds._pytree import pytree, static
 from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold, Product
+from pbds.maps.jacobian import Dense, Jacobian
 
-__all__ = ["Compose", "FunctionMap", "Map", "ProductMap", "compose"]
+__all__ = ["Compose", "FunctionMap", "Jet", "Map", "ProductMap", "compose", "push_jet"]
 
 Array = jax.Array
+Jet = tuple[Array, Array, Array, Jacobian]
+"""(y, ydot, Jdot qd, J): position, velocity, second-order term and Jacobian dy/dq."""
+
+
+def push_jet(f: Callable[[Array], Array], jet: tuple[Array, Array, Array, Array]) -> tuple:
+    """Push an array jet (y, ydot, k, J) (J an (n, m) array) through the function f by nested
+    forward-mode differentiation (the reference form of every closed-form ``jet``):
+
+        y' = f(y),  y'dot = Df ydot,  k' = Df k + D^2 f(ydot, ydot),  J' = Df J.
+    """
+    y, u, k, J = jet
+
+    def f_dot(y_, u_):
+        return jax.jvp(f, (y_,), (u_,))
+
+    (y1, u1), (_, k1) = jax.jvp(f_dot, (y, u), (u, k))
+    J1 = jax.vmap(lambda t: jax.jvp(f, (y,), (t,))[1], in_axes=-1, out_axes=-1)(J)
+    return y1, u1, k1, J1
 
 
 class Map:
-    """Abstract task map. Subclasses define ``codomain``, ``domain_dim`` and ``__call__``."""
+    """Abstract task map. Subclasses define ``codomain``, ``domain_dim`` and ``__call__``;
+    they may override :meth:`jet` with a closed form."""
 
     @property
     def codomain(self) -> Manifold:
@@ -47,6 +71,14 @@ class Map:
 
     def __call__(self, x: Array) -> Array:
         raise NotImplementedError
+
+    def jet(self, jet: Jet) -> Jet:
+        """Push the jet (y, ydot, Jdot qd, J) of the parent's coordinates through this map:
+        (f(y), Df ydot, Df k + D^2 f(ydot, ydot), Df J), leading axis K for a family. The
+        default is :func:`push_jet` on the dense Jacobian."""
+        y, u, k, J = jet
+        y1, u1, k1, J1 = push_jet(self, (y, u, k, J.dense()))
+        return y1, u1, k1, Dense(J1)
 
     def out_shape(self) -> tuple[int, ...]:
         d = self.codomain.embed_dim

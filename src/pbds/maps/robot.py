@@ -38,6 +38,7 @@ from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold
 from pbds.maps.arm_jacobian import ArmJacobian, screw_jet
 from pbds.maps.base import Map, as_array
+from pbds.maps.jacobian import Dense
 
 __all__ = [
     "ArmKinematics",
@@ -175,23 +176,15 @@ class ArmKinematics(Map):
         return _arm_fk(self, x)
 
     def jet(self, jet: tuple) -> tuple:
-        """Closed-form push of (q, qd, k, J) (J None: identity): (y, J_f qd, J_f k +
-        D^2 f(qd, qd), J_f J) by the screw form of :mod:`pbds.maps.arm_jacobian`; J dense
-        (see :meth:`structured_jet` for the screw form itself)."""
-        y, u, k, J = self.structured_jet(jet)
-        return y, u, k, J if not isinstance(J, ArmJacobian) else J.dense()
-
-    def structured_jet(self, jet: tuple) -> tuple:
-        """As :meth:`jet`, with J an :class:`~pbds.maps.arm_jacobian.ArmJacobian` when the
-        input Jacobian is the identity (``jet[3]`` None: the kinematics node at the root);
-        the sphere-distance families form their rows from it without the dense matrix."""
+        """Closed-form push of (q, qd, k, J): (y, J_f qd, J_f k + D^2 f(qd, qd), J_f J) by the
+        screw form of :mod:`pbds.maps.arm_jacobian`. The Jacobian is ``J.chain(J_f)``: the
+        :class:`~pbds.maps.arm_jacobian.ArmJacobian` itself at the root of a Euclidean robot
+        (J the identity), whose rows the sphere-distance families read without the dense
+        matrix; the dense product otherwise."""
         q, qd, k_in, J_in = jet
         out, J, origins = self._screw_form(q)
         u, kk = screw_jet(J, origins, qd)
-        kk = kk + J.apply(k_in)
-        if J_in is None:
-            return out, u, kk, J
-        return out, u, kk, J.dense() @ J_in  # a non-identity input Jacobian: chain rule
+        return out, u, kk + J.apply(k_in), J_in.chain(J)
 
     def _screw_form(self, q: Array) -> tuple[Array, ArmJacobian, Array]:
         """(FK(q) flat, its Jacobian in screw form, the world joint origins (J, 3))."""
@@ -329,8 +322,8 @@ class SphereBoxDistances(Map):
         active = (q > 0.0).astype(p.dtype)
         curv = jnp.where(outside & out_pos, (jnp.sum(active * pu * pu, -1) - yd**2) / ds, 0.0)
         kk = jnp.sum(g * pk, -1) + curv
-        JJ = _rows(self.layout, jet[3], idx, jnp.einsum("kij,kj->ki", self.rotation, g), c)
-        return (d - self.radius)[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
+        JJ = jet[3].block_rows(idx, jnp.einsum("kij,kj->ki", self.rotation, g), c)
+        return (d - self.radius)[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
 
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):
@@ -470,17 +463,17 @@ class SphereCupDistances(Map):
         revol = jnp.where(on_axis, 0.0, e2[:, 0] * u_perp2 / rs)
         yd = jnp.sum(g * u, -1)
         kk = jnp.sum(g * k, -1) + plane + revol
-        JJ = _rows(self.layout, jet[3], idx, g, c)
+        JJ = jet[3].block_rows(idx, g, c)
         y0 = d - self.radius
         if not self.moving:
-            return y0[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
+            return y0[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
         zero = jnp.zeros_like(y0)
         y = jnp.stack([y0, -(g @ self.velocity)], -1)
         return (
             y,
             jnp.stack([yd, zero], -1),
             jnp.stack([kk, zero], -1),
-            jnp.stack([JJ, jnp.zeros_like(JJ)], 1),
+            Dense(jnp.stack([JJ, jnp.zeros_like(JJ)], 1)),
         )
 
 
@@ -533,29 +526,14 @@ class SpherePairDistances(Map):
         e = jnp.where(pos[:, None], dv / ns[:, None], 0.0)
         yd = jnp.sum(e * du, -1)
         kk = jnp.sum(e * dk, -1) + jnp.where(pos, (jnp.sum(du * du, -1) - yd**2) / ns, 0.0)
-        J = jet[3]
-        if isinstance(J, ArmJacobian):
-            JJ = J.pair_rows(ia, ib, e, ca)
-        else:
-            JJ = _rows(self.layout, J, ia, e, ca) - _rows(self.layout, J, ib, e, cb)
-        return (n - self.radius_sum)[:, None], yd[:, None], kk[:, None], JJ[:, None, :]
+        JJ = jet[3].block_pair_rows(ia, ib, e, ca, cb)
+        return (n - self.radius_sum)[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
 
 
 def _centre_jets(layout: KinematicsLayout, jet: tuple, idx: Any) -> tuple:
     """(c, u, k), each (K, 3): the sphere-centre parts of a jet on the layout (spheres idx,
     or all for None)."""
-    x, u, k, J = jet
-    if J is None:
-        raise DomainError("sphere-distance maps need the kinematics node as their parent")
+    x, u, k, _ = jet
     S = layout.num_spheres
     out = tuple(t[layout.spheres].reshape(S, 3) for t in (x, u, k))
     return out if idx is None else tuple(t[idx] for t in out)
-
-
-def _rows(layout: KinematicsLayout, J: Any, idx: np.ndarray, g: Array, c: Array) -> Array:
-    """(K, m) Jacobian rows g_k^T dc_k/dq of the spheres idx (K,) at c (K, 3) along g (K, 3),
-    from the screw form (:class:`ArmJacobian`) or the dense Jacobian of the layout."""
-    if isinstance(J, ArmJacobian):
-        return J.point_rows(idx, g, c)
-    Js = J[layout.spheres].reshape(layout.num_spheres, 3, -1)[idx]
-    return jnp.einsum("ka,kam->km", g, Js)

@@ -25,7 +25,6 @@ __all__ = [
     "axis_potential",
     "closing_potential",
     "gated_weight",
-    "register_diagonal_weights",
     "soft_quadratic",
     "soft_quadratic_norm",
 ]
@@ -111,6 +110,9 @@ class GatedToggleWeight(Weight):
             ell = d if self.scaled < 0 else y[self.scaled]
             w = w * (self.length + ell) ** self.power
         return w * jnp.diag(self.mask)
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
 
 
 def gated_weight(
@@ -212,6 +214,9 @@ class MovingToggleWeight(Weight):
         w = jnp.where(on, self.scale * self.barrier.factor(y[0]), 0.0)
         return jnp.diag(jnp.stack([w, jnp.zeros(())]))
 
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
+
 
 @pytree
 class ScaledToggleWeight(Weight):
@@ -235,6 +240,9 @@ class ScaledToggleWeight(Weight):
 
     def __call__(self, y: Array, ydot: Array) -> Array:
         return self.scale * self.barrier(y, ydot)
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
 
 
 @pytree
@@ -266,10 +274,5 @@ class GatedBarrierWeight(Weight):
         w = jnp.where(on, self.gate * self.scale * s, 0.0)
         return jnp.diag(jnp.stack([w, jnp.zeros(())]))
 
-
-def register_diagonal_weights() -> None:
-    from pbds.scenes.fast_tree import DIAGONAL_WEIGHTS
-
-    for c in (GatedToggleWeight, MovingToggleWeight, ScaledToggleWeight, GatedBarrierWeight):
-        if c not in DIAGONAL_WEIGHTS:
-            DIAGONAL_WEIGHTS.append(c)
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True

@@ -15,8 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import geometry
+from pbds.maps.jacobian import Identity
 from pbds.policy import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
-from pbds.scenes.fast_tree import fast_terms
 from pbds.scenes.mug_azimuth import GraspSelector
 from pbds.scenes.mug_tasks import MugDesign, build_policy, set_inputs
 
@@ -73,7 +73,6 @@ class _Core:
     """The policy tree and its compiled functions for one design and obstacle set."""
 
     def __init__(self, design: MugDesign, boxes: tuple, mug_radius: float, mug_height: float):
-        self.fast = True  # evaluate the tree with pbds.scenes.fast_tree (same result)
         self.design = design
         self.robot = _panda()
         self.boxes = [(n, np.asarray(c), np.asarray(R), np.asarray(h)) for n, c, R, h in boxes]
@@ -165,7 +164,7 @@ class _Core:
     def _kinematics(self, q: Array, qd: Array) -> tuple:
         node = self.policy.children[-1]
         with jax.named_scope("kinematics"):
-            return node.map.structured_jet((q, qd, jnp.zeros_like(q), None))
+            return node.map.jet((q, qd, jnp.zeros_like(q), Identity(q.shape[-1])))
 
     @staticmethod
     def _frame(kin_jet: tuple, layout: Any) -> tuple:
@@ -177,11 +176,8 @@ class _Core:
     ) -> Array:
         """qdd of the policy with the mug at p moving at v, in state ``state``."""
         pol = set_inputs(self.policy, p, state.mode, state.azimuth, v)
-        if self.fast:
-            pushed = {} if kin_jet is None else {"kinematics": kin_jet}
-            P, r = fast_terms(pol, q, qd, pushed)
-        else:
-            P, r = pol.chart_terms(0, q, qd)
+        pushed = None if kin_jet is None else {"kinematics": kin_jet}
+        P, r = pol.chart_terms(0, q, qd, pushed=pushed)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
         with jax.named_scope("solve"):
             L = jnp.linalg.cholesky(P)

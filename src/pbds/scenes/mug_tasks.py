@@ -70,7 +70,6 @@ from pbds.scenes.mug_components import (
     axis_potential,
     closing_potential,
     gated_weight,
-    register_diagonal_weights,
     soft_quadratic_norm,
 )
 from pbds.tasks.components import (
@@ -356,7 +355,6 @@ def build_policy(
 ) -> tuple[Policy, dict[str, Any]]:
     """The mug policy as a task tree, and a dict describing it (families and sizes)."""
     D = design
-    register_diagonal_weights()
     lo, hi = robot.joint_limits
     n = robot.dof
     kin = ArmKinematics(robot, None, "hand_centre", analytic=analytic)

@@ -85,7 +85,7 @@ class TangentPolicy(PolicyBase):
     # -- pure, jit-able core (chart coordinates of M) --------------------------------------
     def chart_terms(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
         """(P, r) = (sum C^T w C, sum C^T w A) in chart ``chart`` of M."""
-        jet = self.root_jet(chart, q, qd)
+        jet = self.array_root_jet(chart, q, qd)
         m = self.manifold.dim
         P, r = jnp.zeros((m, m)), jnp.zeros(m)
         for task in self.children:
@@ -100,7 +100,7 @@ class TangentPolicy(PolicyBase):
 
     def task_terms(self, chart: Any, q: Array, qd: Array) -> list[dict[str, Array]]:
         """Per task: C, A, W, xi_v, xi_a_qd in chart ``chart`` of M (families: leading axis)."""
-        jet = self.root_jet(chart, q, qd)
+        jet = self.array_root_jet(chart, q, qd)
         out = []
         for task in self.children:
             x, u, k, J = push_jet(task.map, jet)

@@ -120,6 +120,16 @@ class Metric:
     def is_barrier(self) -> bool:
         return False
 
+    @property
+    def is_diagonal(self) -> bool:
+        """True when g(y) is diagonal at every y (then so is a weight equal to it)."""
+        return False
+
+    @property
+    def is_identity(self) -> bool:
+        """True when g = I (the Euclidean metric, or the round metric in embedding coords)."""
+        return False
+
 
 @pytree
 class IdentityMetric(Metric):
@@ -141,6 +151,14 @@ class IdentityMetric(Metric):
 
     @property
     def is_constant(self) -> bool:
+        return True
+
+    @property
+    def is_diagonal(self) -> bool:
+        return True
+
+    @property
+    def is_identity(self) -> bool:
         return True
 
 
@@ -236,6 +254,10 @@ class BarrierMetric(Metric):
     def is_barrier(self) -> bool:
         return True
 
+    @property
+    def is_diagonal(self) -> bool:
+        return True
+
 
 # -- potentials and forces -----------------------------------------------------------------
 @pytree
@@ -297,12 +319,21 @@ class Weight:
 
     coords: Coords
 
+    def is_diagonal(self, metric: Metric) -> bool:
+        """True when w^a(y, ydot) is diagonal at every state, for a task with ``metric``.
+        The engine then stacks the task's Jacobian rows with every other such task's into
+        one Gram product (``pbds.policy``); override it in a weight that is."""
+        return False
+
 
 @pytree
 class MetricWeight(Weight):
     """w^a = g (the task's own behaviour metric): the default of Appx. A-IV."""
 
     coords: Coords = static(default="embedding")
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return metric.is_diagonal
 
 
 @pytree
@@ -324,6 +355,9 @@ class ConstantWeight(Weight):
     def __call__(self, y: Array, ydot: Array) -> Array:
         n = ydot.shape[-1]
         return self.W * jnp.eye(n) if self.W.ndim == 0 else self.W
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return self.W.ndim == 0
 
 
 @pytree
@@ -349,6 +383,9 @@ class ToggleWeight(Weight):
         on = (ydot[0] < 0.0) & (y[0] < self.beta)
         return jnp.where(on, 1.0, 0.0).reshape(1, 1)
 
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
+
 
 @pytree
 class SmoothToggleWeight(Weight):
@@ -373,6 +410,9 @@ class SmoothToggleWeight(Weight):
             finite, self._step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
         )
         return (sv * sx).reshape(1, 1)
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
 
 
 # -- the stiffness-bounded constraint weight (the default of ``tasks.Obstacle``) --------------
@@ -449,3 +489,6 @@ class BarrierWeight(Weight):
         on = self.toggle(y, ydot)
         # where() keeps the (possibly huge) factor out of switched-off tasks entirely
         return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True

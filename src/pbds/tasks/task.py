@@ -177,31 +177,57 @@ class Task:
     def extrinsic(self) -> bool:
         """True when the task can be evaluated in embedding coordinates without any chart.
 
-        For a constant metric G given in embedding coordinates with weight = metric (the
-        round-metric damping of S^2, Frobenius attractors on SO(3), ...), the chart terms
-        pulled back through the embedding reduce exactly to ambient ones: with the ambient jet
-        (xbar, xbardot, kbar, Jbar) of the task point (Jbar's columns are tangent to N),
-        J^T W J = Jbar^T G Jbar and J^T W (a - Jdot qd) = Jbar^T (Fbar - grad Phibar - G kbar),
-        since Jpsi g^-1 Jpsi^T G is the G-orthogonal projection onto T N and
-        Jpsi (Gamma(ydot, ydot) + Jdot qd) is the projection of kbar (eq. 15 with eq. 20).
+        Two cases, both for a non-Euclidean N with metric, potential and forces given in
+        embedding coordinates (e.g. the round-metric damping of S^2, Frobenius attractors on
+        SO(3)); with the ambient jet (xbar, xbardot, kbar, Jbar) of the task point (Jbar's
+        columns tangent to N), psi a chart's parametrisation and F = Fbar - grad Phibar:
+
+        - a constant metric G with weight = metric: J^T W J = Jbar^T G Jbar and
+          J^T W (a - Jdot qd) = Jbar^T (F - G kbar), since Jpsi g^-1 Jpsi^T G is the
+          G-orthogonal projection onto T N and Jpsi (Gamma(ydot, ydot) + Jdot qd) the
+          projection of kbar (eq. 15 with eq. 20);
+        - the identity metric (the round metric) with any weight W given in embedding
+          coordinates: J^T W J = Jbar^T W Jbar and J^T W (a - Jdot qd) = Jbar^T W Pi (F - kbar),
+          Pi the orthogonal projection onto T N (the same identities with G = I).
         """
-        if self.manifold.is_euclidean or not isinstance(self.weight, MetricWeight):
+        if self.manifold.is_euclidean:
             return False
         m = self.metric
         if not (m.is_constant and m.coords == "embedding"):
             return False
-        return all(c is None or c.coords == "embedding" for c in (self.potential, self.dissipation))
+        parts = (self.potential, self.dissipation)
+        if not all(c is None or c.coords == "embedding" for c in parts):
+            return False
+        if isinstance(self.weight, MetricWeight):
+            return True
+        return m.is_identity and self.weight.coords == "embedding"
 
-    def extrinsic_terms(self, x: Array, xdot: Array, k: Array, J: Array) -> tuple[Array, Array]:
-        """(J^T W J, J^T W A) from the ambient jet; see ``extrinsic``."""
-        G = self.metric.matrix(x)
+    def extrinsic_terms(self, x: Array, xdot: Array, k: Array) -> tuple[Array, Array]:
+        """(W, b) in embedding coordinates, with J^T W J and J^T W b the task's contribution
+        for its ambient Jacobian J (see :attr:`extrinsic`): W = G, b = G^-1 F - kbar for a
+        weight equal to the metric, W = w(xbar, xbardot), b = Pi (F - kbar) otherwise."""
         force = jnp.zeros_like(x)
         if self.dissipation is not None:
             force = force + self.dissipation(x, xdot)
         if self.potential is not None:
             force = force - jax.grad(self.potential)(x)
-        GJ = G @ J
-        return J.T @ GJ, J.T @ force - GJ.T @ k
+        if isinstance(self.weight, MetricWeight):
+            return self.metric.matrix(x), self.metric.solve(x, force) - k
+        return self.weight(x, xdot), self.manifold.project_tangent(x, force - k)
+
+    def extrinsic_energy(self, x: Array, xdot: Array) -> tuple[Array, Array]:
+        """(kinetic, potential) of eq. 9 from the ambient state (see :attr:`extrinsic`)."""
+        pot = jnp.zeros(()) if self.potential is None else self.potential(x)
+        return self.metric.kinetic(x, xdot), pot
+
+    @property
+    def diagonal_weight(self) -> bool:
+        """True when the weight matrix is diagonal in the coordinates the engine evaluates
+        the task in (its own for a Euclidean task, the embedding's for an extrinsic one):
+        one-dimensional tasks, and weights that say so (``Weight.is_diagonal``)."""
+        if not (self.manifold.is_euclidean or self.extrinsic):
+            return False
+        return self.manifold.embed_dim == 1 or self.weight.is_diagonal(self.metric)
 
     def terms(self, chart: Any, y: Array, ydot: Array) -> tuple[Array, Array]:
         """(W, a) in chart coordinates of N for one task (not a family).

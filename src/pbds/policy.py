@@ -134,11 +134,6 @@ def _accepted(items: tuple[tuple[str, Any], ...]) -> bool:
     return True
 
 
-def _traced(args: Any) -> bool:
-    """True when any argument is a tracer (the call happens inside a user's jit, vmap, ...)."""
-    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(args))
-
-
 class _Jit:
     """``jax.jit(fn)`` compiled with :func:`compile_options` at the top level (XLA options may
     only be given to a top-level computation); inside another trace (a user's ``jit`` or
@@ -161,22 +156,22 @@ class _Jit:
             )
         return self._fast
 
-    def _pick(self, args: Any) -> Any:
-        return self._plain if _traced(args) else self._top()
-
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        fn = self._pick((args, kwargs))
-        if fn is self._plain:
-            return fn(*args, **kwargs)
+    def _either(self, method: str, *args: Any, **kwargs: Any) -> Any:
+        fast = self._top()
+        if fast is self._plain:
+            return getattr(fast, method)(*args, **kwargs)
         try:
-            return fn(*args, **kwargs)
-        except ValueError as e:  # inside a trace that closes over concrete arguments
+            return getattr(fast, method)(*args, **kwargs)
+        except ValueError as e:  # called inside another trace (jit, vmap, ...): no options
             if "compiler_options" not in str(e):
                 raise
-            return self._plain(*args, **kwargs)
+            return getattr(self._plain, method)(*args, **kwargs)
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self._either("__call__", *args, **kwargs)
 
     def lower(self, *args: Any, **kwargs: Any) -> Any:
-        return self._pick((args, kwargs)).lower(*args, **kwargs)
+        return self._either("lower", *args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._plain, name)
@@ -374,25 +369,39 @@ class PolicyBase:
         (one dispatch): the point is projected onto M there and its distance reported.
         """
         M = self.manifold
-        x, v = _as_state(M, x, v)
+        x, v = _as_arrays(M, x, v)
         c = None if chart is None else M.chart_index(chart)
         tc = (
             task_charts
             if task_charts is None or isinstance(task_charts, (str, int))
             else tuple(task_charts)
         )
-        out = np.asarray(_jit_checked_acceleration(self, x, v, c, tc))
+        out = np.asarray(self._checked_call(c, tc)(x, v))
         d = M.embed_dim
-        a, (cond, dist, res) = out[:d], out[d:]
+        cond, dist, res, finite_in, finite_out = out[d:].tolist()
+        if not finite_in:
+            raise NonFiniteError(f"non-finite state: x={x}, v={v}")
         _check_on_manifold(M, x, v, dist, res)
-        if not (np.all(np.isfinite(a)) and np.isfinite(cond)):
+        if not finite_out:
             raise NonFiniteError(f"non-finite acceleration at x={x}{self.nonfinite_cause(x)}")
+        a = out[:d]
         if not cond > self.rcond:
             raise IllPosedPolicyError(
                 f"(A2) fails at x={x}: the summed metric is singular "
                 f"(rcond={cond:.2e}); {self.ill_posed_hint}"
             )
         return a
+
+    def _checked_call(self, chart: Any, task_charts: Any) -> Any:
+        """The compiled ``(x, v) -> (a, rcond, distance, tangent error)`` of this policy for
+        :meth:`acceleration`, made once per policy object and charts (the policy's arrays
+        are constants of the program, as in :meth:`jit`: passing the policy as an argument
+        costs a Python flattening of the whole tree per call, measured 65 us on Fig. 5a)."""
+        cache = self.__dict__.setdefault("_checked_calls", {})
+        key = (chart, task_charts)
+        if key not in cache:
+            cache[key] = jit(lambda x, v: _checked_acceleration(self, x, v, chart, task_charts))
+        return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray) -> str:
         """A clause naming what made the acceleration at x non-finite (for error messages);
@@ -530,14 +539,17 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
     return Policy(manifold, children, rcond)
 
 
-@jit(static_argnums=(3, 4))
-def _jit_checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
-    """(a, rcond, distance of x from M, relative tangent error of v) in one vector: the
-    state is projected onto M (and v onto its tangent space) before the policy runs."""
+def _checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
+    """(a, rcond, distance of x from M, relative tangent error of v, inputs finite, outputs
+    finite) in one vector: the state is projected onto M (and v onto its tangent space)
+    before the policy runs."""
     M = policy.manifold
     xp, vp, dist, res = _project_state(M, x, v)
     a, cond = policy.embedding_acceleration(xp, vp, chart, task_charts)
-    return jnp.concatenate([a, jnp.stack([cond, dist, res])])
+    finite_in = jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(v))
+    finite_out = jnp.all(jnp.isfinite(a)) & jnp.isfinite(cond)
+    flags = jnp.stack([cond, dist, res, finite_in, finite_out]).astype(a.dtype)
+    return jnp.concatenate([a, flags])
 
 
 @jit
@@ -562,8 +574,8 @@ def _jit_project_state(M: Manifold, x: Array, v: Array):
     return _project_state(M, x, v)
 
 
-def _as_state(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(x, v) as float64 arrays of shape (M.embed_dim,), finite (NumPy checks only)."""
+def _as_arrays(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(x, v) as float64 arrays of shape (M.embed_dim,) (ShapeError otherwise)."""
     d = M.embed_dim
     try:
         x = np.asarray(x, dtype=np.float64)
@@ -572,6 +584,12 @@ def _as_state(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
         raise ShapeError(f"{M!r} expects x and v as arrays of {d} numbers: {e}") from None
     if x.shape != (d,) or v.shape != (d,):
         raise ShapeError(f"{M!r} expects x and v of shape ({d},), got {x.shape} and {v.shape}")
+    return x, v
+
+
+def _as_state(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(x, v) as float64 arrays of shape (M.embed_dim,), finite (NumPy checks only)."""
+    x, v = _as_arrays(M, x, v)
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
         raise NonFiniteError(f"non-finite state: x={x}, v={v}")
     return x, v

@@ -160,21 +160,23 @@ def _plot(series: dict[str, np.ndarray], path: Path, scenario: int, figures: dic
 
 
 def _page(scene: Any, traj: Any, series: dict, path: Path, scenario: int) -> Path:
-    from pbds.viz import web
+    from pbds.viz import panda_meshes, web
 
     stride = max(1, len(traj.t) // 300)
     q = traj.x[::stride]
     t = traj.t[::stride]
-    poses = web.mujoco_panda_link_poses(q, finger=0.02)
+    poses = panda_meshes.mujoco_panda_link_poses(q, finger=0.02)
     if poses is not None:
-        bodies = web.arm_bodies_from_mujoco_meshes(poses)
+        bodies = panda_meshes.arm_bodies_from_mujoco_meshes(poses)
     else:  # no MuJoCo model: draw our collision spheres
         import jax
 
         centres = np.asarray(jax.vmap(lambda x: scene.robot.collision_spheres(x)[0])(q))
         radii = np.asarray(scene.robot.sphere_radii)
         link = np.asarray(jax.vmap(scene.robot.link_poses)(q))
-        bodies = web.arm_bodies_from_mujoco_meshes(link, use_meshes=False, spheres=(centres, radii))
+        bodies = panda_meshes.arm_bodies_from_mujoco_meshes(
+            link, use_meshes=False, spheres=(centres, radii)
+        )
     for name, c, R, h in scene.obstacle_boxes:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, c

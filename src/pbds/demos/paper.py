@@ -120,11 +120,11 @@ def run_sphere(out_dir: str | Path, n: int = 50) -> dict[str, Any]:
 
 def _sphere_page(path: Path, t: np.ndarray, X: np.ndarray, centres, radii) -> Path:
     """The 3D page of Fig. 5c: sphere, obstacle caps, the trajectories growing with time."""
-    from pbds.viz import web
+    from pbds.viz import sphere_scene, web
 
     obstacles = list(zip(centres, radii, strict=True))
-    bodies = web.sphere_scene_bodies(X, START, GOAL, obstacles)
-    camera = web.sphere_scene_camera(START, GOAL)
+    bodies = sphere_scene.sphere_scene_bodies(X, START, GOAL, obstacles)
+    camera = sphere_scene.sphere_scene_camera(START, GOAL)
     title = "pbds: Fig. 5c, 50 trajectories on S^2"
     return web.scene_page(path, t, bodies, title=title, camera=camera)
 

@@ -8,6 +8,9 @@ can be plotted. Submodules:
 - :mod:`pbds.viz.so3`: attitude, angle to goal and body-axis traces.
 - :mod:`pbds.viz.timeseries`: stacked time series with threshold lines (the mug scene).
 - :mod:`pbds.viz.web`: a self-contained, offline HTML page with an animated 3D scene.
+- :mod:`pbds.viz.meshes`: the page's primitive meshes and mesh decimation.
+- :mod:`pbds.viz.sphere_scene`: the page's bodies and camera of an S^2 scene.
+- :mod:`pbds.viz.panda_meshes`: the page's Panda, with the MuJoCo model's meshes.
 
 ``import pbds`` does not import this package, and this package imports its submodules on
 first use: the figures need matplotlib (never pyplot; they render with Agg and leave the
@@ -20,18 +23,27 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-_SUBMODULES = ("planar", "so3", "sphere", "timeseries", "web")
+_SUBMODULES = (
+    "meshes",
+    "panda_meshes",
+    "planar",
+    "so3",
+    "sphere",
+    "sphere_scene",
+    "timeseries",
+    "web",
+)
 _FUNCTIONS = {
     "plot_planar": "planar",
     "plot_attitude": "so3",
     "plot_sphere_fan": "sphere",
     "plot_sphere_trajectories": "sphere",
     "plot_series": "timeseries",
-    "arm_bodies_from_mujoco_meshes": "web",
-    "mujoco_panda_link_poses": "web",
+    "arm_bodies_from_mujoco_meshes": "panda_meshes",
+    "mujoco_panda_link_poses": "panda_meshes",
     "scene_page": "web",
-    "sphere_scene_bodies": "web",
-    "sphere_scene_camera": "web",
+    "sphere_scene_bodies": "sphere_scene",
+    "sphere_scene_camera": "sphere_scene",
 }
 
 __all__ = sorted([*_SUBMODULES, *_FUNCTIONS])

@@ -37,13 +37,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import realtime
+from pbds.bench.timing import time_calls
 
 __all__ = ["run"]
 
 
 def _interleaved(fns: dict[str, Callable[[], Any]], n: int, rounds: int = 5) -> dict[str, float]:
-    from pbds.bench.perf import time_calls
-
     res: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(rounds):
         for k, f in fns.items():

@@ -25,6 +25,7 @@ import numpy as np
 import pbds
 from pbds import manifolds, maps, tasks
 from pbds.bench.reference import NumpyPlanarPBDS, NumpyPlanarRMPflow, NumpySphereAttractor
+from pbds.bench.timing import time_calls
 from pbds.files import atomic_path
 from pbds.policy import jit
 
@@ -37,23 +38,6 @@ PLANAR_CIRCLES = (np.array([[1.0, 0.5], [2.0, -1.0], [2.5, 1.5]]), np.array([0.4
 
 def _square(y):
     return y[0] ** 2
-
-
-def time_calls(fn: Callable[[], Any], n: int, warmup: int = 20) -> dict[str, float]:
-    """Median, p10, p90 of ``fn()`` in microseconds (results blocked on)."""
-    for _ in range(warmup):
-        jax.block_until_ready(fn())
-    ts = np.empty(n)
-    for i in range(n):
-        t0 = time.perf_counter_ns()
-        jax.block_until_ready(fn())
-        ts[i] = (time.perf_counter_ns() - t0) / 1e3
-    return {
-        "median_us": float(np.median(ts)),
-        "p10_us": float(np.percentile(ts, 10)),
-        "p90_us": float(np.percentile(ts, 90)),
-        "calls": int(n),
-    }
 
 
 def _sphere_policy() -> pbds.Policy:

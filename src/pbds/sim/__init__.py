@@ -15,8 +15,6 @@ from __future__ import annotations
 
 from pbds.sim.loop import (
     COMPENSATION,
-    ContactEvent,
-    SimRecord,
     SimulationAborted,
     Simulator,
     check_trajectory,
@@ -41,6 +39,7 @@ from pbds.sim.model import (
     panda_assets_dir,
     panda_model_available,
 )
+from pbds.sim.record import ContactEvent, SimRecord
 from pbds.sim.render import ffmpeg_executable, gl_backend, gl_backend_problem, render_video
 
 __all__ = [

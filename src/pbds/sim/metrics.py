@@ -9,7 +9,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from pbds.sim.loop import SimRecord
+from pbds.sim.record import SimRecord
 
 
 @dataclasses.dataclass

@@ -17,8 +17,8 @@ import numpy as np
 
 from pbds import progress
 from pbds.files import atomic_path
-from pbds.sim.loop import SimRecord
 from pbds.sim.model import SimModel
+from pbds.sim.record import SimRecord
 
 _BACKEND: tuple[str | None, str] | None = None
 

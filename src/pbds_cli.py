@@ -10,7 +10,7 @@ import signal
 import sys
 
 
-def _interrupted(signum, frame):  # noqa: ARG001 - the signal-handler signature
+def _interrupted(signum, frame):
     os.write(2, b"pbds: interrupted\n")
     os._exit(130)
 

@@ -26,6 +26,33 @@ from pbds.rollout import Trajectory, barrier_distances, rollout, rollout_batch, 
 
 __version__ = "0.1.0"
 
+_SUBMODULES = (
+    "batch",
+    "bench",
+    "compile",
+    "energy",
+    "files",
+    "fold",
+    "geometry",
+    "realtime",
+    "safe",
+    "scenes",
+    "sim",
+    "tangent",
+    "tree",
+    "viz",
+)
+"""Subpackages imported on first use (``pbds.scenes``, ``pbds.safe``, ...): the optional
+ones (``sim``: MuJoCo, ``viz``: matplotlib) cost nothing until used."""
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"pbds.{name}")
+    raise AttributeError(f"module 'pbds' has no attribute {name!r}")
+
 __all__ = [
     "ConfigurationError",
     "ConstraintViolationError",

@@ -37,13 +37,20 @@ def usable_cpus() -> int:
 
 
 def jax_started() -> bool:
-    """True once JAX's backends (and so the CPU runtime's thread pool) exist."""
-    try:
-        from jax._src.xla_bridge import backends_are_initialized
-
-        return bool(backends_are_initialized())
-    except ImportError:  # pragma: no cover - a JAX without it: assume started
+    """True once JAX's CPU runtime has started its thread pool (its threads, named
+    ``tf_XLAEigen``, are listed in ``/proc/self/task``; where there is no ``/proc``, assume
+    it has)."""
+    tasks = "/proc/self/task"
+    if not os.path.isdir(tasks):
         return True
+    for t in os.listdir(tasks):
+        try:
+            with open(os.path.join(tasks, t, "comm")) as f:
+                if "XLA" in f.read():
+                    return True
+        except OSError:  # the thread ended meanwhile
+            continue
+    return False
 
 
 def pin_cpu(cpu: int | None = None) -> int:

@@ -1,6 +1,8 @@
 """Task maps between embedding coordinates (single maps and batched families)."""
 
-from pbds.maps.base import Compose, FunctionMap, Map, ProductMap, compose
+from pbds.maps import jacobian, robot
+from pbds.maps.base import Compose, FunctionMap, Map, ProductMap, compose, push_jet
+from pbds.maps.jacobian import Jacobian
 from pbds.maps.library import (
     DEFAULT_POINT_SMOOTHING,
     AngularPositionAroundPoint,
@@ -14,10 +16,18 @@ from pbds.maps.library import (
     JointLimitDistances,
     SphereDistances,
 )
+from pbds.maps.robot import (
+    ArmKinematics,
+    KinematicsLayout,
+    SphereBoxDistances,
+    SphereCupDistances,
+    SpherePairDistances,
+)
 
 __all__ = [
     "DEFAULT_POINT_SMOOTHING",
     "AngularPositionAroundPoint",
+    "ArmKinematics",
     "Compose",
     "Coordinate",
     "DistanceToBox",
@@ -27,9 +37,17 @@ __all__ = [
     "DistanceToSphere",
     "FunctionMap",
     "Identity",
+    "Jacobian",
     "JointLimitDistances",
+    "KinematicsLayout",
     "Map",
     "ProductMap",
+    "SphereBoxDistances",
+    "SphereCupDistances",
     "SphereDistances",
+    "SpherePairDistances",
     "compose",
+    "jacobian",
+    "push_jet",
+    "robot",
 ]

@@ -10,12 +10,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
+from pbds._validate import int_at_least
 from pbds.errors import DomainError
 from pbds.manifolds.base import Manifold, switch_chart
 
 __all__ = ["SO3", "Euclidean", "Product", "Sphere"]
 
 Array = jax.Array
+
+
+def _dimension(n: Any, what: str) -> int:
+    """``n`` as a Python int >= 1 (DomainError for 0, negatives, 2.5, strings, bools, None)."""
+    return int_at_least(n, f"{what}: n", 1)
 
 
 @pytree
@@ -25,8 +31,7 @@ class Euclidean(Manifold):
     n: int = static()
 
     def __post_init__(self) -> None:
-        if int(self.n) < 1:
-            raise DomainError(f"Euclidean(n) needs n >= 1, got {self.n}")
+        object.__setattr__(self, "n", _dimension(self.n, "Euclidean(n)"))
 
     @property
     def dim(self) -> int:
@@ -82,8 +87,7 @@ class Sphere(Manifold):
     n: int = static()
 
     def __post_init__(self) -> None:
-        if int(self.n) < 1:
-            raise DomainError(f"Sphere(n) needs n >= 1, got {self.n}")
+        object.__setattr__(self, "n", _dimension(self.n, "Sphere(n)"))
 
     @property
     def dim(self) -> int:

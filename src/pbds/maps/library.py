@@ -12,9 +12,10 @@ import numpy as np
 
 from pbds import geometry
 from pbds._pytree import pytree, static
+from pbds._validate import MAX_LENGTH, float_array, int_at_least, real_scalar
 from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold, Sphere
-from pbds.maps.base import Map, as_array, family_call
+from pbds.maps.base import Map, family_call
 
 __all__ = [
     "DEFAULT_POINT_SMOOTHING",
@@ -40,6 +41,19 @@ unbounded as d -> 0 with tangential velocity; an attractor on it can blow up rig
 goal. With eps > 0, |J| <= 1, J -> 0 at the goal and |J-dot q-dot| <= |v|^2 / eps, while
 J^T grad(y^2) = 2 (x - c) is unchanged. The relative change of y is below eps^2 / (2 d^2),
 i.e. 5e-5 at d = 1. Pass ``smoothing=0.0`` for the exact distance."""
+
+
+def _geom(value, name: str, ndim: tuple[int, ...] | None = None) -> np.ndarray:
+    """A geometric parameter: real, finite, non-empty, magnitudes <= MAX_LENGTH."""
+    return float_array(value, name, ndim=ndim, max_abs=MAX_LENGTH)
+
+
+def _unit_axes(axis: np.ndarray, what: str) -> np.ndarray:
+    """Rows of ``axis`` normalised; DomainError naming ``what`` for a zero-length axis."""
+    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
+    if np.any(norm <= 1e-12 * np.maximum(1.0, np.max(np.abs(axis)))):
+        raise DomainError(f"{what} has zero length (got {axis.tolist()}); it needs a direction")
+    return axis / norm
 
 
 def _family_size(arr: np.ndarray, single_ndim: int, name: str) -> int | None:
@@ -88,6 +102,10 @@ class Identity(Map):
 
     manifold: Manifold = static()
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.manifold, Manifold):
+            raise DomainError(f"Identity needs a pbds Manifold, got {self.manifold!r}")
+
     @property
     def codomain(self) -> Manifold:
         return self.manifold
@@ -108,7 +126,15 @@ class Coordinate(Map):
     dim: int | None = static(default=None)
 
     def __init__(self, indices: int | tuple[int, ...], dim: int | None = None) -> None:
-        idx = (int(indices),) if np.isscalar(indices) else tuple(int(i) for i in indices)
+        if np.isscalar(indices) or (isinstance(indices, np.ndarray) and indices.ndim == 0):
+            indices = (indices,)
+        try:
+            items = list(indices)
+        except TypeError as exc:
+            raise DomainError(f"Coordinate indices must be integers, got {indices!r}") from exc
+        idx = tuple(int_at_least(i, "Coordinate index", 0) for i in items)
+        if dim is not None:
+            dim = int_at_least(dim, "Coordinate dim", 1)
         if not idx or min(idx) < 0 or (dim is not None and max(idx) >= dim):
             raise DomainError(f"Coordinate indices {idx} out of range for dimension {dim}")
         object.__setattr__(self, "indices", idx)
@@ -144,9 +170,10 @@ class DistanceToPoint(_DistanceFamily):
     smoothing: float = static(default=DEFAULT_POINT_SMOOTHING)
 
     def __init__(self, center: Array, smoothing: float = DEFAULT_POINT_SMOOTHING) -> None:
-        c = as_array(center, "center", (1, 2))
-        if smoothing < 0:
-            raise DomainError(f"smoothing must be >= 0, got {smoothing}")
+        c = _geom(center, "DistanceToPoint center", (1, 2))
+        smoothing = real_scalar(
+            smoothing, "DistanceToPoint smoothing", allow_zero=True, high=MAX_LENGTH
+        )
         object.__setattr__(self, "center", jnp.asarray(c))
         object.__setattr__(self, "smoothing", float(smoothing))
 
@@ -169,9 +196,9 @@ class DistanceToSphere(_DistanceFamily):
     radius: Array
 
     def __init__(self, center: Array, radius: Array) -> None:
-        c = as_array(center, "center", (1, 2))
+        c = _geom(center, "DistanceToSphere center", (1, 2))
         batch = _family_size(c, 1, "center")
-        r = _broadcast(as_array(radius, "radius"), batch, (), "radius")
+        r = _broadcast(_geom(radius, "DistanceToSphere radius"), batch, (), "radius")
         if np.any(r <= 0):
             raise DomainError(f"sphere radius must be positive, got {r}")
         object.__setattr__(self, "center", jnp.asarray(c))
@@ -202,18 +229,20 @@ class DistanceToBox(_DistanceFamily):
         rotation: Array | None = None,
         rounding: float = 0.0,
     ) -> None:
-        c = as_array(center, "center", (1, 2))
+        c = _geom(center, "DistanceToBox center", (1, 2))
         batch = _family_size(c, 1, "center")
         d = c.shape[-1]
         if d not in (2, 3):
             raise ShapeError(f"DistanceToBox works in 2-D or 3-D, got dimension {d}")
-        h = _broadcast(as_array(half_extents, "half_extents"), batch, (d,), "half_extents")
+        h = _geom(half_extents, "DistanceToBox half_extents")
+        h = _broadcast(h, batch, (d,), "half_extents")
         if np.any(h <= 0):
             raise DomainError(f"box half extents must be positive, got {h}")
-        R = np.eye(d) if rotation is None else as_array(rotation, "rotation")
+        R = np.eye(d) if rotation is None else float_array(rotation, "DistanceToBox rotation")
         R = _broadcast(R, batch, (d, d), "rotation")
         if not np.allclose(np.einsum("...ji,...jk->...ik", R, R), np.eye(d), atol=1e-8):
             raise DomainError("box rotation must be orthonormal")
+        rounding = real_scalar(rounding, "DistanceToBox rounding", allow_zero=True)
         if rounding < 0 or np.any(rounding >= h):
             raise DomainError(f"rounding must be in [0, min half extent), got {rounding}")
         object.__setattr__(self, "center", jnp.asarray(c))
@@ -243,12 +272,16 @@ class DistanceToCylinder(_DistanceFamily):
     height: Array
 
     def __init__(self, base: Array, axis: Array, radius: Array, height: Array) -> None:
-        b = as_array(base, "base", (1, 2))
+        b = _geom(base, "DistanceToCylinder base", (1, 2))
         batch = _family_size(b, 1, "base")
-        a = _broadcast(as_array(axis, "axis"), batch, (3,), "axis")
-        a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-        r = _broadcast(as_array(radius, "radius"), batch, (), "radius")
-        h = _broadcast(as_array(height, "height"), batch, (), "height")
+        if b.shape[-1] != 3:
+            raise ShapeError(
+                f"DistanceToCylinder works in 3-D: base must have 3 coordinates, got {b.shape}"
+            )
+        a = _broadcast(float_array(axis, "DistanceToCylinder axis"), batch, (3,), "axis")
+        a = _unit_axes(a, "DistanceToCylinder axis")
+        r = _broadcast(_geom(radius, "DistanceToCylinder radius"), batch, (), "radius")
+        h = _broadcast(_geom(height, "DistanceToCylinder height"), batch, (), "height")
         if np.any(r <= 0) or np.any(h <= 0):
             raise DomainError("cylinder radius and height must be positive")
         for k, v in (("base", b), ("axis", a), ("radius", r), ("height", h)):
@@ -271,12 +304,13 @@ class DistanceToSegment(_DistanceFamily):
     radius: Array
 
     def __init__(self, a: Array, b: Array, radius: Array = 0.0) -> None:
-        a_ = as_array(a, "a", (1, 2))
+        a_ = _geom(a, "DistanceToSegment a", (1, 2))
         batch = _family_size(a_, 1, "a")
-        b_ = _broadcast(as_array(b, "b"), batch, a_.shape[-1:], "b")
-        r = _broadcast(as_array(radius, "radius"), batch, (), "radius")
+        b_ = _broadcast(_geom(b, "DistanceToSegment b"), batch, a_.shape[-1:], "b")
+        r = _broadcast(_geom(radius, "DistanceToSegment radius"), batch, (), "radius")
         if np.any(r < 0):
-            raise DomainError("segment radius must be >= 0")
+            raise DomainError(f"DistanceToSegment radius must be >= 0, got {r}")
+        _unit_axes(b_ - a_, "DistanceToSegment axis b - a")  # a == b: use DistanceToSphere
         object.__setattr__(self, "a", jnp.asarray(a_))
         object.__setattr__(self, "b", jnp.asarray(b_))
         object.__setattr__(self, "radius", jnp.asarray(r))
@@ -296,9 +330,11 @@ class AngularPositionAroundPoint(Map):
     center: Array
 
     def __init__(self, center: Array) -> None:
-        c = as_array(center, "center", (1,))
+        c = _geom(center, "AngularPositionAroundPoint center", (1,))
         if c.shape[0] not in (2, 3):
-            raise ShapeError("AngularPositionAroundPoint works in R^2 or R^3")
+            raise ShapeError(
+                f"AngularPositionAroundPoint works in R^2 or R^3, got center shape {c.shape}"
+            )
         object.__setattr__(self, "center", jnp.asarray(c))
 
     @property
@@ -325,10 +361,15 @@ class JointLimitDistances(Map):
     upper: Array
 
     def __init__(self, lower: Array, upper: Array) -> None:
-        lo = as_array(lower, "lower", (1,))
-        hi = as_array(upper, "upper", (1,))
-        if lo.shape != hi.shape or np.any(hi <= lo):
-            raise DomainError("joint limits need lower < upper with equal shapes")
+        lo = _geom(lower, "joint limits lower", (1,))
+        hi = _geom(upper, "joint limits upper", (1,))
+        if lo.shape != hi.shape:
+            raise ShapeError(
+                f"joint limits lower and upper need equal shapes, got {lo.shape} and {hi.shape}"
+            )
+        if np.any(hi <= lo):
+            bad = np.flatnonzero(hi <= lo).tolist()
+            raise DomainError(f"joint limits need lower < upper; fails at indices {bad}")
         object.__setattr__(self, "lower", jnp.asarray(lo))
         object.__setattr__(self, "upper", jnp.asarray(hi))
 

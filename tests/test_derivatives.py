@@ -91,7 +91,7 @@ def test_extrinsic_round_metric_gives_geodesics():
     (``Task.extrinsic``, no Christoffel term), so this checks that shortcut, not the sign of
     Xi (``test_xi_sign_gives_geodesics`` does)."""
     S2 = manifolds.Sphere(2)
-    task = tasks.Damping(maps.Identity(S2), gain=0.0)
+    task = tasks.Damping(maps.Identity(S2), gain=tasks.LinearDamping(0.0))
     assert task.extrinsic
     policy = pbds.Policy(S2, [task])
     x, v = _sphere_state()
@@ -110,7 +110,7 @@ def test_xi_sign_gives_geodesics(robot_chart, task_chart):
     eq. 8's printed sign (+Gamma) the result depends on the task chart and misses -|v|^2 x by
     up to 6.3 (task chart north) and 0.66 (south) here, measured by flipping the source."""
     S2 = manifolds.Sphere(2)
-    policy = pbds.Policy(S2, [tasks.Damping(maps.Identity(S2), gain=0.0)])
+    policy = pbds.Policy(S2, [tasks.Damping(maps.Identity(S2), gain=tasks.LinearDamping(0.0))])
     x, v = _sphere_state()
     # the chart path's Christoffel term is far from zero here, so a sign error shows
     y, ydot = S2.tangent_to_chart(task_chart, jnp.asarray(x), jnp.asarray(v))

@@ -22,7 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
-from pbds.errors import DomainError
+from pbds._validate import float_array, real_scalar
+from pbds.errors import DomainError, ShapeError
 
 __all__ = [
     "MAX_WEIGHT",
@@ -152,11 +153,7 @@ class ConstantMetric(Metric):
     coords: Coords = static(default="embedding")
 
     def __init__(self, G: Array, coords: Coords = "embedding") -> None:
-        G = np.atleast_2d(np.asarray(G, dtype=np.float64))
-        if G.shape[0] != G.shape[1] or not np.allclose(G, G.T):
-            raise DomainError("ConstantMetric needs a symmetric square matrix")
-        if np.linalg.eigvalsh(G).min() <= 0:
-            raise DomainError("ConstantMetric needs a positive-definite matrix")
+        G = _spd_matrix(G, "ConstantMetric G", definite=True, allow_scalar=False)
         object.__setattr__(self, "G", jnp.asarray(G))
         object.__setattr__(self, "coords", _check_coords(coords))
 
@@ -199,8 +196,8 @@ class BarrierMetric(Metric):
     coords: Coords = static(default="embedding")
 
     def __init__(self, a: float, b: float, x_min: float = 1e-12) -> None:
-        if not (np.isfinite(a) and np.isfinite(b)) or a <= 0 or b <= 0:
-            raise DomainError(f"barrier needs a > 0 and b > 0, got (a, b) = ({a}, {b})")
+        a, b = _barrier_params(a, b)
+        x_min = real_scalar(x_min, "BarrierMetric x_min", high=1e-3)
         object.__setattr__(self, "a", jnp.asarray(float(a)))
         object.__setattr__(self, "b", np.asarray(float(b)))  # NumPy: folds (see power)
         object.__setattr__(self, "x_min", float(x_min))
@@ -277,11 +274,7 @@ class LinearDamping(Force):
     coords: Coords = static(default="embedding")
 
     def __init__(self, gain: Any, coords: Coords = "embedding") -> None:
-        K = np.asarray(gain, dtype=np.float64)
-        if K.ndim > 2 or not np.all(np.isfinite(K)):
-            raise DomainError(f"damping gain must be a finite scalar, vector or matrix: {gain}")
-        if K.ndim < 2 and np.any(K < 0):
-            raise DomainError(f"damping gain must be >= 0, got {gain}")
+        K = _gain(gain, "damping gain", definite=False)
         object.__setattr__(self, "gain", jnp.asarray(K))
         object.__setattr__(self, "coords", _check_coords(coords))
 
@@ -313,11 +306,7 @@ class ConstantWeight(Weight):
     coords: Coords = static(default="embedding")
 
     def __init__(self, W: Any = 1.0, coords: Coords = "embedding") -> None:
-        arr = np.asarray(W, dtype=np.float64)
-        if arr.ndim not in (0, 2) or not np.all(np.isfinite(arr)):
-            raise DomainError("ConstantWeight needs a scalar or a square matrix")
-        if arr.ndim == 0 and arr < 0:
-            raise DomainError("weights must be >= 0")
+        arr = _spd_matrix(W, "ConstantWeight W", definite=False, allow_scalar=True)
         object.__setattr__(self, "W", jnp.asarray(arr))
         object.__setattr__(self, "coords", _check_coords(coords))
 
@@ -395,8 +384,8 @@ def stiffness_reference(a: float, b: float, stiffness: float = STIFFNESS_REF) ->
     Below ``b / (2 a^(1/b))`` the weight's log-derivative would exceed the metric's somewhere
     and the weighted energy of ``pbds.energy`` would no longer be non-increasing.
     """
-    if not (stiffness > 0 and np.isfinite(stiffness)):
-        raise DomainError(f"stiffness must be a positive finite number, got {stiffness}")
+    stiffness = real_scalar(stiffness, "stiffness")
+    a, b = _barrier_params(a, b)
     return float(max(stiffness, b / (2.0 * a ** (1.0 / b))))
 
 
@@ -449,3 +438,69 @@ class BarrierWeight(Weight):
         on = self.toggle(y, ydot)
         # where() keeps the (possibly huge) factor out of switched-off tasks entirely
         return jnp.where(on > 0.0, on * self.factor(y[0]), 0.0).reshape(1, 1)
+
+
+# -- construction-time validation helpers ---------------------------------------------------
+BARRIER_A_RANGE = (1e-6, 1e6)
+BARRIER_B_RANGE = (0.1, 16.0)
+"""Accepted ranges of the barrier parameters (a, b) of g = exp(a / (b x^b)).
+
+Everything is evaluated in log form, but the geodesic term a / (2 x^(b+1)) and the weight
+factor are not: at the clamp x_min = 1e-12, x^(b+1) >= 1e-204 for b <= 16 (float64's smallest
+normal is 2.2e-308; b = 25 is already subnormal there, b = 30 underflows to 0 and the terms to
+inf), and with a <= 1e6 the Christoffel symbol stays <= 5e209, so squared with a speed <= 1e49
+it remains finite. The lower limits keep ``stiffness_reference``'s a^(1/b) inside float64
+(a in [1e-6, 1e6], b >= 0.1: a^(1/b) in [1e-60, 1e60]; b -> 0 or a -> 0 overflows or
+underflows it). Every barrier of the paper and of this package ((0.1, 2) ... (20, 2)) is well
+inside."""
+
+
+def _barrier_params(a: Any, b: Any) -> tuple[float, float]:
+    """(a, b) as floats within ``BARRIER_A_RANGE`` x ``BARRIER_B_RANGE`` (DomainError)."""
+    a = real_scalar(a, "barrier a")
+    b = real_scalar(b, "barrier b")
+    (alo, ahi), (blo, bhi) = BARRIER_A_RANGE, BARRIER_B_RANGE
+    if not (alo <= a <= ahi and blo <= b <= bhi):
+        raise DomainError(
+            f"barrier (a, b) = ({a:g}, {b:g}) out of range: need {alo:g} <= a <= {ahi:g} and "
+            f"{blo:g} <= b <= {bhi:g} (beyond, the barrier's terms overflow float64; see "
+            "pbds.tasks.components.BARRIER_A_RANGE)"
+        )
+    return a, b
+
+
+def _spd_matrix(value: Any, name: str, *, definite: bool, allow_scalar: bool) -> np.ndarray:
+    """A finite symmetric positive (semi-)definite matrix, or a scalar > 0 (>= 0)."""
+    arr = float_array(value, name, ndim=(0, 1, 2) if not allow_scalar else (0, 2))
+    if arr.ndim == 0:
+        if not allow_scalar:
+            arr = arr.reshape(1, 1)
+        elif not (arr > 0 or (not definite and arr == 0)):
+            raise DomainError(f"{name} must be {'> 0' if definite else '>= 0'}, got {float(arr)}")
+        else:
+            return arr
+    if arr.ndim == 1:
+        raise ShapeError(f"{name} must be a square matrix, got shape {arr.shape}")
+    if arr.shape[0] != arr.shape[1]:
+        raise ShapeError(f"{name} must be a square matrix, got shape {arr.shape}")
+    scale = max(1.0, float(np.max(np.abs(arr))))
+    if not np.allclose(arr, arr.T, rtol=1e-10, atol=1e-12 * scale):
+        raise DomainError(f"{name} must be symmetric, got {arr.tolist()}")
+    lo = float(np.linalg.eigvalsh(0.5 * (arr + arr.T)).min())
+    if definite and lo <= 0:
+        raise DomainError(f"{name} must be positive definite, smallest eigenvalue {lo:.3g}")
+    if not definite and lo < -1e-12 * scale:
+        raise DomainError(f"{name} must be positive semi-definite, smallest eigenvalue {lo:.3g}")
+    return arr
+
+
+def _gain(value: Any, name: str, *, definite: bool) -> np.ndarray:
+    """A gain K: a scalar, a (n,) diagonal or a symmetric (n, n) matrix, finite and > 0
+    (``definite``) or >= 0 (positive semi-definite for matrices)."""
+    K = float_array(value, name, ndim=(0, 1, 2))
+    if K.ndim == 2:
+        return _spd_matrix(K, name, definite=definite, allow_scalar=False)
+    bad = (K <= 0) if definite else (K < 0)
+    if np.any(bad):
+        raise DomainError(f"{name} must be {'> 0' if definite else '>= 0'}, got {K.tolist()}")
+    return K

@@ -16,7 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
-from pbds.errors import DomainError
+from pbds._validate import float_array, real_scalar
+from pbds.errors import DomainError, NonFiniteError, ShapeError
 from pbds.manifolds import Manifold
 from pbds.maps.base import Map
 from pbds.maps.library import JointLimitDistances
@@ -42,6 +43,7 @@ from pbds.tasks.components import (
     geodesic_term,
     stiffness_reference,
 )
+from pbds.tasks.components import _gain as _check_gain
 
 __all__ = ["Attractor", "Damping", "JointLimit", "Obstacle", "Task"]
 
@@ -97,15 +99,31 @@ class Task:
     ) -> None:
         if not isinstance(map, Map):
             raise DomainError(f"a task needs a pbds map, got {type(map).__name__}")
+        name = _check_name(name)
+        if isinstance(metric, str):
+            raise DomainError(
+                f"task {name!r}: metric must be a Metric, a callable or a matrix, got {metric!r}"
+            )
+        if isinstance(weight, str) and weight != "metric":
+            raise DomainError(
+                f"task {name!r}: weight must be 'metric', a Weight, a callable or a matrix, "
+                f"got {weight!r}"
+            )
         metric = _as_metric(metric)
         weight = _as_weight(weight)
         if potential is not None and not isinstance(potential, Potential):
             if not callable(potential):
-                raise DomainError("potential must be a callable y -> scalar")
+                raise DomainError(
+                    f"task {name!r}: potential must be a callable y -> scalar, got "
+                    f"{type(potential).__name__}"
+                )
             potential = Potential(potential)
         if dissipation is not None and not isinstance(dissipation, Force):
             if not callable(dissipation):
-                raise DomainError("dissipation must be a callable (y, ydot) -> force")
+                raise DomainError(
+                    f"task {name!r}: dissipation must be a callable (y, ydot) -> force, got "
+                    f"{type(dissipation).__name__}"
+                )
             dissipation = Dissipation(dissipation)
         if isinstance(weight, MetricWeight) and metric.is_barrier:
             raise DomainError(
@@ -113,6 +131,7 @@ class Task:
             )
         if metric.is_barrier and map.codomain.dim != 1:
             raise DomainError("barrier metrics are defined on 1-D task manifolds (distances)")
+        _check_components(map.codomain, metric, potential, dissipation, weight, name)
         for k, v in (
             ("map", map),
             ("metric", metric),
@@ -281,8 +300,9 @@ def Damping(
     Metric and weight default to the manifold's default metric: the identity in embedding
     coordinates (the round metric on spheres, the Frobenius metric on SO(3)).
     """
-    dissipation = gain if isinstance(gain, Force) else LinearDamping(gain)
-    return Task(map, metric, None, dissipation, weight, name)
+    if not isinstance(gain, Force):
+        gain = LinearDamping(_check_gain(gain, f"Damping {name!r}: gain", definite=True))
+    return Task(map, metric, None, gain, weight, name)
 
 
 def Obstacle(
@@ -307,24 +327,29 @@ def Obstacle(
     paper's weight exactly (``ToggleWeight`` / ``SmoothToggleWeight``). A ``Weight`` instance
     as ``weight`` is used as given.
     """
+    if not isinstance(map, Map):
+        raise DomainError(f"Obstacle needs a pbds map, got {type(map).__name__}")
     if map.codomain.dim != 1:
         raise DomainError("Obstacle needs a distance map (1-D task manifold)")
-    try:
-        a, b = (float(v) for v in barrier)
-    except (TypeError, ValueError) as e:
-        raise DomainError(f"barrier must be a pair (a, b) of numbers, got {barrier!r}") from e
-    metric = BarrierMetric(a, b)  # validates a, b
-    if not beta > 0:
-        raise DomainError(f"activation distance beta must be > 0, got {beta}")
+    name = _check_name(name)
+    a, b = _barrier_pair(barrier, f"Obstacle {name!r}: barrier")
+    metric = BarrierMetric(a, b)  # validates the ranges of a, b
+    beta = real_scalar(beta, f"Obstacle {name!r}: activation distance beta", allow_inf=True)
+    stiffness = real_scalar(stiffness, f"Obstacle {name!r}: stiffness", allow_inf=True)
     if isinstance(weight, Weight):
         return Task(map, metric, None, None, weight, name)
-    if weight not in ("toggle", "smooth"):
+    if not (isinstance(weight, str) and weight in ("toggle", "smooth")):
         raise DomainError(f"weight must be 'toggle', 'smooth' or a Weight, got {weight!r}")
-    vw, xw = (float(v) for v in smooth_width)
+    sw = float_array(smooth_width, f"Obstacle {name!r}: smooth_width")
+    if sw.shape != (2,):
+        raise ShapeError(
+            f"Obstacle {name!r}: smooth_width must be a pair (velocity width, distance width), "
+            f"got shape {sw.shape}"
+        )
+    vw, xw = float(sw[0]), float(sw[1])
     if weight == "smooth" and not (vw > 0 and xw > 0):
         raise DomainError("smooth_width entries must be > 0")
-    if not max_weight >= 1:
-        raise DomainError(f"max_weight must be >= 1, got {max_weight}")
+    max_weight = real_scalar(max_weight, f"Obstacle {name!r}: max_weight", allow_inf=True, low=1.0)
     beta_ = jnp.asarray(float(beta))
     if stiffness == np.inf:  # the paper's weight, exactly
         if weight == "toggle":
@@ -361,3 +386,136 @@ def JointLimit(
     return Obstacle(
         JointLimitDistances(lower, upper), barrier, beta, weight, name=name, stiffness=stiffness
     )
+
+
+# -- construction-time validation helpers ----------------------------------------------------
+def _check_name(name: Any) -> str:
+    if not isinstance(name, str):
+        raise DomainError(f"a task name must be a string, got {name!r}")
+    return name
+
+
+def _barrier_pair(barrier: Any, what: str) -> tuple[float, float]:
+    """(a, b) from a pair of real numbers (DomainError/ShapeError naming ``what``)."""
+    if isinstance(barrier, (str, bytes)) or barrier is None:
+        raise DomainError(f"{what} must be a pair (a, b) of numbers, got {barrier!r}")
+    try:
+        items = list(barrier)
+    except TypeError as exc:
+        raise DomainError(f"{what} must be a pair (a, b) of numbers, got {barrier!r}") from exc
+    if len(items) != 2:
+        raise DomainError(f"{what} must be a pair (a, b) of numbers, got {barrier!r}")
+    return real_scalar(items[0], f"{what} a"), real_scalar(items[1], f"{what} b")
+
+
+def _dim_in(N: Manifold, coords: str) -> int:
+    """Size of a component's argument: N's embedding dimension or its chart dimension."""
+    return N.embed_dim if coords == "embedding" else N.dim
+
+
+def _sample_points(N: Manifold, coords: str) -> list[np.ndarray]:
+    """Representative points of N (chart 0, away from its origin first) in ``coords``."""
+    d = N.dim
+    charts = [0.3 + 0.1 * np.arange(d), np.zeros(d), -(0.2 + 0.05 * np.arange(d))]
+    if coords != "embedding":
+        return charts
+    return [np.asarray(N.chart_to_embedding(0, jnp.asarray(p)), dtype=np.float64) for p in charts]
+
+
+_TRACE_ERRORS = (
+    jax.errors.TracerArrayConversionError,
+    jax.errors.ConcretizationTypeError,
+    jax.errors.TracerBoolConversionError,
+)
+
+
+def _check_potential(N: Manifold, potential: Potential, name: str) -> None:
+    """Evaluate the potential on representative points of N: a finite scalar somewhere."""
+    fn = potential.fn if type(potential) is Potential else potential
+    pts = _sample_points(N, potential.coords)
+    where = f"task {name!r}: the potential"
+    values = []
+    for y in pts:
+        try:
+            out = fn(jnp.asarray(y))
+        except Exception as exc:
+            raise ShapeError(
+                f"{where} fails on a point of shape {y.shape} of {N!r} "
+                f"({potential.coords} coordinates): {type(exc).__name__}: {exc}"
+            ) from exc
+        shape = tuple(np.shape(out))
+        if shape not in ((), (1,)):
+            raise ShapeError(f"{where} must return a scalar (shape () or (1,)), got shape {shape}")
+        try:
+            values.append(float(np.asarray(out).reshape(())))
+        except _TRACE_ERRORS:  # built inside a trace (closes over traced values): shape only
+            return
+        except (TypeError, ValueError) as exc:
+            raise ShapeError(f"{where} must return a real scalar, got {out!r}") from exc
+        if np.isfinite(values[-1]):
+            return
+    raise NonFiniteError(
+        f"{where} is not finite on any representative point of {N!r} (values {values})"
+    )
+
+
+def _check_abstract(
+    fn: Callable, args: tuple[int, ...], want: tuple[tuple[int, ...], ...], what: str
+) -> None:
+    """Trace ``fn`` on float64 arguments of sizes ``args`` (no evaluation): output in ``want``."""
+    specs = [jax.ShapeDtypeStruct((n,), jnp.float64) for n in args]
+    try:
+        out = jax.eval_shape(fn, *specs)
+    except Exception as exc:
+        raise ShapeError(
+            f"{what} fails on arguments of shape {[(n,) for n in args]}: "
+            f"{type(exc).__name__}: {exc}"
+        ) from exc
+    shape = getattr(out, "shape", None)
+    if shape not in want:
+        raise ShapeError(f"{what} must return shape {' or '.join(map(str, want))}, got {shape}")
+
+
+def _check_components(
+    N: Manifold,
+    metric: Metric,
+    potential: Potential | None,
+    dissipation: Force | None,
+    weight: Weight,
+    name: str,
+) -> None:
+    """Shapes of the components against the task manifold N (ShapeError naming the task)."""
+    if isinstance(metric, ConstantMetric):
+        n = _dim_in(N, metric.coords)
+        if metric.G.shape != (n, n):
+            raise ShapeError(
+                f"task {name!r}: metric must be ({n}, {n}) on {N!r} ({metric.coords} "
+                f"coordinates), got shape {metric.G.shape}"
+            )
+    elif isinstance(metric, FunctionMetric):
+        n = _dim_in(N, metric.coords)
+        _check_abstract(metric.fn, (n,), ((n, n),), f"task {name!r}: the metric function")
+    if isinstance(weight, ConstantWeight) and weight.W.ndim == 2:
+        n = _dim_in(N, weight.coords)
+        if weight.W.shape != (n, n):
+            raise ShapeError(
+                f"task {name!r}: weight must be a scalar or ({n}, {n}) on {N!r}, got shape "
+                f"{weight.W.shape}"
+            )
+    elif isinstance(weight, FunctionWeight):
+        n = _dim_in(N, weight.coords)
+        _check_abstract(weight.fn, (n, n), ((n, n),), f"task {name!r}: the weight function")
+    if isinstance(dissipation, LinearDamping):
+        n = _dim_in(N, dissipation.coords)
+        K = dissipation.gain
+        if K.ndim and K.shape not in ((n,), (n, n)):
+            raise ShapeError(
+                f"task {name!r}: damping gain must be a scalar, ({n},) or ({n}, {n}) on {N!r} "
+                f"({dissipation.coords} coordinates), got shape {K.shape}"
+            )
+    elif isinstance(dissipation, Dissipation):
+        n = _dim_in(N, dissipation.coords)
+        want = ((n,), (), (1,)) if n == 1 else ((n,),)
+        _check_abstract(dissipation.fn, (n, n), want, f"task {name!r}: the dissipation")
+    if potential is not None:
+        _check_potential(N, potential, name)

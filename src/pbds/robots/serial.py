@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
+from pbds._validate import float_array
 from pbds.errors import DomainError, NonFiniteError, ShapeError
 
 __all__ = ["JOINT_TYPES", "ForwardKinematics", "JointSpec", "SerialRobot"]
@@ -69,11 +70,9 @@ class ForwardKinematics:
 
 
 def _as_transform(T: Any, what: str) -> np.ndarray:
-    T = np.asarray(T, dtype=np.float64)
+    T = float_array(T, f"{what}: transform", nonfinite=NonFiniteError, allow_empty=True)
     if T.shape != (4, 4):
         raise ShapeError(f"{what}: expected a (4, 4) transform, got shape {T.shape}")
-    if not np.all(np.isfinite(T)):
-        raise NonFiniteError(f"{what}: transform is not finite")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
         raise DomainError(f"{what}: rotation block is not a proper rotation")
@@ -87,6 +86,13 @@ def _jitted(*, static: tuple[str, ...] = ()) -> Callable[[Callable[..., Any]], A
     they cost one compiled dispatch instead of dozens of op-by-op dispatches. Calls made while
     tracing (inside a caller's ``jit``/``vmap``/``jacfwd``) run the plain function, so that
     the robot's numpy constants stay constants and fold at trace time.
+
+    Validation: every decorated method takes the configuration ``q`` first. Eager calls (the
+    branch that already runs the compiled function on concrete values) validate ``q`` on the
+    host first (:meth:`SerialRobot._host_q`: ShapeError for a wrong type or shape,
+    NonFiniteError for NaN/inf, DomainError beyond ``Q_MAX``) and the result after it
+    (NonFiniteError), so these public methods never return NaN silently. Traced calls only get
+    the static checks of ``_check_q`` (type and shape); values are not inspected there.
     """
 
     def wrap(fn: Callable[..., Any]) -> Any:
@@ -97,11 +103,39 @@ def _jitted(*, static: tuple[str, ...] = ()) -> Callable[[Callable[..., Any]], A
             leaves = jax.tree_util.tree_leaves((self, args, kwargs))
             if any(isinstance(x, jax.core.Tracer) for x in leaves):
                 return fn(self, *args, **kwargs)
-            return jitted(self, *args, **kwargs)
+            args, kwargs = _validated_q_args(self, fn.__name__, args, kwargs)
+            return _finite_result(self, fn.__name__, jitted(self, *args, **kwargs))
 
         return method
 
     return wrap
+
+
+Q_MAX = 1e6
+"""Largest joint value accepted by the validated (eager) kinematics calls: an angle beyond
+1e6 rad has lost 10 of its 16 significant digits modulo 2 pi, and a displacement of 1e6 (m)
+is no configuration; larger values are reported as errors rather than turned into poses."""
+
+
+def _validated_q_args(
+    robot: Any, method: str, args: tuple[Any, ...], kwargs: dict[str, Any]
+) -> tuple[tuple[Any, ...], dict[str, Any]]:
+    """``(args, kwargs)`` with the configuration (first argument or ``q=``) validated."""
+    if args:
+        return (robot._host_q(args[0], method), *args[1:]), kwargs
+    if "q" in kwargs:
+        return args, {**kwargs, "q": robot._host_q(kwargs["q"], method)}
+    return args, kwargs
+
+
+def _finite_result(robot: Any, method: str, out: Any) -> Any:
+    """``out`` unchanged, after checking that all its arrays are finite (NonFiniteError)."""
+    for leaf in jax.tree_util.tree_leaves(out):
+        if not np.all(np.isfinite(np.asarray(leaf))):
+            raise NonFiniteError(
+                f"{robot.name}.{method}: the result is not finite (configuration too large?)"
+            )
+    return out
 
 
 def _np_or_jnp(*arrays: Any) -> Any:
@@ -172,7 +206,9 @@ class SerialRobot:
             if j.type not in JOINT_TYPES:
                 raise DomainError(f"joint {j.name!r}: type {j.type!r} not in {JOINT_TYPES}")
             origins.append(_as_transform(j.T_parent_joint, f"joint {j.name!r}"))
-            axis = np.asarray(j.axis, dtype=np.float64).reshape(-1)
+            axis = float_array(
+                j.axis, f"joint {j.name!r}: axis", nonfinite=NonFiniteError, allow_empty=True
+            ).reshape(-1)
             if axis.shape != (3,):
                 raise ShapeError(f"joint {j.name!r}: axis must have shape (3,), got {axis.shape}")
             norm = float(np.linalg.norm(axis))
@@ -181,7 +217,12 @@ class SerialRobot:
             axes.append(axis / norm if norm > 1e-12 else np.array([0.0, 0.0, 1.0]))
             types.append(j.type)
             if j.type != "fixed":
-                lo, hi = float(j.lower), float(j.upper)
+                try:
+                    lo, hi = float(j.lower), float(j.upper)
+                except (TypeError, ValueError) as exc:
+                    raise DomainError(
+                        f"joint {j.name!r}: limits must be numbers, got ({j.lower!r}, {j.upper!r})"
+                    ) from exc
                 if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
                     raise DomainError(f"joint {j.name!r}: bad limits ({lo}, {hi})")
                 limits.append((lo, hi))
@@ -305,7 +346,9 @@ class SerialRobot:
         Raises ShapeError (wrong shape), NonFiniteError (NaN/inf) or DomainError (outside
         the joint limits).
         """
-        q = np.asarray(q, dtype=np.float64)
+        q = float_array(
+            q, f"{self.name}: configuration", nonfinite=NonFiniteError, allow_empty=True
+        )
         if q.shape != (self.dof,):
             raise ShapeError(
                 f"{self.name}: configuration must have shape ({self.dof},), got {q.shape}"
@@ -320,7 +363,26 @@ class SerialRobot:
             raise DomainError(f"{self.name}: configuration outside the joint limits: {msg}")
         return q
 
+    def _host_q(self, q: Any, method: str = "configuration") -> np.ndarray:
+        """Validate a concrete configuration ``q`` (n,) on the host: float64 numpy.
+
+        ShapeError (not an array of real numbers, wrong shape), NonFiniteError (NaN/inf),
+        DomainError (a joint value beyond ``Q_MAX``). Joint limits are not checked here (see
+        :meth:`validate_configuration`).
+        """
+        where = f"{self.name}.{method}: q"
+        q = float_array(q, where, nonfinite=NonFiniteError, allow_empty=True)
+        if q.shape != (self.dof,):
+            raise ShapeError(
+                f"{where} must have shape ({self.dof},), got {q.shape} (use jax.vmap for batches)"
+            )
+        if np.any(np.abs(q) > Q_MAX):
+            raise DomainError(f"{where} has a joint value beyond {Q_MAX:g}: {q.tolist()}")
+        return q
+
     def _check_q(self, q: Any) -> jax.Array:
+        if isinstance(q, (str, bytes)) or q is None:
+            raise ShapeError(f"{self.name}: configuration must be an array, got {q!r}")
         q = jnp.asarray(q, dtype=jnp.float64)
         if q.shape != (self.dof,):
             raise ShapeError(

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pbds._validate import real_scalar
 from pbds.errors import DomainError, PBDSError
 from pbds.robots.serial import JointSpec, SerialRobot
 
@@ -64,21 +65,31 @@ def from_urdf(
         raise PBDSError("from_urdf needs the optional dependency yourdfpy") from exc
 
     try:
+        fspath = os.fspath(path)
+    except TypeError as exc:
+        raise DomainError(f"from_urdf: path must be a file path, got {path!r}") from exc
+    if not os.path.isfile(fspath):
+        what = "is a folder, not a file" if os.path.isdir(fspath) else "does not exist"
+        raise DomainError(f"from_urdf: the URDF file {fspath!r} {what}")
+    for arg, value in (("tip", tip), ("root", root), ("name", name)):
+        if value is not None and not isinstance(value, str):
+            raise DomainError(f"from_urdf: {arg} must be a string, got {value!r}")
+    try:
         urdf = yourdfpy.URDF.load(
-            os.fspath(path),
+            fspath,
             build_scene_graph=False,
             load_meshes=False,
             load_collision_meshes=False,
         )
     except Exception as exc:
-        raise DomainError(f"cannot read URDF {os.fspath(path)!r}: {exc}") from exc
+        raise DomainError(f"cannot read URDF {fspath!r}: {exc}") from exc
     robot = urdf.robot
     links = {link.name: link for link in robot.links}
     by_child = {j.child: j for j in robot.joints}
     children: dict[str, list[Any]] = {}
     for j in robot.joints:
         children.setdefault(j.parent, []).append(j)
-    frozen = dict(joint_positions or {})
+    frozen = _frozen_positions(joint_positions, [j.name for j in robot.joints])
 
     if root is None:
         roots = [n for n in links if n not in by_child]
@@ -86,14 +97,14 @@ def from_urdf(
             raise DomainError(f"URDF has {len(roots)} root links {roots}; pass root=")
         root = roots[0]
     if root not in links:
-        raise DomainError(f"unknown root link {root!r}")
+        raise DomainError(f"unknown root link {root!r}; links: {sorted(links)}")
     if tip is None:
         leaves = [n for n in links if n not in children and n != root]
         if len(leaves) != 1:
             raise DomainError(f"URDF has several tip links {sorted(leaves)}; pass tip=")
         tip = leaves[0]
     if tip not in links:
-        raise DomainError(f"unknown tip link {tip!r}")
+        raise DomainError(f"unknown tip link {tip!r}; links: {sorted(links)}")
 
     chain: list[Any] = []
     link = tip
@@ -105,6 +116,12 @@ def from_urdf(
     chain.reverse()
     if not chain:
         raise DomainError("the chain from root to tip has no joints")
+    on_chain_frozen = sorted(j.name for j in chain if j.name in frozen and j.type != "fixed")
+    if on_chain_frozen:
+        raise DomainError(
+            f"joint_positions names joints of the chain {on_chain_frozen}: only off-chain "
+            "joints can be frozen (chain joints are the configuration q)"
+        )
 
     specs = []
     for j in chain:
@@ -166,3 +183,20 @@ def from_urdf(
         sphere_names=sphere_names,
         name=name or robot.name,
     )
+
+
+def _frozen_positions(joint_positions: Any, known: list[str]) -> dict[str, float]:
+    """``joint_positions`` as {name: float}: known joint names, finite values (DomainError)."""
+    if joint_positions is None:
+        return {}
+    if not isinstance(joint_positions, Mapping):
+        raise DomainError(
+            f"joint_positions must be a mapping {{joint name: value}}, got {joint_positions!r}"
+        )
+    unknown = sorted(str(k) for k in joint_positions if k not in known)
+    if unknown:
+        raise DomainError(f"joint_positions: unknown joints {unknown}; joints: {sorted(known)}")
+    return {
+        k: real_scalar(v, f"joint_positions[{k!r}]", positive=False)
+        for k, v in joint_positions.items()
+    }

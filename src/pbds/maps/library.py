@@ -278,7 +278,7 @@ class DistanceToCylinder(_DistanceFamily):
             raise ShapeError(
                 f"DistanceToCylinder works in 3-D: base must have 3 coordinates, got {b.shape}"
             )
-        a = _broadcast(float_array(axis, "DistanceToCylinder axis"), batch, (3,), "axis")
+        a = _broadcast(_geom(axis, "DistanceToCylinder axis"), batch, (3,), "axis")
         a = _unit_axes(a, "DistanceToCylinder axis")
         r = _broadcast(_geom(radius, "DistanceToCylinder radius"), batch, (), "radius")
         h = _broadcast(_geom(height, "DistanceToCylinder height"), batch, (), "height")

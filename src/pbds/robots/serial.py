@@ -346,21 +346,18 @@ class SerialRobot:
         Raises ShapeError (wrong shape), NonFiniteError (NaN/inf) or DomainError (outside
         the joint limits).
         """
-        q = float_array(
-            q, f"{self.name}: configuration", nonfinite=NonFiniteError, allow_empty=True
-        )
+        where = f"{self.name}.validate_configuration: q"
+        q = float_array(q, where, nonfinite=NonFiniteError, allow_empty=True)
         if q.shape != (self.dof,):
             raise ShapeError(
-                f"{self.name}: configuration must have shape ({self.dof},), got {q.shape}"
+                f"{where} (configuration) must have shape ({self.dof},), got {q.shape}"
             )
-        if not np.all(np.isfinite(q)):
-            raise NonFiniteError(f"{self.name}: configuration is not finite: {q}")
         lo, hi = self.joint_limits
         bad = np.flatnonzero((q < lo) | (q > hi))
         if bad.size:
             names = self.movable_joint_names
             msg = ", ".join(f"{names[i]}={q[i]:.6g} not in [{lo[i]:.6g}, {hi[i]:.6g}]" for i in bad)
-            raise DomainError(f"{self.name}: configuration outside the joint limits: {msg}")
+            raise DomainError(f"{where}: configuration outside the joint limits: {msg}")
         return q
 
     def _host_q(self, q: Any, method: str = "configuration") -> np.ndarray:

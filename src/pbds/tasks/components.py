@@ -455,6 +455,13 @@ underflows it). Every barrier of the paper and of this package ((0.1, 2) ... (20
 inside."""
 
 
+MAX_GAIN = 1e12
+"""Largest entry accepted in a damping gain, a constant metric or a constant weight: a gain of
+1e200 turns any velocity into an overflowing force (and its square, in energies, into inf);
+1e12 is far beyond any useful value (this package uses O(0.1 - 100)) and leaves float64
+headroom for the products with velocities, Jacobians and weights."""
+
+
 def _barrier_params(a: Any, b: Any) -> tuple[float, float]:
     """(a, b) as floats within ``BARRIER_A_RANGE`` x ``BARRIER_B_RANGE`` (DomainError)."""
     a = real_scalar(a, "barrier a")
@@ -472,6 +479,7 @@ def _barrier_params(a: Any, b: Any) -> tuple[float, float]:
 def _spd_matrix(value: Any, name: str, *, definite: bool, allow_scalar: bool) -> np.ndarray:
     """A finite symmetric positive (semi-)definite matrix, or a scalar > 0 (>= 0)."""
     arr = float_array(value, name, ndim=(0, 1, 2) if not allow_scalar else (0, 2))
+    _check_magnitude(arr, name)
     if arr.ndim == 0:
         if not allow_scalar:
             arr = arr.reshape(1, 1)
@@ -498,9 +506,18 @@ def _gain(value: Any, name: str, *, definite: bool) -> np.ndarray:
     """A gain K: a scalar, a (n,) diagonal or a symmetric (n, n) matrix, finite and > 0
     (``definite``) or >= 0 (positive semi-definite for matrices)."""
     K = float_array(value, name, ndim=(0, 1, 2))
+    _check_magnitude(K, name)
     if K.ndim == 2:
         return _spd_matrix(K, name, definite=definite, allow_scalar=False)
     bad = (K <= 0) if definite else (K < 0)
     if np.any(bad):
         raise DomainError(f"{name} must be {'> 0' if definite else '>= 0'}, got {K.tolist()}")
     return K
+
+
+def _check_magnitude(arr: np.ndarray, name: str) -> None:
+    if arr.size and float(np.max(np.abs(arr))) > MAX_GAIN:
+        raise DomainError(
+            f"{name} has an entry of magnitude {float(np.max(np.abs(arr))):.3g} > {MAX_GAIN:g} "
+            "(see pbds.tasks.components.MAX_GAIN)"
+        )

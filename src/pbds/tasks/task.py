@@ -419,7 +419,8 @@ def _sample_points(N: Manifold, coords: str) -> list[np.ndarray]:
     charts = [0.3 + 0.1 * np.arange(d), np.zeros(d), -(0.2 + 0.05 * np.arange(d))]
     if coords != "embedding":
         return charts
-    return [np.asarray(N.chart_to_embedding(0, jnp.asarray(p)), dtype=np.float64) for p in charts]
+    with jax.ensure_compile_time_eval():  # concrete even when a task is built under a trace
+        return [np.asarray(N.chart_to_embedding(0, jnp.asarray(p)), np.float64) for p in charts]
 
 
 _TRACE_ERRORS = (
@@ -437,7 +438,8 @@ def _check_potential(N: Manifold, potential: Potential, name: str) -> None:
     values = []
     for y in pts:
         try:
-            out = fn(jnp.asarray(y))
+            with jax.ensure_compile_time_eval():
+                out = fn(jnp.asarray(y))
         except Exception as exc:
             raise ShapeError(
                 f"{where} fails on a point of shape {y.shape} of {N!r} "

@@ -53,6 +53,7 @@ def __getattr__(name: str):
         return importlib.import_module(f"pbds.{name}")
     raise AttributeError(f"module 'pbds' has no attribute {name!r}")
 
+
 __all__ = [
     "ConfigurationError",
     "ConstraintViolationError",

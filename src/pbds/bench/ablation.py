@@ -5,11 +5,8 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
   with XLA's default (concurrency-optimised) schedule against :data:`pbds.policy.
   SEQUENTIAL_SCHEDULE` (memory-optimised: kernels mostly in sequence; see there);
 - closed-form map jets in the engine: ``policy.chart_terms`` of the mug policy with every
-  map pushed by nested ``jvp`` (``pbds.policy.push_jet``) against ``pbds.policy.push`` (the
-  maps' own ``jet``: analytic arm kinematics and sphere-distance families, and no product
-  with the identity root Jacobian);
-- the scene's hand-fused evaluator ``pbds.scenes.fast_tree`` against the engine (both with
-  map jets);
+  map pushed by nested ``jvp`` (the generic ``Map.jet``, :func:`pbds.maps.base.push_jet`)
+  against the maps' own ``jet`` (analytic arm kinematics and sphere-distance families);
 - the batched call with the grasp selection run only for the states that need it, against
   the plain ``vmap`` of the single call (whose ``lax.cond`` becomes a select that runs the
   selection for every state): 256 states, one in five due for a new selection (as along a
@@ -17,8 +14,8 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
 
 - the arm Jacobian in screw form (``pbds.maps.arm_jacobian``) against the dense (3 S + 9, 7)
   matrix read by the sphere-distance families, and barrier exponents folded into products
-  (``pbds.tasks.components.power``) against XLA's general ``pow``: ``fast_terms`` of the mug
-  policy, one state and vmapped over 256 states;
+  (``pbds.tasks.components.power``) against XLA's general ``pow``: ``policy.chart_terms`` of
+  the mug policy, one state and vmapped over 256 states;
 - XLA's loop emitters and no YNN fusions (:data:`pbds.policy.LOOP_EMITTERS`,
   :data:`pbds.policy.NO_YNN_FUSION`) for the single call and for batched programs, and the
   1024-state batch split over one thread per CPU (``scene.batched_acceleration(workers=)``).
@@ -50,13 +47,18 @@ def _interleaved(fns: dict[str, Callable[[], Any]], n: int, rounds: int = 5) -> 
     return {k: float(np.median(v)) for k, v in res.items()}
 
 
-def _nested_jvp_push(f: Any, jet: tuple) -> tuple:
-    from pbds import policy as pp
+def _generic_jets(children: tuple, jet: tuple) -> dict[str, tuple]:
+    """The jets of every node of the tree pushed by the generic ``Map.jet`` (nested forward
+    mode), by node name: the engine without the maps' closed forms at the nodes."""
+    from pbds.fold import Node
+    from pbds.maps.base import Map
 
-    y, u, k, J = jet
-    if J is None:
-        J = jnp.eye(y.shape[0], dtype=y.dtype)
-    return pp.push_jet(f, (y, u, k, J))
+    out: dict[str, tuple] = {}
+    for c in children:
+        if isinstance(c, Node):
+            out[c.name] = Map.jet(c.map, jet)
+            out.update(_generic_jets(c.children, out[c.name]))
+    return out
 
 
 def _row(change: str, before: float, after: float, what: str) -> dict[str, Any]:
@@ -97,14 +99,16 @@ class _Setup:
         self.QD = jnp.asarray(0.1 * rng.normal(size=(B, 7)))
 
     def terms(self, policy: Any, dense: bool) -> Callable:
-        """fast_terms of ``policy``; ``dense``: the kinematics jet with a dense Jacobian."""
-        from pbds.scenes.fast_tree import fast_terms
+        """``policy.chart_terms``; ``dense``: the kinematics jet with a dense Jacobian."""
+        from pbds.maps.jacobian import Dense, Identity
 
         node = policy.children[-1]
 
         def f(a, b):
-            kin = node.map.jet((a, b, jnp.zeros_like(a), None)) if dense else None
-            return fast_terms(policy, a, b, {"kinematics": kin} if dense else None)
+            if not dense:
+                return policy.chart_terms(0, a, b)
+            y, u, k, J = node.map.jet((a, b, jnp.zeros_like(a), Identity(a.shape[0])))
+            return policy.chart_terms(0, a, b, pushed={node.name: (y, u, k, Dense(J.dense()))})
 
         return f
 
@@ -125,17 +129,15 @@ def single_rows(quick: bool = False) -> list[dict[str, Any]]:
     for f in variants.values():
         jax.block_until_ready(f(mug, q, qd, t, st))
     sched = _interleaved({k: (lambda f=f: f(mug, q, qd, t, st)[0]) for k, f in variants.items()}, n)
-    new_push = pp.push
-    try:
-        pp.push = _nested_jvp_push
-        eng_old = pp.jit(lambda a, b: pol.chart_terms(0, a, b))
-        jax.block_until_ready(eng_old(q, qd))
-    finally:
-        pp.push = new_push
+    from pbds.maps.jacobian import Identity
+
+    def generic(a, b):
+        root = (a, b, jnp.zeros_like(a), Identity(a.shape[0]))
+        return pol.chart_terms(0, a, b, pushed=_generic_jets(pol.children, root))
+
     fns = {
-        "old": eng_old,
+        "old": pp.jit(generic),
         "new": pp.jit(lambda a, b: pol.chart_terms(0, a, b)),
-        "fast": pp.jit(S.terms(pol, False)),
         "dense": pp.jit(S.terms(pol, True)),
     }
     for f in fns.values():
@@ -161,22 +163,16 @@ def single_rows(quick: bool = False) -> list[dict[str, Any]]:
             "the same call",
         ),
         _row(
-            "engine: maps' closed-form jets (pbds.policy.push) instead of nested jvp",
+            "engine: maps' closed-form jets (Map.jet overrides) instead of nested jvp",
             eng["old"],
             eng["new"],
             f"policy.chart_terms of the mug policy ({S.scene.info['num_tasks']} tasks)",
         ),
         _row(
-            "hand-fused evaluator (pbds.scenes.fast_tree) instead of the engine",
-            eng["new"],
-            eng["fast"],
-            "the same (P, r), both with closed-form jets",
-        ),
-        _row(
             "arm Jacobian in screw form (pbds.maps.arm_jacobian) instead of dense",
             eng["dense"],
-            eng["fast"],
-            "fast_terms of the mug policy, one state",
+            eng["new"],
+            "policy.chart_terms of the mug policy, one state",
         ),
     ]
 
@@ -240,13 +236,13 @@ def batched_rows(quick: bool = False) -> list[dict[str, Any]]:
             "arm Jacobian in screw form, batched",
             vm["dense"] / B,
             vm["screw"] / B,
-            "per state of fast_terms vmapped over 256 states",
+            "per state of policy.chart_terms vmapped over 256 states",
         ),
         _row(
             "barrier exponents folded into products (pbds.tasks.components.power)",
             vm["pow"] / B,
             vm["screw"] / B,
-            "per state of fast_terms vmapped over 256 states",
+            "per state of policy.chart_terms vmapped over 256 states",
         ),
         _row(
             "batched programs: pbds.policy.BATCHED_COMPILE_OPTIONS (no YNN, loop emitters)",

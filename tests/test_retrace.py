@@ -1,5 +1,6 @@
 """A second call with new values does not retrace (trace counters); task-space logs."""
 
+import jax
 import numpy as np
 
 import pbds
@@ -9,7 +10,8 @@ TRACES = []
 
 
 def counted_potential(y):
-    TRACES.append(1)  # runs only while tracing
+    if isinstance(y, jax.core.Tracer):  # a trace (the task's construction evaluates it eagerly)
+        TRACES.append(1)
     return y[0] ** 2
 
 

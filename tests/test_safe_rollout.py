@@ -34,7 +34,9 @@ def notch_policy(stiffness=safe.STIFFNESS_REF, goal=(5.0, 0.0), damping=3.0):
         R2,
         [
             tasks.Attractor(maps.DistanceToPoint(np.asarray(goal)), potential=_square),
-            tasks.Damping(maps.Identity(R2), gain=damping),
+            tasks.Damping(
+                maps.Identity(R2), gain=tasks.LinearDamping(damping) if damping == 0 else damping
+            ),
             tasks.Obstacle(maps.DistanceToSphere(CENTRES, RADII), stiffness=stiffness),
         ],
     )

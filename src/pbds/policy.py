@@ -19,7 +19,7 @@ equal the flat policy, in which every task's map is composed down to the root.
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import jax
@@ -285,15 +285,20 @@ class PolicyBase:
             )
         return a
 
-    def _checked_call(self, chart: Any, task_charts: Any) -> Any:
-        """The compiled ``(x, v) -> (a, rcond, distance, tangent error)`` of this policy for
-        :meth:`acceleration`, made once per policy object and charts (the policy's arrays
-        are constants of the program, as in :meth:`jit`: passing the policy as an argument
-        costs a Python flattening of the whole tree per call, measured 65 us on Fig. 5a)."""
+    def _checked_call(self, chart: Any, task_charts: Any, chunk: int = 0) -> Any:
+        """``(x, v) -> (a, rcond, distance, tangent error, flags)`` compiled for this
+        policy's structure (one program per tree structure and charts, shared by every
+        policy of that structure: new goals, gains or obstacle arrays do not recompile);
+        ``chunk`` > 0: the batched form over chunks of that many states. The policy's
+        leaves are put on the device once per policy object and passed as a flat list
+        (passing the policy itself would flatten its tree in Python at every call:
+        measured 65 us on Fig. 5a)."""
         cache = self.__dict__.setdefault("_checked_calls", {})
-        key = (chart, task_charts)
+        key = (chart, task_charts, chunk)
         if key not in cache:
-            cache[key] = jit(lambda x, v: _checked_acceleration(self, x, v, chart, task_charts))
+            leaves, treedef = jax.tree.flatten(self)
+            program = _checked_program(treedef, chart, task_charts, chunk)
+            cache[key] = functools.partial(program, [jnp.asarray(leaf) for leaf in leaves])
         return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray) -> str:
@@ -324,13 +329,11 @@ class PolicyBase:
                 f"batched_acceleration needs x, v of shape (B, {d}) with B >= 1, got "
                 f"{X.shape} and {V.shape}"
             )
-        cache = self.__dict__.setdefault("_checked_calls", {})
-        key = ("batched", int(chunk))
-        if key not in cache:
-            one = lambda x_, v_: _checked_acceleration(self, x_, v_, None, None)  # noqa: E731
-            cache[key] = jit(batch.chunked(one, chunk), options=BATCHED_COMPILE_OPTIONS)
+        if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+            raise DomainError(f"chunk must be an integer >= 1, got {chunk!r}")
+        fn = self._checked_call(None, None, int(chunk))
         n = realtime.usable_cpus() if workers is None else int(workers)
-        out = np.asarray(batch.on_threads(cache[key], (X, V), n, min_states=chunk))
+        out = np.asarray(batch.on_threads(fn, (X, V), n, min_states=chunk))
         cond, dist, res, finite_in, finite_out = out[:, d:].T
         bad = (finite_in != 1.0) | ~(dist <= MANIFOLD_TOL) | ~(res <= MANIFOLD_TOL)
         bad |= (finite_out != 1.0) | ~(cond > self.rcond)
@@ -476,6 +479,25 @@ class Policy(PolicyBase):
 def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) -> Policy:
     """A policy whose children include intermediate ``Node``s (Appx. B computational tree)."""
     return Policy(manifold, children, rcond)
+
+
+@functools.lru_cache(maxsize=64)
+def _checked_program(treedef: Any, chart: Any, task_charts: Any, chunk: int) -> Callable[..., Any]:
+    """The compiled validated call of every policy with this tree structure:
+    ``(leaves, x, v) -> packed result`` (see ``PolicyBase._checked_call``)."""
+
+    def one(leaves: list[Array], x: Array, v: Array) -> Array:
+        policy = jax.tree.unflatten(treedef, leaves)
+        return _checked_acceleration(policy, x, v, chart, task_charts)
+
+    if chunk == 0:
+        return jit(one)
+    from pbds import batch
+
+    def many(leaves: list[Array], X: Array, V: Array) -> Array:
+        return batch.chunked(lambda x, v: one(leaves, x, v), chunk)(X, V)
+
+    return jit(many, options=BATCHED_COMPILE_OPTIONS)
 
 
 def _checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):

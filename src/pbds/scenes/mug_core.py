@@ -5,7 +5,6 @@ the motion and the state are arguments, the policy's constants are folded)."""
 from __future__ import annotations
 
 import collections
-import concurrent.futures
 import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -14,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pbds import geometry
+from pbds import batch, geometry
 from pbds.maps.jacobian import Identity
 from pbds.policy import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
 from pbds.scenes.mug_azimuth import GraspSelector
@@ -82,7 +81,8 @@ class _Core:
             design, self.robot, self.boxes, mug_radius, mug_height
         )
         self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
-        self.layout = self.policy.children[-1].map.layout
+        self.kinematics = next(c for c in self.policy.children if c.name == "kinematics")
+        self.layout = self.kinematics.map.layout
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
@@ -162,7 +162,7 @@ class _Core:
         return jax.lax.switch(branch, [lambda _: az, some, every], None)
 
     def _kinematics(self, q: Array, qd: Array) -> tuple:
-        node = self.policy.children[-1]
+        node = self.kinematics
         with jax.named_scope("kinematics"):
             return node.map.jet((q, qd, jnp.zeros_like(q), Identity(q.shape[-1])))
 
@@ -229,31 +229,14 @@ class _Core:
     def batched_parallel(
         self, mug: Any, q: Array, qd: Array, t: Array, state: MugState, chunk: int, workers: int
     ):
-        """``batched`` on ``workers`` equal slices of the batch at once, one per thread (XLA
-        runs one program's kernels mostly one after another: two programs on two cores
-        measured 1.9x the throughput of one, against 1.5x for XLA's own threading of one
-        program). Slices are padded to one size, so one compiled program serves them all."""
-        B = q.shape[0]
-        W = max(1, min(int(workers), B // max(1, int(chunk))))
-        if W == 1:
-            return self.batched(mug, q, qd, t, state, chunk=chunk)
-        H = -(-B // W)
-        pad = W * H - B
+        """``batched`` on ``workers`` equal slices of the batch at once, one per thread
+        (:func:`pbds.batch.on_threads`: one compiled program serves every slice)."""
 
-        def part(a: np.ndarray, i: int) -> np.ndarray:
-            a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)]) if pad else a
-            return a[i * H : (i + 1) * H]
+        def run(q_, qd_, t_, data_):
+            qdd, st = self.batched(mug, q_, qd_, t_, MugState(data_), chunk=chunk)
+            return qdd, st.data
 
-        arrays = [np.asarray(a) for a in (q, qd, t, state.data)]
-
-        def run(i: int):
-            qi, qdi, ti, di = (part(a, i) for a in arrays)
-            out = self.batched(mug, qi, qdi, ti, MugState(di), chunk=chunk)
-            return jax.block_until_ready(out)
-
-        outs = list(_pool(W).map(run, range(W)))
-        qdd = jnp.concatenate([o[0] for o in outs])[:B]
-        data = jnp.concatenate([o[1].data for o in outs])[:B]
+        qdd, data = batch.on_threads(run, (q, qd, t, state.data), workers, min_states=chunk)
         return qdd, MugState(data)
 
     def rollout_fn(self, n: int) -> Callable:
@@ -349,26 +332,19 @@ class _Core:
         return jax.vmap(one)(q, mug_p)
 
 
-_POOLS: dict[int, concurrent.futures.ThreadPoolExecutor] = {}
-
-
-def _pool(n: int) -> concurrent.futures.ThreadPoolExecutor:
-    """A process-wide pool of n threads for ``_Core.batched_parallel``."""
-    if n not in _POOLS:
-        _POOLS[n] = concurrent.futures.ThreadPoolExecutor(n, thread_name_prefix="pbds-batch")
-    return _POOLS[n]
-
-
-_CORES: dict[Any, _Core] = {}
-
-
 def _core(design: MugDesign, boxes: list, mug_radius: float, mug_height: float) -> _Core:
-    key = (
-        design,
-        tuple((n, c.tobytes(), R.tobytes(), h.tobytes()) for n, c, R, h in boxes),
-        float(mug_radius),
-        float(mug_height),
+    """The compiled core for one design and obstacle set (the last 8 kept: cores hold
+    compiled programs, shared by every scene with the same design and obstacles)."""
+    key = tuple(
+        (n, *(np.asarray(a, np.float64).tobytes() for a in (c, R, h))) for n, c, R, h in boxes
     )
-    if key not in _CORES:
-        _CORES[key] = _Core(design, tuple(boxes), float(mug_radius), float(mug_height))
-    return _CORES[key]
+    return _cached_core(design, key, float(mug_radius), float(mug_height))
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_core(design: MugDesign, key: tuple, mug_radius: float, mug_height: float) -> _Core:
+    boxes = tuple(
+        (n, np.frombuffer(c), np.frombuffer(R).reshape(3, 3), np.frombuffer(h))
+        for n, c, R, h in key
+    )
+    return _Core(design, boxes, mug_radius, mug_height)

@@ -16,12 +16,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from pbds import integrate
 from pbds.errors import ConstraintViolationError, DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.policy import Node, validate_state
 
 __all__ = [
+    "TimeVaryingPolicy",
     "Trajectory",
+    "acceleration_at",
     "barrier_distances",
+    "batch_starts",
+    "chart_scheme",
+    "check_start",
+    "energy_terms",
+    "finish",
     "rollout",
     "rollout_batch",
     "rollout_policies",
@@ -59,64 +67,108 @@ class Trajectory:
         return int(self.t.shape[-1])
 
 
-def _scheme(M: Any, charts: Any) -> int | None:
-    """None for automatic switching, else a fixed chart index."""
+def chart_scheme(M: Any, charts: Any) -> int | None:
+    """None for automatic switching (``"switch"``, ``"auto"``, None), else the fixed chart
+    index of ``charts`` (a name or index of M; DomainError if M has no such chart)."""
     if charts in (None, "switch", "auto"):
         return None
     return M.chart_index(charts)
 
 
-def _energy(policy: Any, c, q, qd):
+class TimeVaryingPolicy:
+    """Base class of time-varying policies (moving obstacles), rolled out in time by both
+    ``pbds.rollout`` and ``pbds.safe.rollout``.
+
+    Subclasses provide ``manifold``, ``rcond``, ``chart_acceleration_at(chart, q, qd, t) ->
+    (qdd, rcond)``, ``chart_barrier_distances(chart, q, t)`` (every constraint distance,
+    flattened, for the barrier guard) and ``chart_lyapunov(chart, q, qd)`` (eq. 9's split, as
+    ``Policy.chart_lyapunov``). ``chart_acceleration`` (time 0) makes them usable wherever a
+    static policy is; ``speed_limit`` is the divergence monitor's speed limit (default: none,
+    since moving obstacles feed energy in; a subclass that knows its obstacles' speeds may
+    give one, e.g. 2 (sqrt(2 E(0)) + 2 max |cdot|)).
+    """
+
+    manifold: Any
+    rcond: float
+
+    def chart_acceleration_at(self, chart: Any, q: Array, qd: Array, t: Array):
+        raise NotImplementedError
+
+    def chart_barrier_distances(self, chart: Any, q: Array, t: Array) -> Array:
+        raise NotImplementedError
+
+    def chart_lyapunov(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
+        raise NotImplementedError
+
+    def chart_acceleration(self, chart: Any, q: Array, qd: Array):
+        return self.chart_acceleration_at(chart, q, qd, jnp.zeros(()))
+
+    def speed_limit(self, x0: Any, v0: Any) -> float:
+        return float("inf")
+
+
+def acceleration_at(policy: Any, chart: Any, q: Array, qd: Array, t: Array):
+    """(qdd, rcond) of ``policy`` at chart state (q, qd) and time t: time-varying policies
+    are evaluated at t, static ones ignore it (jit-able)."""
+    if isinstance(policy, TimeVaryingPolicy):
+        return policy.chart_acceleration_at(chart, q, qd, t)
+    return policy.chart_acceleration(chart, q, qd)
+
+
+def energy_terms(policy: Any, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
+    """(V, log barrier kinetic energy) of ``policy.chart_lyapunov``; (NaN, -inf) for a
+    policy without one (the ``Trajectory.V`` and ``log_barrier_energy`` samples)."""
     fn = getattr(policy, "chart_lyapunov", None)
     if fn is None:
-        return jnp.nan, -jnp.inf
-    return fn(c, q, qd)
+        return jnp.asarray(jnp.nan), jnp.asarray(-jnp.inf)
+    return fn(chart, q, qd)
 
 
 @functools.partial(jax.jit, static_argnums=(3, 5, 6))
 def _rollout_core(
     policy: Any, x0: Array, v0: Array, n: int, dt: float, fixed: int | None, log: bool = False
 ):
+    """RK4 (``integrate.RK4``, unrolled: bit-for-bit the hand-written scheme) at fixed dt
+    through ``integrate.fixed_step``: the chart is the carried discrete state, re-chosen
+    before every step under automatic switching; time-varying policies see t. Outputs per
+    sample: x, v (n, d), chart (n,), V, log barrier energy, rcond (n,) [, task values]."""
     M = policy.manifold
-
-    def accel(c, q, qd):
-        return policy.chart_acceleration(c, q, qd)
-
+    switching = fixed is None and M.num_charts > 1
     c0 = M.choose_chart(x0) if fixed is None else jnp.asarray(fixed, jnp.int32)
-    q0, qd0 = M.tangent_to_chart(c0 if fixed is None else fixed, x0, v0)
+    y0 = M.tangent_to_chart(c0 if fixed is None else fixed, x0, v0)
 
-    def step(state, _):
-        c, q, qd = state
-        if fixed is None and M.num_charts > 1:
-            x, v, _ = M.tangent_to_embedding(c, q, qd)
-            c = M.choose_chart(x)
-            q, qd = M.tangent_to_chart(c, x, v)
-        cc = c if fixed is None else fixed
-        x, v, _ = M.tangent_to_embedding(cc, q, qd)
-        k1v, cond = accel(cc, q, qd)
-        V, lb = _energy(policy, cc, q, qd)
-        k1x = qd
-        k2x = qd + 0.5 * dt * k1v
-        k2v, _ = accel(cc, q + 0.5 * dt * k1x, k2x)
-        k3x = qd + 0.5 * dt * k2v
-        k3v, _ = accel(cc, q + 0.5 * dt * k2x, k3x)
-        k4x = qd + dt * k3v
-        k4v, _ = accel(cc, q + dt * k3x, k4x)
-        q1 = q + dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        qd1 = qd + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        out = (x, v, jnp.asarray(c, jnp.int32), V, lb, cond)
-        if log:
-            out = (*out, task_values(policy, x))
-        return (jnp.asarray(c, jnp.int32), q1, qd1), out
+    def update(t, y, c):
+        if not switching:
+            return y, c
+        x, v, _ = M.tangent_to_embedding(c, *y)
+        c = jnp.asarray(M.choose_chart(x), jnp.int32)
+        return M.tangent_to_chart(c, x, v), c
 
-    _, outs = jax.lax.scan(step, (jnp.asarray(c0, jnp.int32), q0, qd0), None, length=n)
+    def chart(c):
+        return c if fixed is None else fixed
+
+    def field(t, y, c):
+        q, qd = y
+        qdd, cond = acceleration_at(policy, chart(c), q, qd, t)
+        return (qd, qdd), cond
+
+    def observe(t, y, c, cond):
+        x, v, _ = M.tangent_to_embedding(chart(c), *y)
+        V, lb = energy_terms(policy, chart(c), *y)
+        out = (x, v, c, V, lb, cond)
+        return (*out, task_values(policy, x)) if log else out
+
+    _, outs = integrate.fixed_step(
+        integrate.RK4,
+        field,
+        y0,
+        jnp.asarray(c0, jnp.int32),
+        n,
+        dt,
+        update=update,
+        observe=observe,
+    )
     return outs
-
-
-def _steps(duration: float, dt: float) -> int:
-    if not (np.isfinite(duration) and np.isfinite(dt)) or dt <= 0 or duration <= 0:
-        raise DomainError(f"need duration > 0 and dt > 0, got duration={duration}, dt={dt}")
-    return max(1, round(duration / dt))
 
 
 def barrier_distances(policy: Any, x: Any) -> np.ndarray:
@@ -149,7 +201,10 @@ def task_values(policy: Any, x: Array) -> tuple[Array, ...]:
     return tuple(out)
 
 
-def _finish(policy: Any, outs: Any, n: int, dt: float, on_error: str) -> Trajectory:
+def finish(policy: Any, outs: Any, n: int, dt: float, on_error: str) -> Trajectory:
+    """The Trajectory of a rollout's outputs ``(x, v, chart, V, log barrier energy, rcond[,
+    task values])`` (leading batch axis allowed), after the ``on_error="raise"`` checks:
+    NonFiniteError at the first non-finite sample, IllPosedPolicyError where (A2) fails."""
     x, v, c, V, lb, cond = (np.asarray(o) for o in outs[:6])
     logs = tuple(np.asarray(o) for o in outs[6]) if len(outs) > 6 else None
     if on_error == "raise":
@@ -169,7 +224,8 @@ def _finish(policy: Any, outs: Any, n: int, dt: float, on_error: str) -> Traject
     return Trajectory(t, x, v, c, policy.manifold.chart_names, V, lb, cond, logs)
 
 
-def _check_start(policy: Any, x0: Any) -> None:
+def check_start(policy: Any, x0: Any) -> None:
+    """ConstraintViolationError when x0 lies on or inside a constraint (distance <= 0)."""
     d = barrier_distances(policy, x0)
     if d.size and np.min(d) <= 0:
         raise ConstraintViolationError(
@@ -187,22 +243,23 @@ def rollout(
     on_error: str = "raise",
     log_tasks: bool = False,
 ) -> Trajectory:
-    """Integrate qdd = policy(q, qd) with RK4 at fixed dt (see module docstring).
+    """Integrate qdd = policy(q, qd[, t]) with RK4 at fixed dt (see module docstring).
 
     ``charts``: ``"switch"`` (the manifold's automatic choice before every step) or a chart
     name/index kept fixed. ``on_error="raise"`` raises NonFiniteError / IllPosedPolicyError
     when the trajectory becomes non-finite or (A2) fails; ``"return"`` returns it as is.
     ``log_tasks=True`` records every task's task-space point (``Trajectory.task_values``).
+    A :class:`TimeVaryingPolicy` is evaluated at each stage's time t_k + c_i dt.
     """
     M = policy.manifold
     x0, v0 = validate_state(M, x0, v0)
-    _check_start(policy, x0)
-    n = _steps(duration, dt)
-    outs = _rollout_core(policy, x0, v0, n, float(dt), _scheme(M, charts), bool(log_tasks))
-    return _finish(policy, outs, n, float(dt), on_error)
+    check_start(policy, x0)
+    n = integrate.sample_count(duration, dt)
+    outs = _rollout_core(policy, x0, v0, n, float(dt), chart_scheme(M, charts), bool(log_tasks))
+    return finish(policy, outs, n, float(dt), on_error)
 
 
-def _batch_starts(policy: Any, x0: Any, v0: Any) -> tuple[Array, Array]:
+def batch_starts(policy: Any, x0: Any, v0: Any) -> tuple[Array, Array]:
     """Validated (B, d) start states of a batched rollout (on the manifold, outside every
     constraint)."""
     X0 = np.asarray(x0, dtype=np.float64)
@@ -211,7 +268,7 @@ def _batch_starts(policy: Any, x0: Any, v0: Any) -> tuple[Array, Array]:
         raise DomainError(f"rollout_batch needs x0, v0 of shape (B, d), got {X0.shape}, {V0.shape}")
     pairs = [validate_state(policy.manifold, a, b) for a, b in zip(X0, V0, strict=True)]
     for a, _ in pairs:
-        _check_start(policy, a)
+        check_start(policy, a)
     return jnp.stack([p[0] for p in pairs]), jnp.stack([p[1] for p in pairs])
 
 
@@ -226,10 +283,10 @@ def rollout_batch(
 ) -> Trajectory:
     """``rollout`` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
     M = policy.manifold
-    X0, V0 = _batch_starts(policy, x0, v0)
-    n = _steps(duration, dt)
-    outs = _batch_core(policy, X0, V0, n, float(dt), _scheme(M, charts))
-    return _finish(policy, outs, n, float(dt), on_error)
+    X0, V0 = batch_starts(policy, x0, v0)
+    n = integrate.sample_count(duration, dt)
+    outs = _batch_core(policy, X0, V0, n, float(dt), chart_scheme(M, charts))
+    return finish(policy, outs, n, float(dt), on_error)
 
 
 @functools.partial(jax.jit, static_argnums=(3, 5))
@@ -256,10 +313,10 @@ def rollout_policies(
     M = policies.manifold
     X0 = jnp.asarray(x0, dtype=jnp.float64)
     V0 = jnp.asarray(v0, dtype=jnp.float64)
-    n = _steps(duration, dt)
-    outs = _policies_core(policies, X0, V0, n, float(dt), _scheme(M, charts))
+    n = integrate.sample_count(duration, dt)
+    outs = _policies_core(policies, X0, V0, n, float(dt), chart_scheme(M, charts))
     first = jax.tree.map(lambda a: a[0], policies)
-    return _finish(first, outs, n, float(dt), on_error)
+    return finish(first, outs, n, float(dt), on_error)
 
 
 @functools.partial(jax.jit, static_argnums=(3, 5))

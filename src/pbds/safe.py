@@ -73,16 +73,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from pbds import integrate
 from pbds.energy import chart_lyapunov, embedding_lyapunov, lyapunov, speed_bound
 from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
-from pbds.policy import Node, Policy, PolicyBase, validate_state
+from pbds.policy import Node, PolicyBase, validate_state
 from pbds.rollout import (
+    TimeVaryingPolicy,
     Trajectory,
-    _batch_starts,
-    _check_start,
-    _finish,
-    _scheme,
-    _steps,
+    acceleration_at,
+    batch_starts,
+    chart_scheme,
+    check_start,
+    energy_terms,
+    finish,
     task_values,
 )
 from pbds.tasks.components import MAX_WEIGHT, STIFFNESS_REF, BarrierWeight, stiffness_reference
@@ -107,7 +110,7 @@ __all__ = [
 
 Array = jax.Array
 
-RK4_STABILITY = 2.785
+RK4_STABILITY = integrate.RK4.real_stability
 """Classical RK4 is stable for lambda dt in (-2.785, 0] on the real axis."""
 
 
@@ -159,52 +162,6 @@ def fixed_step_bound(
 
 
 # -- the safe rollout ---------------------------------------------------------------------------
-# Dormand-Prince 5(4) tableau (rows of A padded to 7 columns).
-_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
-_A = np.zeros((7, 7))
-for _i, _row in enumerate(
-    (
-        (),
-        (1 / 5,),
-        (3 / 40, 9 / 40),
-        (44 / 45, -56 / 15, 32 / 9),
-        (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-        (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
-        (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
-    )
-):
-    _A[_i, : len(_row)] = _row
-_B = _A[6].copy()
-_B4 = np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
-_E = _B - _B4
-
-
-class TimeVaryingPolicy:
-    """Base class of time-varying policies the safe rollout integrates (moving obstacles).
-
-    Subclasses provide ``manifold``, ``rcond``, ``chart_acceleration_at(chart, q, qd, t) ->
-    (qdd, rcond)``, ``chart_barrier_distances(chart, q, t)`` (every constraint distance,
-    flattened, for the barrier guard) and ``chart_lyapunov(chart, q, qd)`` (eq. 9's split, as
-    ``Policy.chart_lyapunov``). ``chart_acceleration`` (time 0) makes them usable wherever a
-    static policy is.
-    """
-
-    manifold: Any
-    rcond: float
-
-    def chart_acceleration_at(self, chart: Any, q: Array, qd: Array, t: Array):
-        raise NotImplementedError
-
-    def chart_barrier_distances(self, chart: Any, q: Array, t: Array) -> Array:
-        raise NotImplementedError
-
-    def chart_lyapunov(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
-        raise NotImplementedError
-
-    def chart_acceleration(self, chart: Any, q: Array, qd: Array):
-        return self.chart_acceleration_at(chart, q, qd, jnp.zeros(()))
-
-
 def static_barrier_distances(policy: Any, chart: Any, q: Array) -> Array:
     """Every barrier-metric task's distance at chart point q of a static policy (jit-able;
     a single +inf when there is none)."""
@@ -228,40 +185,6 @@ def _barrier_values(policy: Any, chart: Any, q: Array, t: Array) -> Array:
     if isinstance(policy, TimeVaryingPolicy):
         return policy.chart_barrier_distances(chart, q, t)
     return static_barrier_distances(policy, chart, q)
-
-
-def _accel(policy: Any, chart: Any, q: Array, qd: Array, t: Array) -> tuple[Array, Array]:
-    if isinstance(policy, TimeVaryingPolicy):
-        return policy.chart_acceleration_at(chart, q, qd, t)
-    return policy.chart_acceleration(chart, q, qd)
-
-
-def _energy(policy: Any, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:
-    if isinstance(policy, (Policy, TimeVaryingPolicy)):
-        return policy.chart_lyapunov(chart, q, qd)
-    return jnp.asarray(jnp.nan), jnp.asarray(-jnp.inf)
-
-
-def _dp5_step(policy, chart, q, qd, t, h):
-    """One Dormand-Prince step of (q, qd)' = (qd, qdd): new state, error vector, and the
-    rcond of the policy at the step's start.
-
-    The seven stages run in a ``lax.scan`` so that the policy is traced once (4x faster
-    compilation than unrolled stages, same arithmetic).
-    """
-    m = q.shape[0]
-    y0 = jnp.concatenate([q, qd])
-    A, C = jnp.asarray(_A), jnp.asarray(_C)
-
-    def stage(K, i):
-        yi = y0 + h * (A[i] @ K)
-        acc, cond = _accel(policy, chart, yi[:m], yi[m:], t + C[i] * h)
-        return K.at[i].set(jnp.concatenate([yi[m:], acc])), cond
-
-    K, conds = jax.lax.scan(stage, jnp.zeros((7, 2 * m)), jnp.arange(7))
-    y1 = y0 + h * (jnp.asarray(_B) @ K)
-    err = h * (jnp.asarray(_E) @ K)
-    return y1[:m], y1[m:], err, conds[0]
 
 
 @functools.partial(jax.jit, static_argnums=(3, 10))
@@ -305,6 +228,9 @@ def _safe_core(
         q, qd = M.tangent_to_chart(c, x, v)
         return c, q, qd
 
+    def field(c):
+        return integrate.second_order(lambda t, q, qd: acceleration_at(policy, c, q, qd, t))
+
     def body(carry):
         k, tl, c, q, qd, h, nacc, nrej, fail, dmin, smax, buf = carry
         c, q, qd = rechart(c, q, qd)
@@ -312,11 +238,14 @@ def _safe_core(
         rest = dt - tl
         truncated = h >= rest
         hh = jnp.where(truncated, rest, h)
-        q1, qd1, err, cond = _dp5_step(policy, c, q, qd, t, hh)
+        # one Dormand-Prince step, its seven stages in a lax.scan (the policy traced once:
+        # 4x faster compilation than unrolled stages)
+        st = integrate.rk_step(integrate.DP5, field(c), t, (q, qd), hh, scan_stages=True)
+        (q1, qd1), err, cond = st.y, st.error, st.aux
         # the sample at grid point k (written when the attempt starts there; idempotent)
         at_grid = tl == 0.0
         x, v, _ = M.tangent_to_embedding(c, q, qd)
-        V, lb = _energy(policy, c, q, qd)
+        V, lb = energy_terms(policy, c, q, qd)
         sample = (x, v, c, V, lb, cond)
         if log:
             sample = (*sample, task_values(policy, x))
@@ -325,11 +254,8 @@ def _safe_core(
         )
         last = k == n - 1
         # error control and the barrier guard
-        y0 = jnp.concatenate([q, qd])
-        y1 = jnp.concatenate([q1, qd1])
-        scale = atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
-        enorm = jnp.max(jnp.abs(err) / scale)
-        finite = jnp.all(jnp.isfinite(y1)) & jnp.isfinite(enorm)
+        enorm = integrate.error_norm(err, (q, qd), (q1, qd1), rtol, atol)
+        finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1)) & jnp.isfinite(enorm)
         pts = jnp.stack([q, jnp.where(finite, q1, q)])
         dist = jax.vmap(lambda p_, s_: _barrier_values(policy, c, p_, s_))(
             pts, jnp.stack([t, t + hh])
@@ -410,7 +336,7 @@ _SAFE_DEFAULTS = {"rtol": 1e-6, "atol": 1e-8, "guard": 0.5, "max_substeps": 20_0
 
 
 def _scheme_index(M: Any, charts: Any) -> int:
-    s = _scheme(M, charts)
+    s = chart_scheme(M, charts)
     return -1 if s is None else int(s)
 
 
@@ -444,7 +370,7 @@ def _finish_safe(policy: Any, main: Any, n: int, dt: float, on_error: str) -> Tr
                 f"the safe rollout failed at step {kb} (t = {kb * dt:g}): no acceptable "
                 "sub-step (non-finite dynamics, or the sub-step budget was exhausted)"
             )
-    return _finish(policy, main, n, dt, "return")
+    return finish(policy, main, n, dt, "return")
 
 
 def _split(outs):
@@ -489,8 +415,8 @@ def rollout(
     opts = _options(rtol, atol, guard, max_substeps)
     M = policy.manifold
     x0, v0 = validate_state(M, x0, v0)
-    _check_start(policy, x0)
-    n = _steps(duration, dt)
+    check_start(policy, x0)
+    n = integrate.sample_count(duration, dt)
     outs = _safe_core(
         policy, x0, v0, n, float(dt), _scheme_index(M, charts), *opts, bool(log_tasks)
     )
@@ -527,8 +453,8 @@ def rollout_batch(
     """:func:`rollout` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
     opts = _options(**{**_SAFE_DEFAULTS, **options})
     M = policy.manifold
-    X0, V0 = _batch_starts(policy, x0, v0)
-    n = _steps(duration, dt)
+    X0, V0 = batch_starts(policy, x0, v0)
+    n = integrate.sample_count(duration, dt)
     outs = _safe_batch(policy, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)
     traj = _finish_safe(policy, main, n, float(dt), on_error)
@@ -551,7 +477,7 @@ def rollout_policies(
     M = policies.manifold
     X0 = jnp.asarray(x0, dtype=jnp.float64)
     V0 = jnp.asarray(v0, dtype=jnp.float64)
-    n = _steps(duration, dt)
+    n = integrate.sample_count(duration, dt)
     outs = _safe_policies(policies, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)
     first = jax.tree.map(lambda a: a[0], policies)

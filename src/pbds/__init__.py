@@ -13,6 +13,7 @@ from pbds import baselines, manifolds, maps, robots, tasks  # noqa: E402
 from pbds.errors import (  # noqa: E402
     ConfigurationError,
     ConstraintViolationError,
+    DivergenceError,
     DomainError,
     IllPosedPolicyError,
     NonFiniteError,
@@ -28,6 +29,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ConfigurationError",
     "ConstraintViolationError",
+    "DivergenceError",
     "DomainError",
     "IllPosedPolicyError",
     "Node",

@@ -5,6 +5,7 @@ from __future__ import annotations
 __all__ = [
     "ConfigurationError",
     "ConstraintViolationError",
+    "DivergenceError",
     "DomainError",
     "IllPosedPolicyError",
     "NonFiniteError",
@@ -28,6 +29,11 @@ class OffManifoldError(PBDSError, ValueError):
 
 class NonFiniteError(PBDSError, FloatingPointError):
     """An input or a computed result contains NaN or inf."""
+
+
+class DivergenceError(NonFiniteError):
+    """A fixed-step rollout blew up: its speed left the bound the policy's energy gives
+    (the step did not resolve the dynamics), whether or not it has reached inf/NaN yet."""
 
 
 class DomainError(PBDSError, ValueError):

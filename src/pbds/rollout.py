@@ -1,8 +1,18 @@
 """Rollouts: classical RK4 at fixed dt in chart coordinates, charts switched between steps.
 
-One jitted ``lax.scan`` per call; ``rollout_batch`` vmaps it over many initial states. A
-rollout returns N = round(duration / dt) samples at t_k = k dt (k = 0..N-1), the first
-being the initial state. Anything with ``manifold`` and ``chart_acceleration(chart, q, qd)
+One jitted ``lax.scan`` per call (``pbds.integrate.fixed_step`` with ``integrate.RK4``);
+``rollout_batch`` vmaps it over many initial states. A rollout returns N = round(duration /
+dt) samples at t_k = k dt (k = 0..N-1), the first being the initial state. Time-varying
+policies (:class:`TimeVaryingPolicy`) are evaluated at every stage's time.
+
+Rollouts never fail silently: ``on_error`` is "raise" or "return" (else DomainError); sizes
+are checked before anything is allocated; with ``on_error="raise"`` a divergence monitor
+compares every sample's speed with ``DIVERGENCE_FACTOR`` times the policy's energy bound
+sqrt(2 E(0)) (``pbds.energy``; computed in the same compiled program, checked on the
+returned samples: no cost inside the loop) and raises DivergenceError naming the time and
+the nearest constraint task, with the fixed step its approach needs (:func:`fixed_step_bound`).
+
+Anything with ``manifold`` and ``chart_acceleration(chart, q, qd)
 -> (qdd, rcond)`` can be rolled out (PBDS policies and the baselines).
 """
 
@@ -17,19 +27,34 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import integrate
-from pbds.errors import ConstraintViolationError, DomainError, IllPosedPolicyError, NonFiniteError
-from pbds.policy import Node, validate_state
+from pbds.energy import embedding_lyapunov
+from pbds.errors import (
+    ConstraintViolationError,
+    DivergenceError,
+    DomainError,
+    IllPosedPolicyError,
+    NonFiniteError,
+)
+from pbds.policy import Node, Policy, validate_state
+from pbds.tasks.components import STIFFNESS_REF, stiffness_reference
 
 __all__ = [
+    "DIVERGENCE_FACTOR",
+    "FALLBACK_FACTOR",
+    "RK4_STABILITY",
+    "SPEED_FLOOR",
     "TimeVaryingPolicy",
     "Trajectory",
     "acceleration_at",
     "barrier_distances",
+    "batch_size",
     "batch_starts",
     "chart_scheme",
     "check_start",
     "energy_terms",
     "finish",
+    "fixed_step_bound",
+    "prepare",
     "rollout",
     "rollout_batch",
     "rollout_policies",
@@ -65,6 +90,57 @@ class Trajectory:
 
     def __len__(self) -> int:
         return int(self.t.shape[-1])
+
+
+RK4_STABILITY = integrate.RK4.real_stability
+"""Classical RK4 is stable for lambda dt in (-2.785, 0] on the real axis."""
+
+
+def fixed_step_bound(
+    barrier: tuple[float, float] = (2.0, 2.0),
+    push: float = 10.0,
+    other_weight: float = 2.0,
+    speed: float = 0.0,
+    clearance: float = np.inf,
+    stiffness: float | None = STIFFNESS_REF,
+) -> float:
+    """Largest dt for which fixed-step RK4 is expected to stay stable near one barrier.
+
+    Two limits, both from the linearised barrier term ``lambda = 2 G(x) |xdot|``:
+
+    - creep into a corner under a normal push ``push`` (the attractor's gradient along the
+      normal, e.g. 2 k d for Phi = k d^2 at goal distance d; ``other_weight`` the other
+      tasks' weight along the normal, 2 for an attractor plus damping):
+      ``lambda <= 2 sqrt(G_ref w_o p)`` with the stiffness-bounded weight (``stiffness=None``
+      for the paper's weight: no bound, returns 0);
+    - an approach at ``speed`` from ``clearance``: ``lambda`` peaks at
+      ``speed * a x^-(b+1)`` if the start is inside the peak distance, at
+      ``speed * a^(-1/b) (2 (b + 1))^((b+1)/b) e^(-(b+1)/b)`` otherwise, and a step must not
+      cross the clearance: ``dt < clearance / speed``.
+
+    A start at rest close to a surface with a push is an approach too (``speed`` = what one
+    step gains, push * dt). Returns ``min(RK4_STABILITY / lambda_max, clearance / (2 speed))``.
+    A rough guide, not a guarantee (several barriers couple, the weights share the normal);
+    the safe :func:`rollout` needs no such choice.
+    """
+    a, b = (float(v) for v in barrier)
+    bounds = []
+    if stiffness is None:
+        return 0.0
+    g_ref = stiffness_reference(a, b, stiffness)
+    if push > 0:
+        bounds.append(RK4_STABILITY / (2.0 * np.sqrt(g_ref * other_weight * push)))
+    if speed > 0:
+        s_peak = 2.0 * (b + 1.0) / b
+        x_peak = (a / (b * s_peak)) ** (1.0 / b)
+        if clearance < x_peak:
+            lam = speed * a / clearance ** (b + 1.0)
+        else:
+            lam = speed * a ** (-1.0 / b) * (b * s_peak) ** ((b + 1.0) / b) * np.exp(-s_peak / 2)
+        bounds.append(RK4_STABILITY / lam)
+        if np.isfinite(clearance):
+            bounds.append(clearance / (2.0 * speed))
+    return float(min(bounds)) if bounds else float("inf")
 
 
 def chart_scheme(M: Any, charts: Any) -> int | None:
@@ -201,27 +277,154 @@ def task_values(policy: Any, x: Array) -> tuple[Array, ...]:
     return tuple(out)
 
 
-def finish(policy: Any, outs: Any, n: int, dt: float, on_error: str) -> Trajectory:
+# -- the divergence monitor -----------------------------------------------------------------------
+DIVERGENCE_FACTOR = 2.0
+"""A PBDS policy's fixed-step rollout diverged once its speed exceeds this factor times
+max(sqrt(2 E(0)), |v0|), E the weighted energy of ``pbds.energy`` (non-increasing along
+solutions, E >= |v|^2 / 2 with a full damping task: the continuous speed never exceeds
+sqrt(2 E(0)); the factor leaves room for the integrator and for policies outside the
+derivation's conditions). Measured on the robustness suite: legitimate runs stay below
+0.97 of the bound, blow-ups reach 140 to 1e151 times it."""
+
+FALLBACK_FACTOR = 10.0
+"""The same for policies without the weighted energy (the baselines): the factor times
+max(sqrt(2 V(0)), |v0|), V their own ``chart_lyapunov`` (APF: the mechanical energy)."""
+
+SPEED_FLOOR = 1e-3
+"""The speed limit is never below this (a start at rest at the goal has E(0) = 0)."""
+
+
+def _speed_limit(policy: Any, x0: Array, v0: Array) -> Array:
+    """The divergence monitor's speed limit of a rollout from (x0, v0) (jit-able; +inf when
+    the policy gives none: time-varying policies unless they override ``speed_limit``)."""
+    if isinstance(policy, TimeVaryingPolicy):
+        return jnp.asarray(policy.speed_limit(x0, v0), jnp.float64)
+    if isinstance(policy, Policy):
+        E0, factor = embedding_lyapunov(policy, x0, v0), DIVERGENCE_FACTOR
+    else:
+        M = policy.manifold
+        c = M.choose_chart(x0)
+        V, lb = energy_terms(policy, c, *M.tangent_to_chart(c, x0, v0))
+        E0, factor = V + jnp.exp(lb), FALLBACK_FACTOR
+    ref = jnp.maximum(jnp.sqrt(2.0 * jnp.maximum(E0, 0.0)), jnp.sqrt(jnp.sum(v0**2)))
+    limit = jnp.maximum(factor * ref, SPEED_FLOOR)
+    return jnp.where(jnp.isnan(limit), jnp.inf, limit)
+
+
+def _first(mask: np.ndarray, n: int) -> int:
+    """The first sample index where ``mask`` (n,) or (B, n) holds in any rollout, else n."""
+    m = mask.reshape(-1, n).any(0)
+    return int(np.argmax(m)) if m.any() else n
+
+
+def _nearest_constraint(policy: Any, x: np.ndarray, v: np.ndarray, dt: float) -> str:
+    """Which constraint task the state x (the last sample before a blow-up) is nearest to,
+    its distance and the fixed step that approach needs (``fixed_step_bound``)."""
+    leaves = getattr(policy, "tasks", None)
+    if leaves is None:
+        return ""
+    values = task_values(policy, jnp.asarray(x))
+    best = None
+    for task, y in zip(leaves, values, strict=True):
+        if task.metric.is_barrier:
+            d = np.asarray(y).reshape(-1)
+            j = int(np.argmin(d))
+            if best is None or d[j] < best[2]:
+                best = (task, j, float(d[j]))
+    if best is None:
+        return "; the policy has no constraint task"
+    task, j, d = best
+    msg = f"; nearest constraint: task {task.name!r} (member {j}) at distance {d:.3g}"
+    a, b = getattr(task.metric, "a", None), getattr(task.metric, "b", None)
+    speed = float(np.linalg.norm(v))
+    if a is not None and b is not None and d > 0 and speed > 0:
+        bound = fixed_step_bound((float(a), float(b)), push=0.0, speed=speed, clearance=d)
+        msg += f", whose approach at speed {speed:.3g} needs dt <= {bound:.2g} (dt = {dt:g})"
+    return msg
+
+
+def _raise_on_failure(policy, x, v, V, cond, n: int, dt: float, limit: Any) -> None:
+    """``on_error="raise"``: whichever failure came first, (A2) winning ties (its NaN are a
+    consequence): IllPosedPolicyError, DivergenceError (speed above the monitor's limit,
+    named with the time, the rollout of a batch and the nearest constraint task), or
+    NonFiniteError (NaN/inf without a blow-up before it)."""
+    finite = np.all(np.isfinite(x), axis=-1) & np.all(np.isfinite(v), axis=-1)
+    speed = np.linalg.norm(np.where(finite[..., None], v, 0.0), axis=-1)
+    # E(0) is computed (one more compiled function) only if some speed exceeds a cheap lower
+    # bound of the limit: the factor times max(sqrt(2 V(0)), |v0|, floor), V the samples'
+    # own eq. 9 energy of the non-barrier tasks (<= E(0) with the default weights)
+    V0 = np.nan_to_num(np.asarray(V)[..., 0], nan=0.0)
+    low = DIVERGENCE_FACTOR * np.maximum(np.sqrt(2 * np.maximum(V0, 0)), speed[..., 0])
+    low = np.maximum(low, SPEED_FLOOR)
+    suspect = limit is not None and np.any(speed > np.asarray(low)[..., None])
+    lim = np.asarray(limit(), dtype=np.float64) if suspect else np.inf
+    over = speed > (lim[..., None] if np.ndim(lim) else lim)
+    k_nan, k_div = _first(~finite, n), _first(over, n)
+    k_ill = _first(cond <= getattr(policy, "rcond", 0.0), n)
+    if k_ill < n and k_ill <= min(k_nan, k_div):
+        raise IllPosedPolicyError(
+            f"(A2) fails during the rollout at step {k_ill} (t = {k_ill * dt:g}): "
+            "sum J^T W J is singular"
+        )
+    if k_div < n and k_div <= k_nan:
+        which = over.reshape(-1, n)[:, k_div]
+        b = int(np.argmax(which))
+        where = f" (rollout {b} of the batch)" if over.ndim > 1 else ""
+        xs, vs = x.reshape(-1, n, x.shape[-1])[b], v.reshape(-1, n, v.shape[-1])[b]
+        s = speed.reshape(-1, n)[b]
+        lb = float(np.asarray(lim).reshape(-1)[b if np.ndim(lim) else 0])
+        k0 = max(k_div - 1, 0)
+        raise DivergenceError(
+            f"the fixed-step rollout diverged at step {k_div} (t = {k_div * dt:g}){where}: "
+            f"speed {s[k_div]:.3g} exceeds the limit {lb:.3g} (the policy's energy bound "
+            f"times the margin of pbds.rollout.DIVERGENCE_FACTOR)"
+            f"{_nearest_constraint(policy, xs[k0], vs[k0], dt)}; use a smaller dt or the "
+            "adaptive pbds.safe.rollout"
+        )
+    if k_nan < n:
+        raise NonFiniteError(f"the rollout became non-finite at step {k_nan} (t = {k_nan * dt:g})")
+
+
+def finish(
+    policy: Any, outs: Any, n: int, dt: float, on_error: str, speed_limit: Any = None
+) -> Trajectory:
     """The Trajectory of a rollout's outputs ``(x, v, chart, V, log barrier energy, rcond[,
-    task values])`` (leading batch axis allowed), after the ``on_error="raise"`` checks:
-    NonFiniteError at the first non-finite sample, IllPosedPolicyError where (A2) fails."""
+    task values])`` (leading batch axis allowed), after the ``on_error="raise"`` checks
+    (``speed_limit``: None, or a function returning the divergence monitor's limit per
+    rollout, called only when a speed comes near it)."""
     x, v, c, V, lb, cond = (np.asarray(o) for o in outs[:6])
     logs = tuple(np.asarray(o) for o in outs[6]) if len(outs) > 6 else None
     if on_error == "raise":
-        bad = ~(np.all(np.isfinite(x), axis=-1) & np.all(np.isfinite(v), axis=-1))
-        if np.any(bad):
-            k = int(np.argmax(bad.reshape(-1, n).any(0)))
-            raise NonFiniteError(f"the rollout became non-finite at step {k} (t = {k * dt:g})")
-        rank_limit = getattr(policy, "rcond", 0.0)
-        if np.any(cond <= rank_limit):
-            k = int(np.argmax((cond <= rank_limit).reshape(-1, n).any(0)))
-            raise IllPosedPolicyError(
-                f"(A2) fails during the rollout at step {k}: sum J^T W J is singular"
-            )
+        _raise_on_failure(policy, x, v, V, cond, n, dt, speed_limit)
     t = np.arange(n) * dt
     if x.ndim == 3:
         t = np.broadcast_to(t, x.shape[:2]).copy()
     return Trajectory(t, x, v, c, policy.manifold.chart_names, V, lb, cond, logs)
+
+
+def prepare(
+    policy: Any,
+    x0: Any,
+    duration: float,
+    dt: float,
+    on_error: str,
+    extra: int = 0,
+    batch: int = 1,
+    log_tasks: bool = False,
+) -> int:
+    """The checks every rollout makes before any work: ``on_error``, the sample count N and
+    the output size (x, v and 4 scalars per sample, plus ``extra`` floats, plus the task
+    values with ``log_tasks``, times ``batch``). Returns N."""
+    integrate.check_on_error(on_error)
+    if batch < 1:
+        raise DomainError("the batch is empty (B = 0): give at least one start state")
+    n = integrate.sample_count(duration, dt)
+    width = 2 * policy.manifold.embed_dim + 4 + int(extra)
+    if log_tasks:
+        shapes = jax.eval_shape(lambda x: task_values(policy, x), jnp.asarray(x0))
+        width += sum(int(np.prod(s.shape)) for s in shapes)
+    integrate.check_output_size(n, width, batch)
+    return n
 
 
 def check_start(policy: Any, x0: Any) -> None:
@@ -231,6 +434,11 @@ def check_start(policy: Any, x0: Any) -> None:
         raise ConstraintViolationError(
             f"the start lies inside a constraint (smallest distance {np.min(d):.3g})"
         )
+
+
+_limit_one = jax.jit(lambda p, a, b: _speed_limit(p, a, b))
+_limit_batch = jax.jit(jax.vmap(lambda p, a, b: _speed_limit(p, a, b), in_axes=(None, 0, 0)))
+_limit_stacked = jax.jit(jax.vmap(lambda p, a, b: _speed_limit(p, a, b)))
 
 
 def rollout(
@@ -246,30 +454,44 @@ def rollout(
     """Integrate qdd = policy(q, qd[, t]) with RK4 at fixed dt (see module docstring).
 
     ``charts``: ``"switch"`` (the manifold's automatic choice before every step) or a chart
-    name/index kept fixed. ``on_error="raise"`` raises NonFiniteError / IllPosedPolicyError
-    when the trajectory becomes non-finite or (A2) fails; ``"return"`` returns it as is.
+    name/index kept fixed. ``on_error``: ``"raise"`` (default) raises, at the first failing
+    sample, IllPosedPolicyError where (A2) fails, DivergenceError (a NonFiniteError) where
+    the speed leaves the policy's energy bound (``DIVERGENCE_FACTOR`` sqrt(2 E(0)); the
+    message names the time and the nearest constraint task) and NonFiniteError at NaN/inf;
+    ``"return"`` returns the trajectory as is; anything else is a DomainError.
     ``log_tasks=True`` records every task's task-space point (``Trajectory.task_values``).
-    A :class:`TimeVaryingPolicy` is evaluated at each stage's time t_k + c_i dt.
+    A :class:`TimeVaryingPolicy` is evaluated at each stage's time t_k + c_i dt (moving
+    obstacles move as in ``pbds.safe.rollout``). DomainError before any work for a
+    duration or dt that is not finite and > 0, above ``integrate.MAX_SAMPLES`` samples or
+    an output above ``integrate.MAX_OUTPUT_BYTES``.
     """
     M = policy.manifold
+    n = prepare(policy, x0, duration, dt, on_error, log_tasks=bool(log_tasks))
     x0, v0 = validate_state(M, x0, v0)
     check_start(policy, x0)
-    n = integrate.sample_count(duration, dt)
     outs = _rollout_core(policy, x0, v0, n, float(dt), chart_scheme(M, charts), bool(log_tasks))
-    return finish(policy, outs, n, float(dt), on_error)
+    return finish(policy, outs, n, float(dt), on_error, lambda: _limit_one(policy, x0, v0))
 
 
 def batch_starts(policy: Any, x0: Any, v0: Any) -> tuple[Array, Array]:
     """Validated (B, d) start states of a batched rollout (on the manifold, outside every
-    constraint)."""
+    constraint; B >= 1)."""
     X0 = np.asarray(x0, dtype=np.float64)
     V0 = np.asarray(v0, dtype=np.float64)
     if X0.ndim != 2 or X0.shape != V0.shape:
         raise DomainError(f"rollout_batch needs x0, v0 of shape (B, d), got {X0.shape}, {V0.shape}")
+    if X0.shape[0] == 0:
+        raise DomainError("the batch is empty (B = 0): give at least one start state")
     pairs = [validate_state(policy.manifold, a, b) for a, b in zip(X0, V0, strict=True)]
     for a, _ in pairs:
         check_start(policy, a)
     return jnp.stack([p[0] for p in pairs]), jnp.stack([p[1] for p in pairs])
+
+
+def batch_size(x0: Any) -> int:
+    """B of a batch of start states x0 (B, d) (1 for another shape: refused later, by shape)."""
+    shape = np.shape(x0)
+    return int(shape[0]) if len(shape) == 2 else 1
 
 
 def rollout_batch(
@@ -281,12 +503,12 @@ def rollout_batch(
     charts: int | str | None = "switch",
     on_error: str = "raise",
 ) -> Trajectory:
-    """``rollout`` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
+    """``rollout`` of B >= 1 initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
     M = policy.manifold
+    n = prepare(policy, None, duration, dt, on_error, batch=batch_size(x0))
     X0, V0 = batch_starts(policy, x0, v0)
-    n = integrate.sample_count(duration, dt)
     outs = _batch_core(policy, X0, V0, n, float(dt), chart_scheme(M, charts))
-    return finish(policy, outs, n, float(dt), on_error)
+    return finish(policy, outs, n, float(dt), on_error, lambda: _limit_batch(policy, X0, V0))
 
 
 @functools.partial(jax.jit, static_argnums=(3, 5))
@@ -313,10 +535,11 @@ def rollout_policies(
     M = policies.manifold
     X0 = jnp.asarray(x0, dtype=jnp.float64)
     V0 = jnp.asarray(v0, dtype=jnp.float64)
-    n = integrate.sample_count(duration, dt)
+    n = prepare(policies, None, duration, dt, on_error, batch=batch_size(X0))
     outs = _policies_core(policies, X0, V0, n, float(dt), chart_scheme(M, charts))
     first = jax.tree.map(lambda a: a[0], policies)
-    return finish(first, outs, n, float(dt), on_error)
+    limit = lambda: _limit_stacked(policies, X0, V0)  # noqa: E731
+    return finish(first, outs, n, float(dt), on_error, limit)
 
 
 @functools.partial(jax.jit, static_argnums=(3, 5))

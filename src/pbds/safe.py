@@ -78,14 +78,18 @@ from pbds.energy import chart_lyapunov, embedding_lyapunov, lyapunov, speed_boun
 from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.policy import Node, PolicyBase, validate_state
 from pbds.rollout import (
+    RK4_STABILITY,
     TimeVaryingPolicy,
     Trajectory,
     acceleration_at,
+    batch_size,
     batch_starts,
     chart_scheme,
     check_start,
     energy_terms,
     finish,
+    fixed_step_bound,
+    prepare,
     task_values,
 )
 from pbds.tasks.components import MAX_WEIGHT, STIFFNESS_REF, BarrierWeight, stiffness_reference
@@ -93,6 +97,7 @@ from pbds.tasks.task import Task
 
 __all__ = [
     "MAX_WEIGHT",
+    "RK4_STABILITY",
     "STIFFNESS_REF",
     "BarrierWeight",
     "TimeVaryingPolicy",
@@ -109,56 +114,6 @@ __all__ = [
 ]
 
 Array = jax.Array
-
-RK4_STABILITY = integrate.RK4.real_stability
-"""Classical RK4 is stable for lambda dt in (-2.785, 0] on the real axis."""
-
-
-def fixed_step_bound(
-    barrier: tuple[float, float] = (2.0, 2.0),
-    push: float = 10.0,
-    other_weight: float = 2.0,
-    speed: float = 0.0,
-    clearance: float = np.inf,
-    stiffness: float | None = STIFFNESS_REF,
-) -> float:
-    """Largest dt for which fixed-step RK4 is expected to stay stable near one barrier.
-
-    Two limits, both from the linearised barrier term ``lambda = 2 G(x) |xdot|``:
-
-    - creep into a corner under a normal push ``push`` (the attractor's gradient along the
-      normal, e.g. 2 k d for Phi = k d^2 at goal distance d; ``other_weight`` the other
-      tasks' weight along the normal, 2 for an attractor plus damping):
-      ``lambda <= 2 sqrt(G_ref w_o p)`` with the stiffness-bounded weight (``stiffness=None``
-      for the paper's weight: no bound, returns 0);
-    - an approach at ``speed`` from ``clearance``: ``lambda`` peaks at
-      ``speed * a x^-(b+1)`` if the start is inside the peak distance, at
-      ``speed * a^(-1/b) (2 (b + 1))^((b+1)/b) e^(-(b+1)/b)`` otherwise, and a step must not
-      cross the clearance: ``dt < clearance / speed``.
-
-    A start at rest close to a surface with a push is an approach too (``speed`` = what one
-    step gains, push * dt). Returns ``min(RK4_STABILITY / lambda_max, clearance / (2 speed))``.
-    A rough guide, not a guarantee (several barriers couple, the weights share the normal);
-    the safe :func:`rollout` needs no such choice.
-    """
-    a, b = (float(v) for v in barrier)
-    bounds = []
-    if stiffness is None:
-        return 0.0
-    g_ref = stiffness_reference(a, b, stiffness)
-    if push > 0:
-        bounds.append(RK4_STABILITY / (2.0 * np.sqrt(g_ref * other_weight * push)))
-    if speed > 0:
-        s_peak = 2.0 * (b + 1.0) / b
-        x_peak = (a / (b * s_peak)) ** (1.0 / b)
-        if clearance < x_peak:
-            lam = speed * a / clearance ** (b + 1.0)
-        else:
-            lam = speed * a ** (-1.0 / b) * (b * s_peak) ** ((b + 1.0) / b) * np.exp(-s_peak / 2)
-        bounds.append(RK4_STABILITY / lam)
-        if np.isfinite(clearance):
-            bounds.append(clearance / (2.0 * speed))
-    return float(min(bounds)) if bounds else float("inf")
 
 
 # -- the safe rollout ---------------------------------------------------------------------------
@@ -332,6 +287,9 @@ def _safe_core(
     return (*bx[:6], *bs, *bx[6:])
 
 
+_STATS = 5
+"""Per-sample statistics the safe rollout records besides the Trajectory (see ``_split``)."""
+
 _SAFE_DEFAULTS = {"rtol": 1e-6, "atol": 1e-8, "guard": 0.5, "max_substeps": 20_000}
 
 
@@ -414,9 +372,9 @@ def rollout(
     """
     opts = _options(rtol, atol, guard, max_substeps)
     M = policy.manifold
+    n = prepare(policy, x0, duration, dt, on_error, extra=_STATS, log_tasks=bool(log_tasks))
     x0, v0 = validate_state(M, x0, v0)
     check_start(policy, x0)
-    n = integrate.sample_count(duration, dt)
     outs = _safe_core(
         policy, x0, v0, n, float(dt), _scheme_index(M, charts), *opts, bool(log_tasks)
     )
@@ -453,8 +411,8 @@ def rollout_batch(
     """:func:`rollout` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
     opts = _options(**{**_SAFE_DEFAULTS, **options})
     M = policy.manifold
+    n = prepare(policy, None, duration, dt, on_error, extra=_STATS, batch=batch_size(x0))
     X0, V0 = batch_starts(policy, x0, v0)
-    n = integrate.sample_count(duration, dt)
     outs = _safe_batch(policy, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)
     traj = _finish_safe(policy, main, n, float(dt), on_error)
@@ -477,7 +435,7 @@ def rollout_policies(
     M = policies.manifold
     X0 = jnp.asarray(x0, dtype=jnp.float64)
     V0 = jnp.asarray(v0, dtype=jnp.float64)
-    n = integrate.sample_count(duration, dt)
+    n = prepare(policies, None, duration, dt, on_error, extra=_STATS, batch=batch_size(X0))
     outs = _safe_policies(policies, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
     main, stats = _split(outs)
     first = jax.tree.map(lambda a: a[0], policies)

@@ -13,6 +13,7 @@ from pbds import baselines, manifolds, maps, robots, tasks  # noqa: E402
 from pbds.errors import (  # noqa: E402
     ConfigurationError,
     ConstraintViolationError,
+    DivergenceError,
     DomainError,
     IllPosedPolicyError,
     NonFiniteError,
@@ -57,6 +58,7 @@ def __getattr__(name: str):
 __all__ = [
     "ConfigurationError",
     "ConstraintViolationError",
+    "DivergenceError",
     "DomainError",
     "IllPosedPolicyError",
     "Node",

@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pbds import batch, geometry
+from pbds import batch, geometry, integrate
 from pbds.maps.jacobian import Identity
 from pbds.policy import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
 from pbds.scenes.mug_azimuth import GraspSelector
@@ -245,40 +245,37 @@ class _Core:
         return self._rollouts[n]
 
     def _rollout(self, mug: Any, q0: Array, qd0: Array, state0: MugState, dt: Array, *, n: int):
+        """n control periods through the integrator core (:func:`pbds.integrate.fixed_step`):
+        the state machine once per period (its ``update`` hook), then ``design.substeps``
+        RK4 steps of dt / substeps with the state held (stages scanned: the policy is
+        traced once)."""
         trace_counts["rollout"] += 1
-        c = jnp.array([0.0, 0.5, 0.5, 1.0])
-        wts = jnp.array([1.0, 2.0, 2.0, 1.0]) / 6.0
 
-        S = self.design.substeps
-        h = dt / S
+        def field(t, y, state):
+            q, qd = y
+            a = self.policy_accel(mug.position(t), mug.velocity(t), state, q, qd)
+            return (qd, a), a
 
-        def step(carry, k):
-            q, qd, state = carry
-            t = k * dt
+        def update(t, y, state):
+            q, qd = y
             state, _ = self.step_state(mug.position(t), mug.velocity(t), q, qd, state, t)
+            return y, state
 
-            def substep(x, j):  # one RK4 step of h = dt / S, the state machine held
-                q, qd = x
-                t0 = t + j * h
+        def observe(t, y, state, acc):
+            return (y[0], y[1], acc, state.mode, mug.position(t), state.azimuth)
 
-                def stage(sc, cw):
-                    kq, kv, sq, sv = sc
-                    ci, wi = cw
-                    qs = q + ci * h * kq
-                    qds = qd + ci * h * kv
-                    ts = t0 + ci * h
-                    a = self.policy_accel(mug.position(ts), mug.velocity(ts), state, qs, qds)
-                    return (qds, a, sq + wi * qds, sv + wi * a), a
-
-                z = jnp.zeros_like(q)
-                (_, _, sq, sv), acc = jax.lax.scan(stage, (z, z, z, z), (c, wts))
-                return (q + h * sq, qd + h * sv), acc[0]
-
-            (q1, qd1), acc = jax.lax.scan(substep, (q, qd), jnp.arange(S, dtype=jnp.float64))
-            return (q1, qd1, state), (q, qd, acc[0], state.mode, mug.position(t), state.azimuth)
-
-        init = (q0, qd0, jax.tree.map(jnp.asarray, state0))
-        _, outs = jax.lax.scan(step, init, jnp.arange(n, dtype=jnp.float64))
+        _, outs = integrate.fixed_step(
+            integrate.RK4,
+            field,
+            (q0, qd0),
+            jax.tree.map(jnp.asarray, state0),
+            n,
+            dt,
+            substeps=self.design.substeps,
+            update=update,
+            observe=observe,
+            scan_stages=True,
+        )
         return outs
 
     # success figures per sample (exact geometry)

@@ -4,7 +4,25 @@ import json
 import subprocess
 import sys
 
+import pytest
 
+
+def test_perf_rows_in_process():
+    """The harness's row builders (each compiled policy timed a few times) give well-formed
+    rows; the whole harness runs in ``test_bench_perf_quick`` (-m slow: 2-3 minutes)."""
+    from pbds.bench import perf
+
+    rows = perf.bench_sphere(20) + perf.bench_panda_public(5, quick=True)
+    figures = [r["figure"] for r in rows]
+    assert any("Fig. 5a" in f for f in figures) and any("validated" in f for f in figures)
+    assert any("batched_acceleration" in f for f in figures)
+    for r in rows:
+        t = r["ours"]
+        assert 0 < t["p10_us"] <= t["median_us"] <= t["p90_us"]
+        assert isinstance(r["ok"], bool) and r["value"] and r["target"]
+
+
+@pytest.mark.slow
 def test_bench_perf_quick(tmp_path):
     out = tmp_path / "perf.json"
     res = subprocess.run(

@@ -322,7 +322,12 @@ def _simulate(scenario: int, ideal: bool = False):
     return simulate_scene(scene, kinematic=ref, reference=ref, ideal=ideal)
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize(
+    "scenario",
+    # scenario 5 (the demo's, the mug moving) in every run; 1-4 behind -m slow to keep
+    # `make test` within its 10-minute budget (25-35 s each)
+    [pytest.param(s, marks=() if s == 5 else pytest.mark.slow) for s in SCENARIOS],
+)
 def test_mug_scenario_in_simulation(scenario: int) -> None:
     """Issue 8 acceptance in MuJoCo: grasp within 1 cm / 15 deg, no MuJoCo contact between
     the robot and the table, boxes or mug, joint limits never reached, the realised joints

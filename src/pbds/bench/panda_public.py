@@ -1,6 +1,7 @@
 """A Panda policy of MotionBenchMaker size built only from the public API, and its timings.
 
-The policy the engine's speed is judged on (issue 14): joint damping, a joint-space goal
+The policy the engine's speed is judged on (issue 14; timed by
+``pbds bench perf``, :func:`pbds.bench.perf.bench_panda_public`): joint damping, a joint-space goal
 attractor, joint limits and one kinematics node, ``ArmKinematics(Panda(), None,
 "hand_centre")``, feeding a ``SphereBoxDistances`` family of the 40 moving collision spheres
 against 20 oriented boxes (800 rows) and a ``SpherePairDistances`` family of the 360
@@ -9,10 +10,6 @@ self-collision pairs. Nothing here is specific to the engine: a user writes the 
 
 from __future__ import annotations
 
-import time
-from typing import Any
-
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -20,7 +17,7 @@ import pbds
 from pbds import manifolds, maps, tasks
 from pbds.maps.robot import ArmKinematics, SphereBoxDistances, SpherePairDistances
 
-__all__ = ["public_panda_policy", "public_panda_states", "run"]
+__all__ = ["public_panda_policy", "public_panda_states"]
 
 
 def public_panda_policy(num_boxes: int = 20, seed: int = 0) -> pbds.Policy:
@@ -75,39 +72,3 @@ def public_panda_states(n: int, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     q = np.asarray(panda.q0) + 0.1 * rng.normal(size=(n, 7))
     return q, 0.2 * rng.normal(size=(n, 7))
-
-
-def _median_us(fn: Any, n: int) -> float:
-    fn()
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e6)
-
-
-def run(quick: bool = False) -> dict[str, float]:
-    """Median per-call times of the public Panda policy: the compiled ``policy.jit()`` call,
-    the validated ``policy.acceleration`` and the batched evaluation of 1024 states
-    (``policy.batched_acceleration``, states per second)."""
-    n = 200 if quick else 2000
-    policy = public_panda_policy()
-    Q, QD = public_panda_states(1024)
-    f = policy.jit()
-    q, qd = jnp.asarray(Q[0]), jnp.asarray(QD[0])
-    jit_us = _median_us(lambda: f(q, qd).block_until_ready(), n)
-    acc_us = _median_us(lambda: policy.acceleration(Q[0], QD[0]), n)
-    policy.batched_acceleration(Q, QD)
-    reps = 3 if quick else 15
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        jax.block_until_ready(policy.batched_acceleration(Q, QD))
-        ts.append(time.perf_counter() - t0)
-    return {
-        "jit_us": jit_us,
-        "acceleration_us": acc_us,
-        "acceleration_over_jit": acc_us / jit_us,
-        "batched_evals_per_s": 1024 / float(np.median(ts)),
-    }

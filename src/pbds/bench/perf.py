@@ -68,13 +68,70 @@ def bench_sphere(n: int) -> list[dict[str, Any]]:
     x = -GOAL_5A
     v = np.array([2.0, 1.0, 1.0])
     v -= (v @ x) * x
-    fast = _sphere_policy().jit()
+    policy = _sphere_policy()
+    fast = policy.jit()
     xj, vj = jnp.asarray(x), jnp.asarray(v)
     ref = NumpySphereAttractor(GOAL_5A)
     ours = time_calls(lambda: fast(xj, vj), n)
     numpy_ref = time_calls(lambda: ref.acceleration(x, v), n)
+    checked = time_calls(lambda: policy.acceleration(x, v), n)
     return [
-        _row("S^2 attractor + damping (Fig. 5a), one call", ours, 20.0, "plain NumPy", numpy_ref)
+        _row("S^2 attractor + damping (Fig. 5a), one call", ours, 20.0, "plain NumPy", numpy_ref),
+        _over_row("  the same through policy.acceleration (validated)", checked, ours, 2.0),
+    ]
+
+
+def _over_row(figure: str, ours: dict, base: dict, at_most: float) -> dict[str, Any]:
+    """A row for a call that must cost at most ``at_most`` times ``base`` (same run)."""
+    ratio = ours["median_us"] / base["median_us"]
+    return {
+        "figure": figure,
+        "value": _fmt(ours),
+        "target": f"<= {at_most:g}x policy.jit()",
+        "reference": f"policy.jit(): {_fmt(base)}",
+        "ratio": f"{ratio:.2f}x the compiled call",
+        "ok": bool(ratio <= at_most),
+        "ours": ours,
+        "ref": base,
+    }
+
+
+def bench_panda_public(n: int, quick: bool) -> list[dict[str, Any]]:
+    """The public-API Panda policy of MotionBenchMaker size (``pbds.bench.panda_public``):
+    the compiled call, the validated call and 1024 batched states."""
+    from pbds.bench.panda_public import public_panda_policy, public_panda_states
+
+    policy = public_panda_policy()
+    Q, QD = public_panda_states(1024)
+    fast = policy.jit()
+    q, qd = jnp.asarray(Q[0]), jnp.asarray(QD[0])
+    ours = time_calls(lambda: fast(q, qd), n)
+    checked = time_calls(lambda: policy.acceleration(Q[0], QD[0]), n)
+    batched = time_calls(lambda: policy.batched_acceleration(Q, QD), 3 if quick else 20, 2)
+    rate = 1024 / (batched["median_us"] * 1e-6)
+    what = "Panda public API: 800 sphere-box + 360 self-collision rows, joint goal and limits"
+    return [
+        {
+            "figure": f"{what}, one policy.jit() call",
+            "value": _fmt(ours),
+            "target": "<= 60 us",
+            "reference": "PBDS.jl mug scene 2000-3300 us",
+            "ratio": f"{2000.0 / ours['median_us']:.0f}x faster",
+            "ok": bool(ours["median_us"] <= 60.0),
+            "ours": ours,
+            "ref": {},
+        },
+        _over_row("  the same through policy.acceleration (validated)", checked, ours, 1.5),
+        {
+            "figure": "  1024 states in one policy.batched_acceleration",
+            "value": f"{rate:,.0f} evals/s",
+            "target": ">= 25,000 evals/s",
+            "reference": f"1024 single jit calls: {1e6 / ours['median_us']:,.0f} evals/s",
+            "ratio": f"{rate * ours['median_us'] * 1e-6:.1f}x",
+            "ok": bool(rate >= 25_000),
+            "ours": batched,
+            "ref": ours,
+        },
     ]
 
 
@@ -353,6 +410,7 @@ def run(
     n = 300 if quick else 3000
     rows = bench_sphere(n) + bench_planar(n, with_fabrics=not quick)
     rows += bench_panda_small(n if not quick else 200, with_fabrics=not quick)
+    rows += bench_panda_public(n if not quick else 100, quick)
     from pbds.bench.mug_perf import bench_mug
 
     rows += bench_mug(n if not quick else 200, quick)

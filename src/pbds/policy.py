@@ -287,18 +287,26 @@ class PolicyBase:
 
     def _checked_call(self, chart: Any, task_charts: Any, chunk: int = 0) -> Any:
         """``(x, v) -> (a, rcond, distance, tangent error, flags)`` compiled for this
-        policy's structure (one program per tree structure and charts, shared by every
-        policy of that structure: new goals, gains or obstacle arrays do not recompile);
-        ``chunk`` > 0: the batched form over chunks of that many states. The policy's
-        leaves are put on the device once per policy object and passed as a flat list
-        (passing the policy itself would flatten its tree in Python at every call:
-        measured 65 us on Fig. 5a)."""
+        policy's structure (one program per tree structure, charts and NumPy leaves, shared
+        by every policy of that structure: new JAX-array goals, gains or obstacles do not
+        recompile; NumPy leaves, such as barrier exponents, are compile-time constants that
+        fold, as in :meth:`jit`); ``chunk`` > 0: the batched form over chunks of that many
+        states. The JAX leaves are bound once per policy object and passed as a flat list
+        (passing the policy itself would flatten its tree in Python at every call: measured
+        65 us on Fig. 5a)."""
         cache = self.__dict__.setdefault("_checked_calls", {})
         key = (chart, task_charts, chunk)
         if key not in cache:
             leaves, treedef = jax.tree.flatten(self)
-            program = _checked_program(treedef, chart, task_charts, chunk)
-            cache[key] = functools.partial(program, [jnp.asarray(leaf) for leaf in leaves])
+            const = tuple(
+                (i, leaf.dtype.str, leaf.shape, leaf.tobytes())
+                for i, leaf in enumerate(leaves)
+                if isinstance(leaf, np.ndarray)
+            )
+            fixed = {c[0] for c in const}
+            dyn = [jnp.asarray(leaf) for i, leaf in enumerate(leaves) if i not in fixed]
+            program = _checked_program(treedef, const, chart, task_charts, chunk)
+            cache[key] = functools.partial(program, dyn)
         return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray) -> str:
@@ -307,14 +315,16 @@ class PolicyBase:
         return ""
 
     def batched_acceleration(
-        self, x: Any, v: Any, chunk: int = 64, workers: int | None = None
+        self, x: Any, v: Any, chunk: int = 16, workers: int | None = None
     ) -> np.ndarray:
         """Accelerations (B, d) at B states (x, v of shape (B, d)), embedding coordinates,
         validated like :meth:`acceleration` (the first bad state is named in the error).
 
         One compiled program (``BATCHED_COMPILE_OPTIONS``) maps the policy over chunks of
         ``chunk`` states (:func:`pbds.batch.chunked`) and runs on ``workers`` threads at once
-        (default: one per usable CPU, :func:`pbds.batch.on_threads`)."""
+        (default: one per usable CPU, :func:`pbds.batch.on_threads`). The default chunk was
+        measured on the public Panda policy of ``pbds.bench.panda_public`` (1024 states, 2
+        CPUs): 8: 16.4k, 16: 18.7k, 32: 16.5k, 64: 11.4k evals/s."""
         from pbds import batch, realtime
 
         M = self.manifold
@@ -482,12 +492,18 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
 
 
 @functools.lru_cache(maxsize=64)
-def _checked_program(treedef: Any, chart: Any, task_charts: Any, chunk: int) -> Callable[..., Any]:
-    """The compiled validated call of every policy with this tree structure:
-    ``(leaves, x, v) -> packed result`` (see ``PolicyBase._checked_call``)."""
+def _checked_program(
+    treedef: Any, const: tuple, chart: Any, task_charts: Any, chunk: int
+) -> Callable[..., Any]:
+    """The compiled validated call of every policy with this tree structure and these
+    constant (NumPy) leaves ``const`` ((index, dtype, shape, bytes) each):
+    ``(JAX leaves, x, v) -> packed result`` (see ``PolicyBase._checked_call``)."""
+    fixed = {i: np.frombuffer(b, dtype=d).reshape(shape) for i, d, shape, b in const}
 
     def one(leaves: list[Array], x: Array, v: Array) -> Array:
-        policy = jax.tree.unflatten(treedef, leaves)
+        it = iter(leaves)
+        full = [fixed[i] if i in fixed else next(it) for i in range(treedef.num_leaves)]
+        policy = jax.tree.unflatten(treedef, full)
         return _checked_acceleration(policy, x, v, chart, task_charts)
 
     if chunk == 0:

@@ -95,7 +95,8 @@ def test_benchmark_small(tmp_path):
     assert (tmp_path / "minima.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_benchmark_acceptance(tmp_path):  # ~30 s of CPU: part of `make test`
+@pytest.mark.slow  # ~35 s of CPU; test_benchmark_small runs in `make test`
+def test_benchmark_acceptance(tmp_path):
     res = minima.run(n_scenes=200, seed=0, out_dir=tmp_path, quick=True)
     s = res["summary"]["PBDS"]
     assert s["success_rate"] >= 0.99

@@ -39,6 +39,7 @@ def _safe(s, speed_ratio=1.0, hand_speed=pr.HAND_SPEED_LIMIT):
     assert s["goal_or_rest"] == s["n"]  # every run grasps or has come to rest
 
 
+@pytest.mark.slow  # the 32 perturbed runs: ~110 s of CPU, beyond `make test`'s budget
 def test_perturbations_are_what_they_claim(result):
     cases = result["cases"]
     assert [c.cls for c in cases] == ["random_start"] * 12 + ["placement"] * 10 + ["moving"] * 10
@@ -65,6 +66,7 @@ def test_perturbations_are_what_they_claim(result):
             assert v[-1] < 0.02  # at rest by the end: the grasp mode can start
 
 
+@pytest.mark.slow  # the 32 perturbed runs: ~110 s of CPU, beyond `make test`'s budget
 def test_fixed_and_moving_mugs_are_safe(result):
     s = result["summary"]
     for cls in ("placement", "moving"):
@@ -77,6 +79,7 @@ def test_fixed_and_moving_mugs_are_safe(result):
     assert "| random_start | 12 |" in text and "| **all** | **32** |" in text
 
 
+@pytest.mark.slow  # the 32 perturbed runs: ~110 s of CPU, beyond `make test`'s budget
 def test_random_starts_are_safe(result):
     # Safe, but not within the rated speeds: these starts are far from the goal, the bounded
     # pull of the soft attractors against the damping reaches 1.73x the rated joint velocity

@@ -329,11 +329,7 @@ class PolicyBase:
 
         M = self.manifold
         d = M.embed_dim
-        try:
-            X = np.asarray(x, dtype=np.float64)
-            V = np.asarray(v, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            raise ShapeError(f"batched_acceleration needs arrays of states: {e}") from None
+        X, V = _float_pair(x, v, "batched_acceleration needs arrays of states")
         if X.ndim != 2 or X.shape != V.shape or X.shape[1] != d or X.shape[0] == 0:
             raise ShapeError(
                 f"batched_acceleration needs x, v of shape (B, {d}) with B >= 1, got "
@@ -551,14 +547,18 @@ def _jit_project_state(M: Manifold, x: Array, v: Array):
     return _project_state(M, x, v)
 
 
+def _float_pair(x: Any, v: Any, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """(x, v) as float64 NumPy arrays; ShapeError(what) for anything that is not numbers."""
+    try:
+        return np.asarray(x, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(f"{what}: {e}") from None
+
+
 def _as_arrays(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
     """(x, v) as float64 arrays of shape (M.embed_dim,) (ShapeError otherwise)."""
     d = M.embed_dim
-    try:
-        x = np.asarray(x, dtype=np.float64)
-        v = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ShapeError(f"{M!r} expects x and v as arrays of {d} numbers: {e}") from None
+    x, v = _float_pair(x, v, f"{M!r} expects x and v as arrays of {d} numbers")
     if x.shape != (d,) or v.shape != (d,):
         raise ShapeError(f"{M!r} expects x and v of shape ({d},), got {x.shape} and {v.shape}")
     return x, v

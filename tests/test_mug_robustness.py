@@ -90,6 +90,7 @@ def test_random_starts_are_safe(result):
     assert s["success"] >= 7  # the other 5 never reach the above-mug goal aligned: at rest
 
 
+@pytest.mark.slow  # ~26 s of CPU
 def test_eq13_weights_reproduce_the_blow_up():
     """The fix is needed: the same 12 random starts with eq. 13's weights (stiffness inf) and
     one RK4 step per control period blow up (6 of 12 measured, seed 0)."""

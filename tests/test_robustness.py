@@ -47,6 +47,7 @@ def full(tmp_path_factory):
     return robustness.run(out_dir=out, configurations=("recommended",))
 
 
+@pytest.mark.slow  # the 1,008-scene suite: ~100 s of CPU, beyond `make test`'s budget
 def test_full_suite_is_safe(full):
     assert full["n_scenes"] == 1008 >= 1000
     s = full["summary"]["recommended"]
@@ -62,6 +63,7 @@ def test_full_suite_is_safe(full):
     assert {"symmetric", "slightly-asymmetric", "asymmetric", "cage", "wall"} <= variants
 
 
+@pytest.mark.slow  # the 1,008-scene suite: ~100 s of CPU, beyond `make test`'s budget
 def test_table_and_files(full):
     text = robustness.format_table(full)
     assert text.startswith("Robustness stress suite: 1008 scenes")

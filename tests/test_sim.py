@@ -308,7 +308,7 @@ def test_video(tmp_path, standin) -> None:
 
 
 # --------------------------------------------------------------------------- mug scenarios
-SCENARIOS = [1, 2, 3, 4, 5]  # all in `make test` (issue 8's acceptance): ~4 min on one core
+SCENARIOS = [1, 2, 3, 4, 5]  # issue 8's acceptance; only 5 in `make test` (below)
 
 
 def _simulate(scenario: int, ideal: bool = False):

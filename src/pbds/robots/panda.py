@@ -42,6 +42,7 @@ import numpy as np
 
 from pbds._pytree import pytree
 from pbds.robots import panda_spheres
+from pbds.robots.limits import PANDA_LIMITS, JointLimits
 from pbds.robots.serial import JointSpec, SerialRobot, _jitted
 
 __all__ = [
@@ -182,6 +183,12 @@ class Panda(SerialRobot):
         """Indices of the spheres not on the fixed base ``link0`` (the ones to keep away from
         obstacles; the base spheres only matter for self-collision)."""
         return np.flatnonzero(self.sphere_link != 0)
+
+    @property
+    def hardware_limits(self) -> JointLimits:
+        """The published Franka joint limits (:data:`pbds.robots.limits.PANDA_LIMITS`; the
+        field ``limits`` is the position limits of :class:`SerialRobot`)."""
+        return PANDA_LIMITS
 
     @property
     def q0(self) -> np.ndarray:

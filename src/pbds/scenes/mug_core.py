@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import batch, geometry, integrate
+from pbds.limit_stage import AccelerationLimit
 from pbds.maps.jacobian import Identity
 from pbds.policy import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
 from pbds.scenes.mug_azimuth import GraspSelector
@@ -80,6 +81,10 @@ class _Core:
         self.policy, self.info = build_policy(
             design, self.robot, self.boxes, mug_radius, mug_height
         )
+        self.stage = None
+        if design.hardware_limits:
+            amax = design.acceleration_fraction * self.robot.hardware_limits.numpy("acceleration")
+            self.stage = AccelerationLimit(amax, design.acceleration_stage)
         self.robot_base = np.asarray(self.robot.T_world_base)[:2, 3]
         self.kinematics = next(c for c in self.policy.children if c.name == "kinematics")
         self.layout = self.kinematics.map.layout
@@ -180,6 +185,8 @@ class _Core:
         P, r = pol.chart_terms(0, q, qd, pushed=pushed)
         # P >= I (the joint-damping task has identity metric and weight), so Cholesky is safe.
         with jax.named_scope("solve"):
+            if self.stage is not None:  # the acceleration limits (pbds.limit_stage)
+                return self.stage.solve(P, r)
             L = jnp.linalg.cholesky(P)
             return jax.scipy.linalg.cho_solve((L, True), r)
 

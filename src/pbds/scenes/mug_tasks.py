@@ -72,6 +72,8 @@ from pbds.scenes.mug_components import (
     gated_weight,
     soft_quadratic_norm,
 )
+from pbds.tangent.base_form import base_form
+from pbds.tangent.limits import joint_velocity_limit, speed_limit
 from pbds.tasks.components import (
     MAX_WEIGHT,
     LinearDamping,
@@ -180,15 +182,43 @@ class MugDesign:
     switch_distance: float = 0.02
     switch_angle: float = 10.0
     mug_speed_threshold: float = 0.02
+    # hardware limits (``pbds.tangent.limits``, ``pbds.limit_stage``; issue 17)
+    hardware_limits: bool = True
+    """Respect the robot's published joint velocity and acceleration limits
+    (``robot.hardware_limits``): velocity-limit tasks on every joint and on the hand, and the
+    acceleration stage on the least-squares solution. False: the paper's policy exactly (no
+    limit tasks, no stage)."""
+    velocity_fraction: float = 0.9
+    """The joint velocity barriers sit at this fraction of the rated velocities (the margin
+    covers the closed loop's tracking error)."""
+    hand_speed: float = 1.5
+    """Hand-centre speed barrier (m/s; the Panda's rated Cartesian speed is 1.7 m/s)."""
+    velocity_barrier: tuple[float, float] = (1.0, 1.0)
+    velocity_activation: float = 0.5
+    acceleration_fraction: float = 1.0
+    acceleration_stage: str = "qp"
+    """``pbds.limit_stage.AccelerationLimit`` mode: "qp" (box-constrained eq. 7) or "scale"."""
 
     def __post_init__(self) -> None:
         for name in ("stiffness", "mug_stiffness"):
             if not getattr(self, name) > 0:
                 raise DomainError(f"MugDesign.{name} must be > 0 (inf: eq. 13)")
+        if self.acceleration_stage not in ("qp", "scale"):
+            raise DomainError(
+                f"MugDesign.acceleration_stage must be 'qp' or 'scale', got "
+                f"{self.acceleration_stage!r}"
+            )
+        if not isinstance(self.hardware_limits, (bool, np.bool_)):
+            raise DomainError(f"MugDesign.hardware_limits must be a bool: {self.hardware_limits!r}")
+        for name in ("velocity_fraction", "hand_speed", "acceleration_fraction"):
+            if not getattr(self, name) > 0:
+                raise DomainError(f"MugDesign.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.velocity_activation < 1:
+            raise DomainError("MugDesign.velocity_activation must be in [0, 1)")
         for f in dataclasses.fields(self):
-            v = np.asarray(getattr(self, f.name), dtype=np.float64)
-            if f.name in ("stiffness", "mug_stiffness"):
+            if f.name in ("stiffness", "mug_stiffness", "acceleration_stage"):
                 continue
+            v = np.asarray(getattr(self, f.name), dtype=np.float64)
             if not np.all(np.isfinite(v)) or np.any(v < 0):
                 raise DomainError(f"MugDesign.{f.name} must be finite and >= 0, got {v}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
@@ -459,6 +489,18 @@ def build_policy(
             name="grasp_completion",
         ),
     ]
+    if D.hardware_limits:
+        children.append(
+            base_form(
+                speed_limit(
+                    maps.Coordinate(hand_idx, L.dim),
+                    D.hand_speed,
+                    D.velocity_barrier,
+                    D.velocity_activation,
+                    name="hand_speed_limit",
+                )
+            )
+        )
     if D.floor_height > 0:
         children.append(
             tasks.Task(
@@ -491,6 +533,10 @@ def build_policy(
         ),
         Node(kin, children, name="kinematics"),
     ]
+    if D.hardware_limits:
+        vmax = D.velocity_fraction * robot.hardware_limits.numpy("velocity")
+        limit = joint_velocity_limit(vmax, D.velocity_barrier, D.velocity_activation)
+        root.insert(-1, base_form(limit))
     if D.posture_gain > 0:
         root.insert(
             1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture")

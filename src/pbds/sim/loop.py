@@ -25,6 +25,8 @@ import numpy as np
 
 from pbds import progress
 from pbds.errors import DomainError, NonFiniteError, PBDSError
+from pbds.limit_stage import rate_limit
+from pbds.robots.limits import PANDA_LIMITS, JointLimits
 from pbds.sim.model import SimModel, build_scene_model
 from pbds.sim.record import ContactEvent, SimRecord
 
@@ -58,10 +60,17 @@ class Simulator:
       the measured torques plays this role; velocity differencing is fine here (no noise).
     - ``"feedforward+observer"``: both.
 
-    ``torque_limits``: None (torques unbounded, the default: the check is of the policy as
-    commanded), ``"panda"`` (the Panda's 87/12 Nm) or (7,) Nm; the motor torque (gravity
-    included) is clipped there, as the robot's drives would, and ``record.saturated`` marks
-    the steps.
+    ``limits``: the joint limits the loop enforces (:class:`pbds.robots.limits.JointLimits`),
+    ``"scene"`` (the default: ``scene.robot.hardware_limits`` when
+    ``scene.design.hardware_limits`` is on, else none) or None. With limits, each period's
+    command is rate-limited to the jerk limit and kept in the acceleration box
+    (:func:`pbds.limit_stage.rate_limit`, from the previous command, zero at the start), and the
+    torque limits are the limits' ``torque`` unless ``torque_limits`` says otherwise.
+
+    ``torque_limits``: None (torques unbounded unless ``limits`` gives them: the check is of
+    the policy as commanded), ``"panda"`` (the Panda's 87/12 Nm) or (7,) Nm; the motor torque
+    (gravity included) is clipped there, as the robot's drives would, and ``record.saturated``
+    marks the steps.
     """
 
     def __init__(
@@ -75,6 +84,7 @@ class Simulator:
         v_eps: float = 0.01,
         observer_gain: float = 1.0,
         torque_limits: Any = None,
+        limits: Any = "scene",
         clearance_margin: float = 0.02,
         sim: SimModel | None = None,
     ) -> None:
@@ -94,12 +104,19 @@ class Simulator:
         self.compensation = compensation
         self.v_eps = float(v_eps)
         self.observer_gain = float(observer_gain)
+        if isinstance(limits, str):
+            if limits != "scene":
+                raise DomainError(f"limits must be 'scene', JointLimits or None: {limits!r}")
+            limits = scene.robot.hardware_limits if scene.design.hardware_limits else None
+        if limits is not None and not isinstance(limits, JointLimits):
+            raise DomainError(f"limits must be a JointLimits, got {type(limits).__name__}")
+        self.limits = limits
         if isinstance(torque_limits, str):
             if torque_limits != "panda":
                 raise DomainError(f"torque_limits must be 'panda', (7,) or None: {torque_limits!r}")
-            from pbds.sim.metrics import PANDA_LIMITS
-
-            torque_limits = PANDA_LIMITS["torque"]
+            torque_limits = PANDA_LIMITS.numpy("torque")
+        if torque_limits is None and limits is not None and np.all(np.isfinite(limits.torque)):
+            torque_limits = limits.numpy("torque")
         if torque_limits is not None:
             torque_limits = np.broadcast_to(np.asarray(torque_limits, dtype=np.float64), (7,))
             if not np.all(torque_limits > 0):
@@ -223,6 +240,10 @@ class Simulator:
         )
         zeros = np.zeros(7)
         tau_lim = self.torque_limits
+        lims = self.limits
+        if lims is not None:
+            amax, jerk = lims.numpy("acceleration"), lims.numpy("jerk")
+        qdd_prev = np.zeros(7)
         saturated = np.zeros(n, dtype=bool)
         bar = progress.bar(n, f"simulating {duration:.2f} s at {rate:.0f} Hz")
         bar.on = bar.on and show_progress
@@ -247,6 +268,8 @@ class Simulator:
             else:
                 if not np.all(np.isfinite(qdd)):
                     aborted = f"t = {tk:.3f} s: the policy returned a non-finite acceleration"
+                elif lims is not None:  # jerk (rate) and acceleration limits of the command
+                    qdd = qdd_prev = rate_limit(qdd, qdd_prev, jerk, 1.0 / rate, amax)
             t2, u2 = perf(), cpu()
             if aborted is not None:
                 if not abort_on_error:

@@ -9,6 +9,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from pbds.robots.limits import PANDA_LIMITS as _PANDA
+from pbds.robots.limits import PANDA_TORQUE_RATE
 from pbds.sim.record import SimRecord
 
 
@@ -148,13 +150,11 @@ def joint_limit_margin(record: SimRecord, lower: np.ndarray, upper: np.ndarray) 
 
 
 # Franka Emika Panda joint-space limits (Franka Control Interface documentation, "Robot and
-# interface specifications"): the values a torque controller on the real arm must respect.
+# interface specifications"; the data live in pbds.robots.limits): the values a torque
+# controller on the real arm must respect.
 PANDA_LIMITS = {
-    "velocity": np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),  # rad/s
-    "acceleration": np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]),  # rad/s^2
-    "jerk": np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]),  # rad/s^3
-    "torque": np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]),  # Nm
-    "torque_rate": np.full(7, 1000.0),  # Nm/s
+    **{k: _PANDA.numpy(k) for k in ("velocity", "acceleration", "jerk", "torque")},
+    "torque_rate": PANDA_TORQUE_RATE,  # Nm/s
 }
 
 

@@ -55,6 +55,13 @@ products with a parallelizable factor, e.g. S^2 x R). The arithmetic above only 
 embedding R^{2d}; the restriction is the paper's, for the construction to be intrinsic.
 """
 
+from pbds.tangent.base_form import TangentFormForce, TangentFormWeight, base_form
+from pbds.tangent.limits import (
+    ScaledCoordinates,
+    SpeedActivationWeight,
+    joint_velocity_limit,
+    speed_limit,
+)
 from pbds.tangent.metrics import (
     ConformalTangentMetric,
     FunctionTangentMetric,
@@ -75,13 +82,20 @@ __all__ = [
     "IdentityTangentMetric",
     "LiftedMetric",
     "PositionBarrierMetric",
+    "ScaledCoordinates",
+    "SpeedActivationWeight",
+    "TangentFormForce",
+    "TangentFormWeight",
     "TangentMetric",
     "TangentMetricWeight",
     "TangentPolicy",
     "TangentTask",
     "VelocityBarrierMetric",
+    "base_form",
     "christoffel",
     "is_parallelizable",
+    "joint_velocity_limit",
     "lift",
     "lift_metric",
+    "speed_limit",
 ]

@@ -1,0 +1,167 @@
+r"""Speed limits as tangent-bundle PBDS tasks (Sec. IV-B, Appx. D): joint velocities, hand speed.
+
+A speed limit |xdot| < vmax on a task map f: M -> R^d is the tangent-bundle task with the
+velocity-barrier metric of ``VelocityBarrierMetric`` (conformal, G = e^l blockdiag(I, I),
+l = a / (b s^b) - a / b, s = 1 - |xdot|^2 / vmax^2), no potential and no force. Its only
+effect is the velocity-fibre ("mass") term of Appx. D: with L_v = 1/2 xdot (d_xdot l)^T,
+
+    C = (I + L_v) J = S J,    A = -S Jdot qd,     S = I + a xdot xdot^T / (vmax^2 s^(b+1)),
+
+i.e. the task asks for zero task acceleration with weight S^T w S, which grows like s^(-2b-2)
+as the speed approaches vmax: the task's speed can approach the limit but not reach it in
+continuous time (d s / dt = O(s^(2b+2)) near it). Its weight ``w`` is the smooth step
+``SpeedActivationWeight`` of |xdot| / vmax (0 below ``activation``, 1 from (1 + activation) / 2
+on): below the activation speed the task is off and the policy is the paper's.
+
+The price is Sec. IV-B's "high inertia": near the limit the task resists *every* change of its
+speed, braking included, since a metric is a quadratic form (it cannot tell speeding up from
+slowing down). The joint limits of the mug scene measure what this costs (docs/robot.md).
+
+``joint_velocity_limit(vmax)`` is a family of n one-dimensional tasks on y_i = q_i / vmax_i
+(limit 1 each: one compiled member, diagonal weight rows); ``speed_limit(map, vmax)`` one task
+on a map to R^d (the hand centre: a Cartesian speed limit, the Euclidean norm of its velocity).
+Both are ``TangentTask`` objects (``TangentPolicy``); ``pbds.tangent.base_form`` turns them into
+the equivalent base ``Task`` for a ``pbds.Policy`` tree.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds._pytree import pytree, static
+from pbds.errors import DomainError, NonFiniteError, ShapeError
+from pbds.manifolds import Euclidean, Manifold
+from pbds.maps.base import Map
+from pbds.maps.jacobian import Dense
+from pbds.tangent.metrics import VelocityBarrierMetric
+from pbds.tangent.task import TangentTask
+from pbds.tasks.components import Metric, Weight
+
+__all__ = [
+    "ScaledCoordinates",
+    "SpeedActivationWeight",
+    "joint_velocity_limit",
+    "speed_limit",
+]
+
+Array = jax.Array
+
+
+def _positive_vector(value: Any, name: str) -> np.ndarray:
+    try:
+        v = np.atleast_1d(np.asarray(value, dtype=np.float64))
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be numbers, got {value!r}") from exc
+    if v.ndim != 1 or v.size == 0:
+        raise ShapeError(f"{name} must be a number or a (n,) vector, got shape {v.shape}")
+    if np.any(np.isnan(v)):
+        raise NonFiniteError(f"{name} has NaN entries: {v}")
+    if not np.all((v > 0) & np.isfinite(v)):
+        raise DomainError(f"{name} must be finite and > 0, got {v}")
+    return v
+
+
+@pytree
+class ScaledCoordinates(Map):
+    """q -> (q_i * scale_i)_i: a family of n maps R^n -> R^1 (closed-form jet)."""
+
+    scale: Array
+
+    def __init__(self, scale: Any) -> None:
+        object.__setattr__(self, "scale", jnp.asarray(_positive_vector(scale, "scale")))
+
+    @property
+    def codomain(self) -> Manifold:
+        return Euclidean(1)
+
+    @property
+    def domain_dim(self) -> int:
+        return int(self.scale.shape[0])
+
+    @property
+    def batch(self) -> int:
+        return int(self.scale.shape[0])
+
+    def __call__(self, x: Array) -> Array:
+        return (x * self.scale)[:, None]
+
+    def jet(self, jet: Any) -> Any:
+        y, u, k, J = jet
+        s = self.scale
+        rows = (s[:, None] * J.dense())[:, None, :]
+        return (y * s)[:, None], (u * s)[:, None], (k * s)[:, None], Dense(rows)
+
+
+@pytree
+class SpeedActivationWeight(Weight):
+    """w = scale * step((|xdot| / vmax - activation) / width) I_d, step(t) = 3t^2 - 2t^3 on
+    [0, 1] (0 below, 1 above), width = (1 - activation) / 2: C1 in xdot, zero below the
+    activation speed, full from halfway between it and the limit."""
+
+    vmax: Array
+    activation: Array
+    scale: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, x: Array, xdot: Array) -> Array:
+        speed = jnp.sqrt(xdot @ xdot + 1e-300) / self.vmax
+        t = jnp.clip((speed - self.activation) / (0.5 * (1.0 - self.activation)), 0.0, 1.0)
+        return self.scale * t * t * (3.0 - 2.0 * t) * jnp.eye(xdot.shape[-1])
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
+
+
+def _limit_task(
+    map: Map, vmax: float, barrier: Any, activation: float, weight: float, name: str
+) -> TangentTask:
+    act = float(activation)
+    if not (np.isfinite(act) and 0.0 <= act < 1.0):
+        raise DomainError(f"{name}: activation must be in [0, 1), got {activation}")
+    w = _positive_vector(weight, f"{name}: weight")
+    if w.size != 1:
+        raise ShapeError(f"{name}: weight must be a scalar, got shape {w.shape}")
+    metric = VelocityBarrierMetric(vmax, tuple(float(v) for v in barrier))
+    wt = SpeedActivationWeight(jnp.asarray(float(vmax)), jnp.asarray(act), jnp.asarray(float(w[0])))
+    return TangentTask(map, metric, weight=wt, name=name)
+
+
+def joint_velocity_limit(
+    vmax: Any,
+    barrier: tuple[float, float] = (1.0, 1.0),
+    activation: float = 0.5,
+    weight: float = 1.0,
+    name: str = "joint_velocity_limits",
+) -> TangentTask:
+    """|qd_i| < vmax_i for every joint of M = R^n (see the module docstring).
+
+    ``vmax`` (n,) rad/s (or m/s); ``barrier`` (a, b) of the velocity barrier; ``activation``
+    the fraction of vmax below which the task is off; ``weight`` its scale. The task map is
+    y_i = q_i / vmax_i, so one barrier with limit 1 serves every joint.
+    """
+    v = _positive_vector(vmax, f"{name}: vmax")
+    return _limit_task(ScaledCoordinates(1.0 / v), 1.0, barrier, activation, weight, name)
+
+
+def speed_limit(
+    map: Map,
+    vmax: float,
+    barrier: tuple[float, float] = (1.0, 1.0),
+    activation: float = 0.5,
+    weight: float = 1.0,
+    name: str = "speed_limit",
+) -> TangentTask:
+    """|d/dt f(q)| < vmax for a map f to R^d (e.g. the hand centre: a Cartesian speed limit);
+    the speed is the Euclidean norm of the task velocity."""
+    if not isinstance(map, Map):
+        raise DomainError(f"{name}: speed_limit needs a pbds map, got {type(map).__name__}")
+    if not map.codomain.is_euclidean:
+        raise DomainError(f"{name}: speed_limit needs a map to R^d, got {map.codomain!r}")
+    v = _positive_vector(vmax, f"{name}: vmax")
+    if v.size != 1:
+        raise ShapeError(f"{name}: vmax must be a scalar, got shape {v.shape}")
+    return _limit_task(map, float(v[0]), barrier, activation, weight, name)

@@ -73,7 +73,7 @@ from pbds.scenes.mug_components import (
     soft_quadratic_norm,
 )
 from pbds.tangent.base_form import base_form
-from pbds.tangent.limits import joint_velocity_limit, speed_limit
+from pbds.tangent.limits import braking_limit, joint_velocity_limit, speed_limit
 from pbds.tasks.components import (
     MAX_WEIGHT,
     LinearDamping,
@@ -193,6 +193,9 @@ class MugDesign:
     covers the closed loop's tracking error)."""
     hand_speed: float = 1.5
     """Hand-centre speed barrier (m/s; the Panda's rated Cartesian speed is 1.7 m/s)."""
+    braking_deceleration: float = 1.0
+    """Arm-vs-box and arm-vs-mug approach rates are kept below sqrt(2 alpha d) (m/s, d the
+    distance; ``pbds.tangent.limits.braking_limit``): what the acceleration limits can stop."""
     velocity_barrier: tuple[float, float] = (1.0, 1.0)
     velocity_activation: float = 0.5
     acceleration_fraction: float = 1.0
@@ -210,7 +213,12 @@ class MugDesign:
             )
         if not isinstance(self.hardware_limits, (bool, np.bool_)):
             raise DomainError(f"MugDesign.hardware_limits must be a bool: {self.hardware_limits!r}")
-        for name in ("velocity_fraction", "hand_speed", "acceleration_fraction"):
+        for name in (
+            "velocity_fraction",
+            "hand_speed",
+            "acceleration_fraction",
+            "braking_deceleration",
+        ):
             if not getattr(self, name) > 0:
                 raise DomainError(f"MugDesign.{name} must be > 0, got {getattr(self, name)}")
         if not 0 <= self.velocity_activation < 1:
@@ -490,6 +498,18 @@ def build_policy(
         ),
     ]
     if D.hardware_limits:
+        for dist_map, label in ((box_map, "boxes"), (cup_map, "mug")):
+            children.append(
+                base_form(
+                    braking_limit(
+                        dist_map,
+                        D.braking_deceleration,
+                        D.velocity_barrier,
+                        D.velocity_activation,
+                        name=f"braking_{label}",
+                    )
+                )
+            )
         children.append(
             base_form(
                 speed_limit(

@@ -37,13 +37,16 @@ from pbds.errors import DomainError, NonFiniteError, ShapeError
 from pbds.manifolds import Euclidean, Manifold
 from pbds.maps.base import Map
 from pbds.maps.jacobian import Dense
-from pbds.tangent.metrics import VelocityBarrierMetric
+from pbds.tangent.metrics import VelocityBarrierMetric, _ConformalBase
 from pbds.tangent.task import TangentTask
 from pbds.tasks.components import Metric, Weight
 
 __all__ = [
+    "BrakingActivationWeight",
+    "BrakingBarrierMetric",
     "ScaledCoordinates",
     "SpeedActivationWeight",
+    "braking_limit",
     "joint_velocity_limit",
     "speed_limit",
 ]
@@ -155,13 +158,103 @@ def speed_limit(
     weight: float = 1.0,
     name: str = "speed_limit",
 ) -> TangentTask:
-    """|d/dt f(q)| < vmax for a map f to R^d (e.g. the hand centre: a Cartesian speed limit);
-    the speed is the Euclidean norm of the task velocity."""
+    """|d/dt f(q)| < vmax for a map f to a parallelizable N in R^d (e.g. the hand centre: a
+    Cartesian speed limit; SO(3) in R^9: |Rdot|_F = sqrt(2) |omega|); the speed is the
+    Euclidean norm of the embedded task velocity."""
     if not isinstance(map, Map):
         raise DomainError(f"{name}: speed_limit needs a pbds map, got {type(map).__name__}")
-    if not map.codomain.is_euclidean:
-        raise DomainError(f"{name}: speed_limit needs a map to R^d, got {map.codomain!r}")
     v = _positive_vector(vmax, f"{name}: vmax")
     if v.size != 1:
         raise ShapeError(f"{name}: vmax must be a scalar, got shape {v.shape}")
     return _limit_task(map, float(v[0]), barrier, activation, weight, name)
+
+
+# -- braking barriers on distances -----------------------------------------------------------
+@pytree
+class BrakingBarrierMetric(_ConformalBase):
+    r"""A barrier on the approach rate of a distance x = y[0] >= 0: x' > -sqrt(2 alpha x).
+
+    G = e^l(x, xdot) I (natural order, both blocks), l = a / (b s^b) - a / b with
+
+        s = 1 - min(xdot_0, 0)^2 / (2 alpha max(x_0, x_min)),
+
+    so l = 0 while the distance grows and l -> infinity on the braking curve xdot^2 = 2 alpha x
+    (the states from which a task deceleration alpha just stops at contact). Position and
+    velocity dependent: on the curve the base form's force (``pbds.tangent.base_form``)
+    tends to a task deceleration alpha (F' = -1/2 (d_x l) xdot^2 / S with S = 1 + 1/2 xdot
+    d_xdot l -> xdot^2 / (2 x) = alpha) with weight S^2 -> infinity: the approach is braked
+    before the obstacle's own barrier (eq. 12) has to do it with accelerations the hardware
+    does not have. Extra coordinates of y (a moving obstacle's rate) carry the same conformal
+    factor but are not weighted (``BrakingActivationWeight``).
+    """
+
+    alpha: Array
+    a: Array
+    b: Array
+    G0: Array | None = None
+    x_min: float = static(default=1e-4)
+    s_min: float = static(default=1e-12)
+
+    def slack(self, x: Array, xdot: Array) -> Array:
+        v = jnp.minimum(xdot[0], 0.0)
+        d = jnp.maximum(x[0], self.x_min)
+        return jnp.maximum(1.0 - v * v / (2.0 * self.alpha * d), self.s_min)
+
+    def log_factor(self, x: Array, xdot: Array) -> Array:
+        s = self.slack(x, xdot)
+        return self.a / (self.b * s**self.b) - self.a / self.b
+
+    @property
+    def overflows(self) -> bool:
+        return True
+
+
+@pytree
+class BrakingActivationWeight(Weight):
+    """w = scale * step((1 - s - activation) / width) on y[0] only (diag(w, 0, ...)), s the
+    slack of ``metric`` (``BrakingBarrierMetric``), width = (1 - activation) / 2."""
+
+    metric: BrakingBarrierMetric
+    activation: Array
+    scale: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, x: Array, xdot: Array) -> Array:
+        u = 1.0 - self.metric.slack(x, xdot)
+        t = jnp.clip((u - self.activation) / (0.5 * (1.0 - self.activation)), 0.0, 1.0)
+        w = self.scale * t * t * (3.0 - 2.0 * t)
+        e0 = jnp.zeros(x.shape[-1]).at[0].set(1.0)
+        return w * jnp.diag(e0)
+
+    def is_diagonal(self, metric: Metric) -> bool:
+        return True
+
+
+def braking_limit(
+    map: Map,
+    deceleration: float,
+    barrier: tuple[float, float] = (1.0, 1.0),
+    activation: float = 0.5,
+    weight: float = 1.0,
+    name: str = "braking_limit",
+) -> TangentTask:
+    """The approach of the distance(s) y[0] of ``map`` (a family of distances, e.g. arm
+    spheres to boxes) limited to what a task deceleration ``deceleration`` (m/s^2) can stop:
+    ydot_0 > -sqrt(2 alpha y_0) (``BrakingBarrierMetric``)."""
+    if not isinstance(map, Map):
+        raise DomainError(f"{name}: braking_limit needs a pbds map, got {type(map).__name__}")
+    if not map.codomain.is_euclidean:
+        raise DomainError(f"{name}: braking_limit needs distances in R^d, got {map.codomain!r}")
+    alpha = _positive_vector(deceleration, f"{name}: deceleration")
+    act = float(activation)
+    if alpha.size != 1 or not (np.isfinite(act) and 0.0 <= act < 1.0):
+        raise DomainError(f"{name}: a scalar deceleration and an activation in [0, 1) needed")
+    a, b = (float(v) for v in barrier)
+    if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
+        raise DomainError(f"{name}: barrier needs a > 0 and b > 0, got {barrier}")
+    w = _positive_vector(weight, f"{name}: weight")
+    metric = BrakingBarrierMetric(
+        jnp.asarray(float(alpha[0])), jnp.asarray(a), jnp.asarray(b), None
+    )
+    wt = BrakingActivationWeight(metric, jnp.asarray(act), jnp.asarray(float(w[0])))
+    return TangentTask(map, metric, weight=wt, name=name)

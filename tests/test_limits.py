@@ -22,7 +22,6 @@ from pbds.robots import Panda
 from pbds.robots.limits import PANDA_LIMITS, JointLimits, limits_from_urdf
 from pbds.tangent import TangentPolicy, TangentTask, base_form
 from pbds.tangent.limits import (
-    BrakingBarrierMetric,
     braking_limit,
     joint_velocity_limit,
     speed_limit,

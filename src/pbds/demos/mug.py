@@ -62,6 +62,7 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
     t1 = time.perf_counter()
     bar.stage("evaluate")
     series = scene.series(traj)
+    series.update(limit_use(scene, traj))
     figures = scene.evaluate(traj)
     stem = f"mug_scenario{scenario}"
     npz = out / f"{stem}.npz"
@@ -90,6 +91,18 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
         "rows": rows,
         "files": files,
         "timing": {"rollout_s": t1 - t0, "total_s": time.perf_counter() - t0},
+    }
+
+
+def limit_use(scene: Any, traj: Any) -> dict[str, np.ndarray]:
+    """Per sample, the largest fraction of the robot's published joint velocity, acceleration
+    and jerk limits in use (jerk: the commanded acceleration's difference between samples)."""
+    lim = scene.robot.hardware_limits
+    jerk = np.diff(traj.a, axis=0, prepend=traj.a[:1]) / scene.dt
+    return {
+        "velocity_use": np.max(lim.ratios("velocity", traj.v), axis=1),
+        "acceleration_use": np.max(lim.ratios("acceleration", traj.a), axis=1),
+        "jerk_use": np.max(lim.ratios("jerk", jerk), axis=1),
     }
 
 
@@ -127,6 +140,9 @@ def _plot(series: dict[str, np.ndarray], path: Path, scenario: int, figures: dic
         "arm vs mug": series["mug_clearance"],
         "self-collision": series["self_clearance"],
         "joint-limit margin": series["joint_margin"],
+        "joint speed": series["velocity_use"],
+        "joint acceleration": series["acceleration_use"],
+        "jerk": series["jerk_use"],
     }
     events = {}
     if np.isfinite(figures.get("grasp_time", np.nan)):
@@ -140,18 +156,21 @@ def _plot(series: dict[str, np.ndarray], path: Path, scenario: int, figures: dic
             "angles": ["approach angle", "closing angle"],
             "clearance": ["arm vs obstacles", "arm vs mug", "self-collision"],
             "limits": ["joint-limit margin"],
+            "hardware": ["joint speed", "joint acceleration", "jerk"],
         },
         ylabels={
             "rim": "distance [m]",
             "angles": "angle [deg]",
             "clearance": "clearance [m]",
             "limits": "margin [rad]",
+            "hardware": "use of Panda limit",
         },
         thresholds={
             "rim": (0.005, "5 mm"),
             "angles": (10.0, "10 deg"),
             "clearance": (0.0, "contact"),
             "limits": (0.0, "limit"),
+            "hardware": (1.0, "limit"),
         },
         events=events,
         logy=("rim",),

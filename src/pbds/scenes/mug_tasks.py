@@ -72,13 +72,12 @@ from pbds.scenes.mug_components import (
     gated_weight,
     soft_quadratic_norm,
 )
-from pbds.tangent.base_form import base_form
-from pbds.tangent.limits import braking_limit, joint_velocity_limit, speed_limit
 from pbds.tasks.components import (
     MAX_WEIGHT,
     LinearDamping,
     stiffness_reference,
 )
+from pbds.tasks.limits import arm_limit_tasks
 
 __all__ = [
     "MUG_SPHERES_RULE",
@@ -182,25 +181,17 @@ class MugDesign:
     switch_distance: float = 0.02
     switch_angle: float = 10.0
     mug_speed_threshold: float = 0.02
-    # hardware limits (``pbds.tangent.limits``, ``pbds.limit_stage``; issue 17)
+    # hardware limits (issue 17: ``pbds.tasks.limits``, ``pbds.limit_stage``)
     hardware_limits: bool = True
-    """Respect the robot's published joint velocity and acceleration limits
-    (``robot.hardware_limits``): velocity-limit tasks on every joint and on the hand, and the
-    acceleration stage on the least-squares solution. False: the paper's policy exactly (no
-    limit tasks, no stage)."""
-    velocity_fraction: float = 0.9
-    """The joint velocity barriers sit at this fraction of the rated velocities (the margin
-    covers the closed loop's tracking error)."""
-    hand_speed: float = 1.5
-    """Hand-centre speed barrier (m/s; the Panda's rated Cartesian speed is 1.7 m/s)."""
-    braking_deceleration: float = 1.0
-    """Arm-vs-box and arm-vs-mug approach rates are kept below sqrt(2 alpha d) (m/s, d the
-    distance; ``pbds.tangent.limits.braking_limit``): what the acceleration limits can stop."""
+    """Joint/hand speed and braking tasks at ``robot.hardware_limits`` and the acceleration
+    stage on eq. 7's solution; False: the paper's policy exactly."""
+    velocity_fraction: float = 0.9  # joint velocity barriers at this fraction of the rated
+    hand_speed: float = 1.5  # m/s (the Panda's rated Cartesian speed: 1.7 m/s)
+    braking_deceleration: float = 1.0  # m/s^2: approach rates below sqrt(2 alpha d)
     velocity_barrier: tuple[float, float] = (1.0, 1.0)
     velocity_activation: float = 0.5
     acceleration_fraction: float = 1.0
-    acceleration_stage: str = "qp"
-    """``pbds.limit_stage.AccelerationLimit`` mode: "qp" (box-constrained eq. 7) or "scale"."""
+    acceleration_stage: str = "qp"  # "qp" (box-constrained eq. 7) or "scale"
 
     def __post_init__(self) -> None:
         for name in ("stiffness", "mug_stiffness"):
@@ -208,21 +199,13 @@ class MugDesign:
                 raise DomainError(f"MugDesign.{name} must be > 0 (inf: eq. 13)")
         if self.acceleration_stage not in ("qp", "scale"):
             raise DomainError(
-                f"MugDesign.acceleration_stage must be 'qp' or 'scale', got "
-                f"{self.acceleration_stage!r}"
+                f"MugDesign.acceleration_stage: 'qp'/'scale', {self.acceleration_stage!r}"
             )
         if not isinstance(self.hardware_limits, (bool, np.bool_)):
             raise DomainError(f"MugDesign.hardware_limits must be a bool: {self.hardware_limits!r}")
-        for name in (
-            "velocity_fraction",
-            "hand_speed",
-            "acceleration_fraction",
-            "braking_deceleration",
-        ):
-            if not getattr(self, name) > 0:
-                raise DomainError(f"MugDesign.{name} must be > 0, got {getattr(self, name)}")
-        if not 0 <= self.velocity_activation < 1:
-            raise DomainError("MugDesign.velocity_activation must be in [0, 1)")
+        rates = ("velocity_fraction", "hand_speed", "acceleration_fraction", "braking_deceleration")
+        if not all(getattr(self, n) > 0 for n in rates) or not 0 <= self.velocity_activation < 1:
+            raise DomainError(f"MugDesign: {rates} must be > 0, velocity_activation in [0, 1)")
         for f in dataclasses.fields(self):
             if f.name in ("stiffness", "mug_stiffness", "acceleration_stage"):
                 continue
@@ -497,30 +480,19 @@ def build_policy(
             name="grasp_completion",
         ),
     ]
+    limit_root: list = []
     if D.hardware_limits:
-        for dist_map, label in ((box_map, "boxes"), (cup_map, "mug")):
-            children.append(
-                base_form(
-                    braking_limit(
-                        dist_map,
-                        D.braking_deceleration,
-                        D.velocity_barrier,
-                        D.velocity_activation,
-                        name=f"braking_{label}",
-                    )
-                )
-            )
-        children.append(
-            base_form(
-                speed_limit(
-                    maps.Coordinate(hand_idx, L.dim),
-                    D.hand_speed,
-                    D.velocity_barrier,
-                    D.velocity_activation,
-                    name="hand_speed_limit",
-                )
-            )
+        limit_root, limit_node = arm_limit_tasks(
+            robot.hardware_limits,
+            maps.Coordinate(hand_idx, L.dim),
+            (("boxes", box_map), ("mug", cup_map)),
+            velocity_fraction=D.velocity_fraction,
+            hand_speed=D.hand_speed,
+            deceleration=D.braking_deceleration,
+            barrier=D.velocity_barrier,
+            activation=D.velocity_activation,
         )
+        children.extend(limit_node)
     if D.floor_height > 0:
         children.append(
             tasks.Task(
@@ -553,10 +525,7 @@ def build_policy(
         ),
         Node(kin, children, name="kinematics"),
     ]
-    if D.hardware_limits:
-        vmax = D.velocity_fraction * robot.hardware_limits.numpy("velocity")
-        limit = joint_velocity_limit(vmax, D.velocity_barrier, D.velocity_activation)
-        root.insert(-1, base_form(limit))
+    root[-1:-1] = limit_root
     if D.posture_gain > 0:
         root.insert(
             1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture")

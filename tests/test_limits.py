@@ -146,8 +146,10 @@ def test_christoffel_against_finite_differences(which):
         x, xd = np.array([0.4, 0.1]), np.array([-0.6, 0.3])  # approaching: s = 0.7
     d = x.size
 
+    G_jit = jax.jit(lambda z: metric.matrix(z[:d], z[d:]))
+
     def G(z):
-        return np.asarray(metric.matrix(jnp.asarray(z[:d]), jnp.asarray(z[d:])))
+        return np.asarray(G_jit(jnp.asarray(z)))
 
     z = np.concatenate([x, xd])
     gamma = np.asarray(metric.christoffel(jnp.asarray(x), jnp.asarray(xd)))
@@ -314,27 +316,34 @@ def test_rate_limit():
 
 
 # -- the mug scene -----------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def mug_pair():
+def test_mug_limits_on_by_default_and_off_switch():
     from pbds.scenes import mug_grasp
-    from pbds.scenes.mug_tasks import MugDesign
+    from pbds.scenes.mug_tasks import MugDesign, set_inputs
 
-    return mug_grasp(2), mug_grasp(2, design=MugDesign(hardware_limits=False))
-
-
-def test_mug_limits_on_by_default_and_off_switch(mug_pair):
-    on, off = mug_pair
+    on, off = mug_grasp(2), mug_grasp(2, design=MugDesign(hardware_limits=False))
     names = {t.name for t in on.policy.tasks}
     assert {"joint_velocity_limits", "hand_speed_limit", "braking_boxes", "braking_mug"} <= names
-    assert not any("limit" in n and "joint_limits" != n for n in {t.name for t in off.policy.tasks})
+    limit_names = names - {t.name for t in off.policy.tasks}
+    assert limit_names == {
+        "joint_velocity_limits",
+        "hand_speed_limit",
+        "braking_boxes",
+        "braking_mug",
+    }
     assert off._core.stage is None and on._core.stage is not None
-    # a state where the paper's policy asks for more than the Panda's acceleration limits
-    q, qd = on.q0, np.full(7, 0.3)
-    st = on.initial_state
-    a_on = np.asarray(on.acceleration(q, qd, 0.0, st)[0])
-    a_off = np.asarray(off.acceleration(q, qd, 0.0, st)[0])
-    assert np.max(np.abs(a_off) / AMAX) > 1.0
-    assert np.max(np.abs(a_on) / AMAX) <= 1.0 + 1e-12
+    core, st = on._core, on.initial_state
+    p0 = jnp.asarray(on.mug_position(0.0))
+
+    @jax.jit
+    def solve(q, qd):
+        P, r = set_inputs(core.policy, p0, st.mode, st.azimuth).chart_terms(0, q, qd)
+        return jnp.linalg.solve(P, r), core.stage.solve(P, r)
+
+    # at the start, moving slowly: the speed and braking tasks are off, eq. 7 asks for more
+    # than the Panda's acceleration limits and the stage keeps the command inside them
+    raw, limited = solve(jnp.asarray(on.q0), jnp.full(7, 0.3))
+    assert np.max(np.abs(np.asarray(raw)) / AMAX) > 1.0
+    assert np.max(np.abs(np.asarray(limited)) / AMAX) <= 1.0 + 1e-12
 
 
 def _worst_ratios(traj, dt):

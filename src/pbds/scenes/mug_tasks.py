@@ -188,6 +188,7 @@ class MugDesign:
     velocity_fraction: float = 0.9  # joint velocity barriers at this fraction of the rated
     hand_speed: float = 1.5  # m/s (the Panda's rated Cartesian speed: 1.7 m/s)
     braking_deceleration: float = 1.0  # m/s^2: approach rates below sqrt(2 alpha d)
+    joint_braking: float = 2.0  # rad/s^2: the same towards the joint position limits
     velocity_barrier: tuple[float, float] = (1.0, 1.0)
     velocity_activation: float = 0.5
     acceleration_fraction: float = 1.0
@@ -198,14 +199,14 @@ class MugDesign:
             if not getattr(self, name) > 0:
                 raise DomainError(f"MugDesign.{name} must be > 0 (inf: eq. 13)")
         if self.acceleration_stage not in ("qp", "scale"):
-            raise DomainError(
-                f"MugDesign.acceleration_stage: 'qp'/'scale', {self.acceleration_stage!r}"
-            )
+            raise DomainError("MugDesign.acceleration_stage must be 'qp' or 'scale'")
         if not isinstance(self.hardware_limits, (bool, np.bool_)):
             raise DomainError(f"MugDesign.hardware_limits must be a bool: {self.hardware_limits!r}")
-        rates = ("velocity_fraction", "hand_speed", "acceleration_fraction", "braking_deceleration")
-        if not all(getattr(self, n) > 0 for n in rates) or not 0 <= self.velocity_activation < 1:
-            raise DomainError(f"MugDesign: {rates} must be > 0, velocity_activation in [0, 1)")
+        rates = ("velocity_fraction", "hand_speed", "acceleration_fraction", "joint_braking")
+        if min(getattr(self, n) for n in (*rates, "braking_deceleration")) <= 0:
+            raise DomainError(f"MugDesign: {rates} and braking_deceleration must be > 0")
+        if not 0 <= self.velocity_activation < 1:
+            raise DomainError("MugDesign.velocity_activation must be in [0, 1)")
         for f in dataclasses.fields(self):
             if f.name in ("stiffness", "mug_stiffness", "acceleration_stage"):
                 continue
@@ -489,6 +490,7 @@ def build_policy(
             velocity_fraction=D.velocity_fraction,
             hand_speed=D.hand_speed,
             deceleration=D.braking_deceleration,
+            joint_deceleration=D.joint_braking,
             barrier=D.velocity_barrier,
             activation=D.velocity_activation,
         )

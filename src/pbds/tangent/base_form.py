@@ -37,12 +37,6 @@ __all__ = ["TangentFormForce", "TangentFormWeight", "base_form"]
 Array = jax.Array
 
 
-def _S(task: TangentTask, x: Array, xdot: Array) -> tuple[Array, Array]:
-    """(S, L_x) at (x, xdot): S = I + L_v (d, d)."""
-    Lx, Lv = task.metric.connection(x, xdot)
-    return jnp.eye(x.shape[-1]) + Lv, Lx
-
-
 @pytree
 class TangentFormWeight(Weight):
     """W' = S^T w S of a tangent task (see the module docstring)."""
@@ -51,8 +45,7 @@ class TangentFormWeight(Weight):
     coords: str = static(default="embedding")
 
     def __call__(self, x: Array, xdot: Array) -> Array:
-        S, _ = _S(self.task, x, xdot)
-        return S.T @ self.task.weight_matrix(x, xdot) @ S
+        return self.task.metric.fibre_weight(x, xdot, self.task.weight_matrix(x, xdot))
 
     def is_diagonal(self, metric: Metric) -> bool:
         return False
@@ -66,10 +59,10 @@ class TangentFormForce(Force):
     coords: str = static(default="embedding")
 
     def __call__(self, x: Array, xdot: Array) -> Array:
-        S, Lx = _S(self.task, x, xdot)
+        metric = self.task.metric
         F = self.task.forces(x, xdot)
-        acc = jnp.zeros_like(x) if F is None else self.task.metric.solve_force(x, xdot, F)
-        return jnp.linalg.solve(S, acc - Lx @ xdot)
+        acc = jnp.zeros_like(x) if F is None else metric.solve_force(x, xdot, F)
+        return metric.fibre_solve(x, xdot, acc - metric.base_term(x, xdot))
 
 
 def base_form(task: TangentTask) -> Task:

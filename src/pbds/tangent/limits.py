@@ -39,7 +39,7 @@ from pbds.maps.base import Map
 from pbds.maps.jacobian import Dense
 from pbds.tangent.metrics import VelocityBarrierMetric, _ConformalBase
 from pbds.tangent.task import TangentTask
-from pbds.tasks.components import Metric, Weight
+from pbds.tasks.components import Metric, Weight, power
 
 __all__ = [
     "BrakingActivationWeight",
@@ -202,7 +202,7 @@ class BrakingBarrierMetric(_ConformalBase):
 
     def log_factor(self, x: Array, xdot: Array) -> Array:
         s = self.slack(x, xdot)
-        return self.a / (self.b * s**self.b) - self.a / self.b
+        return self.a / (self.b * power(s, self.b)) - self.a / self.b
 
     @property
     def overflows(self) -> bool:
@@ -223,8 +223,10 @@ class BrakingActivationWeight(Weight):
         u = 1.0 - self.metric.slack(x, xdot)
         t = jnp.clip((u - self.activation) / (0.5 * (1.0 - self.activation)), 0.0, 1.0)
         w = self.scale * t * t * (3.0 - 2.0 * t)
-        e0 = jnp.zeros(x.shape[-1]).at[0].set(1.0)
-        return w * jnp.diag(e0)
+        d = x.shape[-1]
+        first = np.zeros((d, d))
+        first[0, 0] = 1.0
+        return w * first
 
     def is_diagonal(self, metric: Metric) -> bool:
         return True

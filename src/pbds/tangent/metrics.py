@@ -35,7 +35,7 @@ import numpy as np
 
 from pbds._pytree import pytree, static
 from pbds.errors import DomainError, ShapeError
-from pbds.tasks.components import BarrierMetric, Metric
+from pbds.tasks.components import BarrierMetric, Metric, power
 
 __all__ = [
     "ConformalTangentMetric",
@@ -114,6 +114,23 @@ class TangentMetric:
         first = 0.5 * (K + D.T - K.T)
         L = jnp.linalg.solve(G, first)[:d]
         return L[:, :d], L[:, d:]
+
+    # -- the base form's terms (``pbds.tangent.base_form``), S = I + L_v ------------------------
+    def fibre_solve(self, x: Array, xdot: Array, rhs: Array) -> Array:
+        """S^-1 rhs (d,)."""
+        _, Lv = self.connection(x, xdot)
+        return jnp.linalg.solve(jnp.eye(x.shape[-1]) + Lv, rhs)
+
+    def fibre_weight(self, x: Array, xdot: Array, W: Array) -> Array:
+        """S^T W S (d, d) for a weight W (d, d)."""
+        _, Lv = self.connection(x, xdot)
+        S = jnp.eye(x.shape[-1]) + Lv
+        return S.T @ W @ S
+
+    def base_term(self, x: Array, xdot: Array) -> Array:
+        """L_x xdot (d,)."""
+        Lx, _ = self.connection(x, xdot)
+        return Lx @ xdot
 
     def solve_force(self, x: Array, xdot: Array, force: Array) -> Array:
         """(G^-1)[:d, :d] force (d,)."""
@@ -238,6 +255,34 @@ class _ConformalBase(TangentMetric):
         Lv = 0.5 * jnp.outer(xdot, gv)
         return Lx, Lv
 
+    # closed forms without matrix products (elementwise, fused by XLA): L_v = u gv^T with
+    # u = xdot / 2 and gv = d_xdot l, so S^-1 = I - u gv^T / (1 + gv . u) (Sherman-Morrison)
+    # and S^T W S = W + gv (W^T u)^T + (W u) gv^T + (u . W u) gv gv^T.
+    def fibre_solve(self, x: Array, xdot: Array, rhs: Array) -> Array:
+        gv = jax.grad(self.log_factor, argnums=1)(x, xdot)
+        u = 0.5 * xdot
+        return rhs - u * (jnp.sum(gv * rhs) / (1.0 + jnp.sum(gv * u)))
+
+    def fibre_weight(self, x: Array, xdot: Array, W: Array) -> Array:
+        gv = jax.grad(self.log_factor, argnums=1)(x, xdot)
+        u = 0.5 * xdot
+        Wu = jnp.sum(W * u[None, :], axis=1)
+        uW = jnp.sum(W * u[:, None], axis=0)
+        return (
+            W
+            + gv[:, None] * uW[None, :]
+            + Wu[:, None] * gv[None, :]
+            + jnp.sum(u * Wu) * gv[:, None] * gv[None, :]
+        )
+
+    def base_term(self, x: Array, xdot: Array) -> Array:
+        gx = jax.grad(self.log_factor, argnums=0)(x, xdot)
+        if self.G0 is None:
+            return jnp.sum(gx * xdot) * xdot - 0.5 * jnp.sum(xdot * xdot) * gx
+        return jnp.sum(gx * xdot) * xdot - 0.5 * (xdot @ self.G0 @ xdot) * jnp.linalg.solve(
+            self.G0, gx
+        )
+
     def solve_force(self, x: Array, xdot: Array, force: Array) -> Array:
         f = force if self.G0 is None else jnp.linalg.solve(self.G0, force)
         return jnp.exp(-self.log_factor(x, xdot)) * f
@@ -327,7 +372,7 @@ class VelocityBarrierMetric(_ConformalBase):
 
     def log_factor(self, x: Array, xdot: Array) -> Array:
         s = self.slack(xdot)
-        return self.a / (self.b * s**self.b) - self.a / self.b
+        return self.a / (self.b * power(s, self.b)) - self.a / self.b
 
     @property
     def overflows(self) -> bool:

@@ -91,8 +91,10 @@ def simulate_scene(
     reference: Any = "control-rate",
     ideal: bool = False,
     torque_limits: Any = None,
+    limits: Any = None,
 ) -> dict[str, Any]:
-    """Run ``scene`` in MuJoCo and collect every figure.
+    """Run ``scene`` in MuJoCo and collect every figure (``limits``: the joint limits the
+    loop enforces, see :class:`pbds.sim.Simulator`).
 
     ``kinematic``: the scene's own rollout (computed when None, used for the kinematic
     column of the table and a tracking figure); ``reference``: the kinematic rollout of the
@@ -135,6 +137,7 @@ def simulate_scene(
         compensation=compensation,
         substeps=substeps,
         torque_limits=torque_limits,
+        limits=limits,
     )
     record = runner.run()
     robot = scene.robot
@@ -266,6 +269,7 @@ def run(
         friction=friction,
         compensation=compensation,
         torque_limits=torque_limits,
+        limits=scene.hardware_limits,
     )
     result["scenario"] = int(scenario)
     rec = result["record"]

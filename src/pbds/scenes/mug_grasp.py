@@ -191,6 +191,12 @@ class MugGraspScene:
         return self._mug
 
     @property
+    def hardware_limits(self) -> Any:
+        """The robot's joint limits the policy respects (``MugDesign.hardware_limits``), or
+        None (the paper's policy): what ``pbds.sim.Simulator`` enforces by default."""
+        return self.robot.hardware_limits if self.design.hardware_limits else None
+
+    @property
     def info(self) -> dict[str, Any]:
         return dict(self._core.info)
 

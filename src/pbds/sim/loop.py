@@ -60,9 +60,9 @@ class Simulator:
       the measured torques plays this role; velocity differencing is fine here (no noise).
     - ``"feedforward+observer"``: both.
 
-    ``limits``: the joint limits the loop enforces (:class:`pbds.robots.limits.JointLimits`),
-    ``"scene"`` (the default: ``scene.robot.hardware_limits`` when
-    ``scene.design.hardware_limits`` is on, else none) or None. With limits, each period's
+    ``limits``: the joint limits the loop enforces (:class:`pbds.robots.limits.JointLimits`,
+    e.g. ``scene.hardware_limits`` of a mug scene, which the demo passes), or None (the
+    default: the command as the policy gives it). With limits, each period's
     command is rate-limited to the jerk limit and kept in the acceleration box
     (:func:`pbds.limit_stage.rate_limit`, from the previous command, zero at the start), and the
     torque limits are the limits' ``torque`` unless ``torque_limits`` says otherwise.
@@ -84,7 +84,7 @@ class Simulator:
         v_eps: float = 0.01,
         observer_gain: float = 1.0,
         torque_limits: Any = None,
-        limits: Any = "scene",
+        limits: JointLimits | None = None,
         clearance_margin: float = 0.02,
         sim: SimModel | None = None,
     ) -> None:
@@ -104,10 +104,6 @@ class Simulator:
         self.compensation = compensation
         self.v_eps = float(v_eps)
         self.observer_gain = float(observer_gain)
-        if isinstance(limits, str):
-            if limits != "scene":
-                raise DomainError(f"limits must be 'scene', JointLimits or None: {limits!r}")
-            limits = scene.robot.hardware_limits if scene.design.hardware_limits else None
         if limits is not None and not isinstance(limits, JointLimits):
             raise DomainError(f"limits must be a JointLimits, got {type(limits).__name__}")
         self.limits = limits

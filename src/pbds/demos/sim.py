@@ -228,7 +228,7 @@ def simulate_scene(
         "contacts": contacts,
         "joint_limits": limits,
         "hardware": sim.hardware_usage(record),
-        "torque_limited": torque_limits is not None,
+        "torque_limited": runner.torque_limits is not None,
         "saturated_steps": int(record.saturated.sum()),
         "success": bool(success),
         "record": record,

@@ -6,6 +6,8 @@ Fast tests run on small policies; the five mug scenarios with their worst limit 
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -321,11 +323,10 @@ def test_mug_limits_on_by_default_and_off_switch():
     from pbds.scenes.mug_tasks import MugDesign, set_inputs
 
     on, off = mug_grasp(2), mug_grasp(2, design=MugDesign(hardware_limits=False))
-    names = {t.name for t in on.policy.tasks}
-    assert {"joint_velocity_limits", "hand_speed_limit", "braking_boxes", "braking_mug"} <= names
-    limit_names = names - {t.name for t in off.policy.tasks}
-    assert limit_names == {
+    added = {t.name for t in on.policy.tasks} - {t.name for t in off.policy.tasks}
+    assert added == {
         "joint_velocity_limits",
+        "braking_joint_limits",
         "hand_speed_limit",
         "braking_boxes",
         "braking_mug",
@@ -390,3 +391,25 @@ def test_simulator_enforces_jerk_acceleration_and_torque_limits():
     assert free["jerk"]["max_ratio"] > 1.0 and free["acceleration"]["max_ratio"] > 1.0
     with pytest.raises(DomainError):
         sim.Simulator(scene, limits="panda", sim=runner.sim)
+
+
+@pytest.mark.slow  # the 32 perturbed mug runs in one vmapped rollout: ~6 min of CPU
+def test_perturbed_mug_runs_within_limits():
+    """Issue 17 on the 32 runs of ``pbds.bench.panda_robustness`` (seed 0): every run finite,
+    collision-free, inside the joint limits, within the velocity, acceleration and jerk
+    limits; grasp or rest as before (measured: random starts 5 / 12 grasp, 7 / 12 without
+    the limits; placements 9 / 10, moving mugs 10 / 10 as without)."""
+    from pbds.bench import panda_robustness as pr
+
+    cases = pr.generate(0)
+    out, _ = pr.rollout_cases(cases)
+    recs = [pr.evaluate_case(c, out, j) for j, c in enumerate(cases)]
+    dt = cases[0].scene.dt
+    for j, r in enumerate(recs):
+        assert r["finite"] and not r["inside"] and not r["joint_limit"], r["name"]
+        assert r["goal_or_rest"], r["name"]
+        worst = _worst_ratios(SimpleNamespace(v=out["qd"][j], a=out["a"][j]), dt)
+        assert max(worst.values()) <= 1.0, (r["name"], worst)
+    s = {c: pr.summarize([r for r in recs if r["cls"] == c]) for c in pr.CLASSES}
+    assert s["placement"]["success"] >= 9 and s["moving"]["success"] == 10
+    assert s["random_start"]["success"] >= 5

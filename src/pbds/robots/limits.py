@@ -19,6 +19,7 @@ Sources of data:
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -35,6 +36,7 @@ __all__ = [
     "PANDA_LIMITS",
     "PANDA_TORQUE_RATE",
     "JointLimits",
+    "UrdfLimit",
     "limits_from_urdf",
     "limits_from_urdf_joints",
 ]
@@ -151,9 +153,24 @@ PANDA_LIMITS = JointLimits(
 PANDA_TORQUE_RATE = np.full(7, 1000.0)
 
 
+@dataclasses.dataclass(frozen=True)
+class UrdfLimit:
+    """The attributes of one URDF ``<limit>`` (None: absent), as yourdfpy's ``Limit`` has."""
+
+    lower: float | None = None
+    upper: float | None = None
+    velocity: float | None = None
+    effort: float | None = None
+
+    @classmethod
+    def from_xml(cls, element: ET.Element | None) -> UrdfLimit:
+        if element is None:
+            return cls()
+        return cls(*(element.get(k) for k in ("lower", "upper", "velocity", "effort")))
+
+
 def _attr(limit: Any, key: str) -> float | None:
-    """A ``<limit>`` attribute of an XML element or a parsed object (e.g. yourdfpy's)."""
-    v = limit.get(key) if isinstance(limit, ET.Element) else getattr(limit, key, None)
+    v = getattr(limit, key)
     return None if v is None else float(v)
 
 
@@ -166,8 +183,9 @@ def limits_from_urdf_joints(
     """``JointLimits`` from the ``<limit>`` of each movable joint, in chain order.
 
     ``limits``: per joint an object with ``lower``, ``upper``, ``velocity``, ``effort``
-    attributes (yourdfpy's ``Limit``; the URDF loader passes its chain's) or an XML
-    ``<limit>`` element; ``types``: the joint types ("continuous": no position limit).
+    attributes (yourdfpy's ``Limit``, which the URDF loader has for its chain, or
+    ``UrdfLimit``), None for a joint without ``<limit>``; ``types``: the joint types
+    ("continuous": no position limit).
     Missing ``velocity``/``effort`` (or 0, URDF's "unspecified" in some exporters): +inf.
     """
     if types is not None and len(types) != len(limits):
@@ -221,7 +239,7 @@ def limits_from_urdf(
     if not chosen:
         raise DomainError(f"limits_from_urdf: {fspath!r} has no movable joints")
     return limits_from_urdf_joints(
-        [j.find("limit") for j in chosen],
+        [UrdfLimit.from_xml(j.find("limit")) for j in chosen],
         [j.get("type") for j in chosen],
         acceleration,
         jerk,

@@ -154,10 +154,10 @@ def test_christoffel_against_finite_differences(which):
         return np.asarray(G_jit(jnp.asarray(z)))
 
     z = np.concatenate([x, xd])
-    gamma = np.asarray(metric.christoffel(jnp.asarray(x), jnp.asarray(xd)))
+    gamma = np.asarray(jax.jit(metric.christoffel)(jnp.asarray(x), jnp.asarray(xd)))
     np.testing.assert_allclose(gamma, _fd_christoffel(G, z), rtol=1e-6, atol=1e-7)
     # the closed-form (log) connection is Gamma contracted with V = (xdot, 0), position rows
-    Lx, Lv = metric.connection(jnp.asarray(x), jnp.asarray(xd))
+    Lx, Lv = jax.jit(metric.connection)(jnp.asarray(x), jnp.asarray(xd))
     L = np.einsum("kij,j->ki", gamma[:d, :, :d], xd)
     np.testing.assert_allclose(np.asarray(Lx), L[:, :d], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(np.asarray(Lv), L[:, d:], rtol=1e-9, atol=1e-12)
@@ -320,7 +320,7 @@ def test_rate_limit():
 # -- the mug scene -----------------------------------------------------------------------------
 def test_mug_limits_on_by_default_and_off_switch():
     from pbds.scenes import mug_grasp
-    from pbds.scenes.mug_tasks import MugDesign, set_inputs
+    from pbds.scenes.mug_tasks import MugDesign
 
     on, off = mug_grasp(2), mug_grasp(2, design=MugDesign(hardware_limits=False))
     added = {t.name for t in on.policy.tasks} - {t.name for t in off.policy.tasks}
@@ -332,6 +332,14 @@ def test_mug_limits_on_by_default_and_off_switch():
         "braking_mug",
     }
     assert off._core.stage is None and on._core.stage is not None
+
+
+@pytest.mark.slow  # compiles the mug policy (~10 s)
+def test_mug_stage_keeps_the_command_in_the_box():
+    from pbds.scenes import mug_grasp
+    from pbds.scenes.mug_tasks import set_inputs
+
+    on = mug_grasp(2)
     core, st = on._core, on.initial_state
     p0 = jnp.asarray(on.mug_position(0.0))
 

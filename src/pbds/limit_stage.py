@@ -19,7 +19,8 @@ Two stages for the acceleration box |qdd_i| <= amax_i (``AccelerationLimit.mode`
   their accuracy before the light ones (attractors). Solved by a primal-dual active-set
   method (Hintermueller, Ito, Kunisch 2002) on the 7 unknowns: each iteration one Cholesky
   solve on the free set; at most ``iterations``, then the iterate is projected on the box
-  (always feasible; optimal when the active set has converged, in 1-3 iterations here).
+  (always feasible; optimal once the active set has converged: within 20 iterations on 200
+  random SPD problems with 7 unknowns, which is the default cap).
 - ``"scale"``: uniform time scaling of the acceleration, qdd = alpha P^-1 r with the largest
   alpha <= 1 inside the box: the direction of eq. 7's solution is kept.
 

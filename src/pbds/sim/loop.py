@@ -42,7 +42,7 @@ class Simulator:
     """Reusable closed-loop runner for one scene (the MuJoCo model is built once).
 
     ``Simulator(scene, rate=1000, substeps=1, friction=True, compensation="observer",
-    v_eps=0.01, observer_gain=1.0, torque_limits=None, clearance_margin=0.02)``;
+    v_eps=0.01, observer_gain=1.0, torque_limits=None, limits=None, clearance_margin=0.02)``;
     :meth:`run` simulates ``scene.duration`` seconds from ``scene.q0, scene.qd0`` (or the
     given state) and returns a :class:`SimRecord`.
 

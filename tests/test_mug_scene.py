@@ -51,7 +51,7 @@ def test_scenario_succeeds(scenario):
 
 
 # --------------------------------------------------------------------------- tree vs flat
-def _states(scene, k, seed):
+def _states(scene, k, seed, speed=1.0):
     """Random states with every constraint satisfied (>= 3 mm), the mug next to the hand
     in every other one (so that the mug tasks and its barriers are active)."""
     rng = np.random.default_rng(seed)
@@ -68,7 +68,7 @@ def _states(scene, k, seed):
         mug = scene._core.figures(jnp.asarray(q)[None], jnp.asarray(p)[None])
         if min(float(mug["obstacle_clearance"][0]), float(mug["self_clearance"][0])) < 3e-3:
             continue
-        out.append((q, rng.normal(size=7), p, scene.mug_velocity(t), mode))
+        out.append((q, speed * rng.normal(size=7), p, scene.mug_velocity(t), mode))
     return out
 
 
@@ -90,7 +90,9 @@ def test_tree_flat_and_shared_jet_evaluations_agree(scene5):
         return pol.chart_terms(0, q, qd, pushed={node.name: kin})
 
     fast_fn = jax.jit(shared)
-    for q, qd, p, v, mode in _states(scene5, 4, seed=3):
+    # slow states: near the boundary of a hardware-limit task (a joint at its speed barrier,
+    # an approach on its braking curve) P is as ill-conditioned as at a barrier contact
+    for q, qd, p, v, mode in _states(scene5, 4, seed=3, speed=0.3):
         az = jnp.asarray([np.cos(1.0 + mode), np.sin(1.0 + mode)])
         pol = set_inputs(base, jnp.asarray(p), jnp.asarray(mode), az, jnp.asarray(v))
         flat = flatten_policy(pol)

@@ -486,7 +486,7 @@ def build_policy(
         limit_root, limit_node = arm_limit_tasks(
             robot.hardware_limits,
             maps.Coordinate(hand_idx, L.dim),
-            (("boxes", box_map), ("mug", cup_map)),
+            (("boxes", box_map), ("mug", replace(cup_map, moving=False))),
             velocity_fraction=D.velocity_fraction,
             hand_speed=D.hand_speed,
             deceleration=D.braking_deceleration,

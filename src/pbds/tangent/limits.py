@@ -184,8 +184,8 @@ class BrakingBarrierMetric(_ConformalBase):
     tends to a task deceleration alpha (F' = -1/2 (d_x l) xdot^2 / S with S = 1 + 1/2 xdot
     d_xdot l -> xdot^2 / (2 x) = alpha) with weight S^2 -> infinity: the approach is braked
     before the obstacle's own barrier (eq. 12) has to do it with accelerations the hardware
-    does not have. Extra coordinates of y (a moving obstacle's rate) carry the same conformal
-    factor but are not weighted (``BrakingActivationWeight``).
+    does not have. One-dimensional (``braking_limit`` refuses other maps): a conformal factor
+    on extra coordinates would couple their velocities into the distance's geodesic term.
     """
 
     alpha: Array
@@ -245,8 +245,8 @@ def braking_limit(
     ydot_0 > -sqrt(2 alpha y_0) (``BrakingBarrierMetric``)."""
     if not isinstance(map, Map):
         raise DomainError(f"{name}: braking_limit needs a pbds map, got {type(map).__name__}")
-    if not map.codomain.is_euclidean:
-        raise DomainError(f"{name}: braking_limit needs distances in R^d, got {map.codomain!r}")
+    if not (map.codomain.is_euclidean and map.codomain.embed_dim == 1):
+        raise DomainError(f"{name}: braking_limit needs distances in R^1, got {map.codomain!r}")
     alpha = _positive_vector(deceleration, f"{name}: deceleration")
     act = float(activation)
     if alpha.size != 1 or not (np.isfinite(act) and 0.0 <= act < 1.0):

@@ -105,6 +105,8 @@ def test_limits_bad_input():
         speed_limit(maps.Identity(Euclidean(2)), 0.0)
     with pytest.raises(DomainError):
         braking_limit(maps.Identity(Euclidean(1)), -1.0)
+    with pytest.raises(DomainError, match="R\\^1"):
+        braking_limit(maps.Identity(Euclidean(2)), 1.0)
     with pytest.raises(DomainError):
         limit_stage.AccelerationLimit([1.0, 0.0])
     with pytest.raises(NonFiniteError):
@@ -144,8 +146,8 @@ def test_christoffel_against_finite_differences(which):
         metric = speed_limit(maps.Identity(Euclidean(2)), 2.0, (0.5, 1.5)).metric
         x, xd = rng.normal(size=2), np.array([0.9, -1.1])  # |xd| = 1.42 < 2
     else:
-        metric = braking_limit(maps.Identity(Euclidean(2)), 1.5).metric
-        x, xd = np.array([0.4, 0.1]), np.array([-0.6, 0.3])  # approaching: s = 0.7
+        metric = braking_limit(maps.Identity(Euclidean(1)), 1.5).metric
+        x, xd = np.array([0.4]), np.array([-0.6])  # approaching: s = 0.7
     d = x.size
 
     G_jit = jax.jit(lambda z: metric.matrix(z[:d], z[d:]))

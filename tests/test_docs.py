@@ -1,16 +1,11 @@
-"""README and tutorial code blocks run; the API reference builds without warnings."""
+"""README and tutorial code blocks run (the API reference: tests/test_api_reference.py)."""
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-MODULES = re.search(r"pdoc --docformat google -o site (.*)", (ROOT / "Makefile").read_text())[
-    1
-].split()
 
 
 def python_blocks(path):
@@ -34,15 +29,19 @@ def test_readme_quick_start_is_two_commands():
     assert commands == ["make demo", "make test"]
 
 
-def test_api_reference_builds_without_warnings(tmp_path):
-    pytest.importorskip("pdoc")
-    res = subprocess.run(
-        [sys.executable, "-m", "pdoc", "--docformat", "google", "-o", str(tmp_path), *MODULES],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert res.returncode == 0, res.stderr
-    assert "warn" not in res.stderr.lower(), res.stderr
-    assert (tmp_path / "pbds.html").exists()
-    assert (tmp_path / "pbds" / "policy.html").exists()
+def test_links_and_cited_files_exist():
+    """Every relative link of the README and docs/*.md, and every file `pbds list` names,
+    is in the repository (the mug scene's specification used to be cited from outside it)."""
+    from pbds.cli import SCENES
+
+    docs = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    missing = []
+    for doc in docs:
+        for target in re.findall(r"\]\(([^)#\s]+)", doc.read_text(encoding="utf-8")):
+            if "://" not in target and not (doc.parent / target).exists():
+                missing.append(f"{doc.relative_to(ROOT)}: {target}")
+    for text in SCENES.values():
+        for path in re.findall(r"[\w/]+\.md", text):
+            if not (ROOT / path).is_file():
+                missing.append(f"pbds list: {path}")
+    assert not missing, missing

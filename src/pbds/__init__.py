@@ -11,6 +11,7 @@ _jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 from pbds import baselines, manifolds, maps, robots, tasks  # noqa: E402
 from pbds.errors import (  # noqa: E402
+    CommandBoundError,
     ConfigurationError,
     ConstraintViolationError,
     DivergenceError,
@@ -20,6 +21,7 @@ from pbds.errors import (  # noqa: E402
     OffManifoldError,
     OutputError,
     PBDSError,
+    PBDSWarning,
     ShapeError,
 )
 from pbds.policy import Node, Policy, TaskTree  # noqa: E402
@@ -35,6 +37,7 @@ _SUBMODULES = (
     "files",
     "fold",
     "geometry",
+    "paper",
     "realtime",
     "safe",
     "scenes",
@@ -56,6 +59,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "CommandBoundError",
     "ConfigurationError",
     "ConstraintViolationError",
     "DivergenceError",
@@ -66,6 +70,7 @@ __all__ = [
     "OffManifoldError",
     "OutputError",
     "PBDSError",
+    "PBDSWarning",
     "Policy",
     "ShapeError",
     "TaskTree",

@@ -1,8 +1,11 @@
-"""Exception hierarchy: every error raised on purpose by ``pbds`` derives from PBDSError."""
+"""Exception hierarchy: every error raised on purpose by ``pbds`` derives from PBDSError;
+every warning it issues derives from PBDSWarning (filter them with
+``warnings.simplefilter("error", pbds.errors.PBDSWarning)`` to turn them into errors)."""
 
 from __future__ import annotations
 
 __all__ = [
+    "CommandBoundError",
     "ConfigurationError",
     "ConstraintViolationError",
     "DivergenceError",
@@ -12,12 +15,18 @@ __all__ = [
     "OffManifoldError",
     "OutputError",
     "PBDSError",
+    "PBDSWarning",
     "ShapeError",
 ]
 
 
 class PBDSError(Exception):
     """Root of all errors raised by pbds."""
+
+
+class PBDSWarning(UserWarning):
+    """Root of all warnings issued by pbds (e.g.
+    :class:`pbds.robots.NoCollisionGeometryWarning`)."""
 
 
 class ShapeError(PBDSError, ValueError):
@@ -47,6 +56,11 @@ class IllPosedPolicyError(PBDSError, ArithmeticError):
 
 class ConstraintViolationError(PBDSError, ValueError):
     """A state lies inside an obstacle or beyond a constraint (distance <= 0)."""
+
+
+class CommandBoundError(PBDSError, ArithmeticError):
+    """A finite result that is no command: an acceleration beyond the bound a robot sets
+    (e.g. the mug scene's 20x the Panda's rated limits) or beyond float64's safe range."""
 
 
 class ConfigurationError(PBDSError, RuntimeError):

@@ -73,10 +73,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from pbds import integrate
+from pbds import _validate, integrate
 from pbds.energy import chart_lyapunov, embedding_lyapunov, lyapunov, speed_bound
 from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
-from pbds.policy import Node, PolicyBase, validate_state
+from pbds.fold import barrier_values
+from pbds.policy import PolicyBase, validate_state
 from pbds.rollout import (
     RK4_STABILITY,
     TimeVaryingPolicy,
@@ -93,7 +94,6 @@ from pbds.rollout import (
     task_values,
 )
 from pbds.tasks.components import MAX_WEIGHT, STIFFNESS_REF, BarrierWeight, stiffness_reference
-from pbds.tasks.task import Task
 
 __all__ = [
     "MAX_WEIGHT",
@@ -122,16 +122,8 @@ def static_barrier_distances(policy: Any, chart: Any, q: Array) -> Array:
     a single +inf when there is none)."""
     M = policy.manifold
     x = q if M.is_euclidean else M.chart_to_embedding(chart, q)
-    out: list[Array] = []
-
-    def visit(children, y):
-        for child in children:
-            if isinstance(child, Node):
-                visit(child.children, child.map(y))
-            elif isinstance(child, Task) and child.metric.is_barrier:
-                out.append(jnp.reshape(child.map(y), (-1,)))
-
-    visit(policy.children if isinstance(policy, PolicyBase) else (), x)
+    children = policy.children if isinstance(policy, PolicyBase) else ()
+    out = [jnp.reshape(y, (-1,)) for y in barrier_values(children, x)]
     return jnp.concatenate(out) if out else jnp.full((1,), jnp.inf)
 
 
@@ -370,6 +362,13 @@ def rollout(
     does. Cost and when to use it: module docstring. Time-varying policies: subclasses of
     :class:`TimeVaryingPolicy`.
     """
+    _validate.rollout_arguments(
+        policy,
+        charts,
+        log_tasks=log_tasks,
+        return_stats=return_stats,
+        adaptive=dict(rtol=rtol, atol=atol, guard=guard, max_substeps=max_substeps),
+    )
     opts = _options(rtol, atol, guard, max_substeps)
     M = policy.manifold
     n = prepare(policy, x0, duration, dt, on_error, extra=_STATS, log_tasks=bool(log_tasks))
@@ -409,6 +408,7 @@ def rollout_batch(
     **options: Any,
 ) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
     """:func:`rollout` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
+    _validate.rollout_arguments(policy, charts, return_stats=return_stats, adaptive=options)
     opts = _options(**{**_SAFE_DEFAULTS, **options})
     M = policy.manifold
     n = prepare(policy, None, duration, dt, on_error, extra=_STATS, batch=batch_size(x0))
@@ -431,6 +431,7 @@ def rollout_policies(
     **options: Any,
 ) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
     """:func:`rollout` of B stacked policies of one structure (see ``pbds.rollout_policies``)."""
+    _validate.rollout_arguments(policies, charts, return_stats=return_stats, adaptive=options)
     opts = _options(**{**_SAFE_DEFAULTS, **options})
     M = policies.manifold
     X0 = jnp.asarray(x0, dtype=jnp.float64)

@@ -1198,9 +1198,19 @@ def _scene_cases() -> list[Bad]:
     return out
 
 
+@functools.cache
+def paper_mug_scene() -> Any:
+    """Scenario 1 without the hardware limits: its commands are not clipped to the box."""
+    from pbds.scenes import MugDesign, mug_grasp
+
+    return mug_grasp(1, design=MugDesign(hardware_limits=False))
+
+
 def _slow_scene_cases() -> list[Bad]:
-    """Cases that run the scene's compiled call (10+ s to compile): ``pytest -m slow``."""
-    S = mug_scene
+    """Cases that run the scene's compiled call (10+ s to compile): ``pytest -m slow``. The
+    command bound guards the paper's policy (with the hardware limits on, the acceleration
+    stage keeps every command inside the Panda's box)."""
+    S = paper_mug_scene
     rated = np.array([2.175] * 4 + [2.61] * 3)
     hand = lambda: np.asarray(S().robot.hand_pose(S().q0))[:3, 3]  # noqa: E731
 
@@ -1208,7 +1218,9 @@ def _slow_scene_cases() -> list[Bad]:
         return np.array([0.5, 0.5, 0.0]) if t < 0.5 else hand() + np.array([0.0, 0.0, 0.05])
 
     def jumped() -> Any:
-        sj = _mug(mug_position=jump)
+        from pbds.scenes import MugDesign
+
+        sj = _mug(mug_position=jump, design=MugDesign(hardware_limits=False))
         for t in np.arange(0.49, 0.51, 0.001):
             sj.acceleration(sj.q0, np.zeros(7), float(t), sj.initial_state)
 

@@ -70,7 +70,8 @@ class JointLimits:
     ``JointLimits(lower, upper, velocity=inf, acceleration=inf, jerk=inf, torque=inf)``;
     scalars broadcast to every joint. ``scaled(f)`` returns the limits with the rate limits
     (not the positions) multiplied by ``f`` (e.g. 0.9 for a margin); ``ratios(name, X)`` the
-    per-sample ratio |X| / limit (X (N, n)).
+    per-sample ratio |X| / limit (X (N, n)); ``with_positions(lower, upper)`` the rates with
+    other position limits.
     """
 
     lower: Array
@@ -124,6 +125,10 @@ class JointLimits:
             self.numpy("upper"),
             *(f * self.numpy(k) for k in _RATES),
         )
+
+    def with_positions(self, lower: Any, upper: Any) -> JointLimits:
+        """The same rate limits with other (validated) position limits (n,) each."""
+        return JointLimits(lower, upper, *(self.numpy(k) for k in _RATES))
 
     def ratios(self, name: str, X: Any) -> np.ndarray:
         """|X| / limit per sample and joint (X (..., n)); 0 where the limit is +inf."""

@@ -32,6 +32,7 @@ import numpy as np
 from pbds._pytree import pytree, static
 from pbds._validate import float_array
 from pbds.errors import DomainError, NonFiniteError, ShapeError
+from pbds.robots.limits import JointLimits
 
 __all__ = ["JOINT_TYPES", "ForwardKinematics", "JointSpec", "SerialRobot"]
 
@@ -44,7 +45,10 @@ class JointSpec:
 
     ``T_parent_joint`` (4, 4) is the joint frame in the parent link frame at zero displacement,
     ``axis`` (3,) the motion axis in the joint frame, ``child`` the name of the child link.
-    ``lower``/``upper`` are ignored for fixed joints (use +-inf for continuous joints).
+    ``lower``/``upper`` are ignored for fixed joints (use +-inf for continuous joints);
+    ``velocity``, ``acceleration``, ``jerk`` and ``effort`` are the joint's rated magnitudes
+    (a URDF gives ``<limit velocity= effort=>``; +inf: not given), the rates of
+    :attr:`SerialRobot.hardware_limits`.
     """
 
     name: str
@@ -54,6 +58,10 @@ class JointSpec:
     axis: Any = (0.0, 0.0, 1.0)
     lower: float = -np.inf
     upper: float = np.inf
+    velocity: float = np.inf
+    effort: float = np.inf
+    acceleration: float = np.inf
+    jerk: float = np.inf
 
 
 @pytree
@@ -115,6 +123,23 @@ Q_MAX = 1e6
 """Largest joint value accepted by the validated (eager) kinematics calls: an angle beyond
 1e6 rad has lost 10 of its 16 significant digits modulo 2 pi, and a displacement of 1e6 (m)
 is no configuration; larger values are reported as errors rather than turned into poses."""
+
+
+def _joint_rates(j: JointSpec) -> tuple[float, float, float, float]:
+    """(velocity, acceleration, jerk, effort) of a movable joint: numbers > 0 (+inf: none);
+    DomainError (NonFiniteError for NaN) otherwise."""
+    out = []
+    for what in ("velocity", "acceleration", "jerk", "effort"):
+        try:
+            v = float(getattr(j, what))
+        except (TypeError, ValueError) as exc:
+            raise DomainError(f"joint {j.name!r}: {what} must be a number") from exc
+        if np.isnan(v):
+            raise NonFiniteError(f"joint {j.name!r}: {what} is NaN")
+        if not v > 0:
+            raise DomainError(f"joint {j.name!r}: {what} must be > 0 (inf: none), got {v}")
+        out.append(v)
+    return out[0], out[1], out[2], out[3]
 
 
 def _validated_q_args(
@@ -183,6 +208,7 @@ class SerialRobot:
     sphere_names: tuple[str, ...] = static()
     pairs: tuple[tuple[int, int], ...] = static()
     name: str = static("robot")
+    rates: tuple[tuple[float, float, float, float], ...] = static(())
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -207,7 +233,7 @@ class SerialRobot:
         if not joints:
             raise DomainError("a serial robot needs at least one joint")
         link_names = [base]
-        origins, axes, types, limits = [], [], [], []
+        origins, axes, types, limits, rates = [], [], [], [], []
         for j in joints:
             if j.type not in JOINT_TYPES:
                 raise DomainError(f"joint {j.name!r}: type {j.type!r} not in {JOINT_TYPES}")
@@ -232,6 +258,7 @@ class SerialRobot:
                 if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
                     raise DomainError(f"joint {j.name!r}: bad limits ({lo}, {hi})")
                 limits.append((lo, hi))
+                rates.append(_joint_rates(j))
             link_names.append(j.child)
         if len(set(link_names)) != len(link_names):
             raise DomainError(f"link names must be unique, got {link_names}")
@@ -283,6 +310,7 @@ class SerialRobot:
             sphere_names=tuple(sphere_names),
             pairs=tuple((int(a), int(b)) for a, b in pairs),
             name=name,
+            rates=tuple(rates),
         )
 
     def _value_key(self) -> tuple[Any, ...]:
@@ -344,6 +372,18 @@ class SerialRobot:
         """``(lower (n,), upper (n,))`` limits of the movable joints (numpy)."""
         lim = np.asarray(self.limits, dtype=np.float64).reshape(-1, 2)
         return lim[:, 0].copy(), lim[:, 1].copy()
+
+    @property
+    def hardware_limits(self) -> JointLimits | None:
+        """The joints' rated limits (:class:`pbds.robots.limits.JointLimits`: the position
+        limits and the rates of each joint's :class:`JointSpec`, ``effort`` as ``torque``; from
+        a URDF its ``<limit velocity= effort=>``, acceleration and jerk +inf), or None when no
+        joint gives a rate. :class:`pbds.robots.Panda` has the published ones."""
+        rates = np.asarray(self.rates, dtype=np.float64).reshape(-1, 4)
+        if rates.shape[0] != self.dof or not np.isfinite(rates).any():
+            return None
+        lo, hi = self.joint_limits
+        return JointLimits(lo, hi, *rates.T)
 
     @property
     def sphere_link(self) -> np.ndarray:

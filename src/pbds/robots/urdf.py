@@ -87,7 +87,8 @@ def from_urdf(
     ``root`` defaults to the tree's root link, ``tip`` to its only leaf link (DomainError
     if there are several; pass ``tip`` then). ``joint_positions`` freezes off-chain movable
     joints (e.g. ``{"panda_finger_joint1": 0.02}``) so the links behind them become frames.
-    Limits come from ``<limit>`` (continuous joints: unlimited). Collision geometry and
+    Limits come from ``<limit>`` (continuous joints: unlimited; its ``velocity`` and
+    ``effort`` give ``robot.hardware_limits``, +inf where absent or 0). Collision geometry and
     self-collision pairs: module docstring (``srdf``: an SRDF whose ``<disable_collisions>``
     pairs are left out; ``spheres_per_geometry``, ``mesh_spacing`` (m): the box, cylinder and
     mesh covers). Mesh files are looked up as given, relative to the URDF's folder, and with
@@ -181,6 +182,9 @@ def from_urdf(
                 raise DomainError(f"joint {j.name!r}: a {j.type} joint needs <limit>")
             lo = 0.0 if j.limit.lower is None else float(j.limit.lower)
             hi = 0.0 if j.limit.upper is None else float(j.limit.upper)
+        # <limit velocity= effort=>: absent or 0 (some exporters' "unspecified") -> none
+        rated = [getattr(j.limit, k, None) for k in ("velocity", "effort")]
+        velocity, effort = (np.inf if not v else float(v) for v in rated)
         specs.append(
             JointSpec(
                 name=j.name,
@@ -190,6 +194,8 @@ def from_urdf(
                 axis=j.axis,
                 lower=lo,
                 upper=hi,
+                velocity=velocity,
+                effort=effort,
             )
         )
 

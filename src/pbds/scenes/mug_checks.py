@@ -13,7 +13,11 @@ within 1.5x of the unvalidated compiled call; ``tests/test_bad_input.py`` measur
 - **Commands**: a finite acceleration beyond ``ACCELERATION_FACTOR`` times the Panda's rated
   joint acceleration limits is not a command (CommandBoundError; ConstraintViolationError
   when the arm is in collision there); velocities beyond ``VELOCITY_FACTOR`` times the rated
-  joint velocities are not a state of the arm (DomainError).
+  joint velocities are not a state of the arm (DomainError). The limits are the robot's
+  (``scene.robot.hardware_limits``, the Panda's published ones). With the scene's hardware
+  limits on (``MugDesign.hardware_limits``, the default) the acceleration stage keeps every
+  command inside the box itself (``pbds.limit_stage``), so the command bound guards the
+  paper's policy (``hardware_limits=False``) and a stage that failed.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from pbds.errors import (
     NonFiniteError,
     ShapeError,
 )
-from pbds.sim.metrics import PANDA_LIMITS
+from pbds.robots.limits import PANDA_LIMITS
 
 __all__ = [
     "ACCELERATION_BOUND",
@@ -81,9 +85,9 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-VELOCITY_BOUND = _frozen(VELOCITY_FACTOR * PANDA_LIMITS["velocity"])
+VELOCITY_BOUND = _frozen(VELOCITY_FACTOR * PANDA_LIMITS.numpy("velocity"))
 """(7,) joint velocities accepted [rad/s] (read-only)."""
-ACCELERATION_BOUND = _frozen(ACCELERATION_FACTOR * PANDA_LIMITS["acceleration"])
+ACCELERATION_BOUND = _frozen(ACCELERATION_FACTOR * PANDA_LIMITS.numpy("acceleration"))
 """(7,) joint accelerations commanded [rad/s^2] (read-only)."""
 
 

@@ -8,11 +8,19 @@ frame pose, with joint limits, self-collision and allowed contacts.
     |- joint goal attractor   R^n     soft quadratic of |q - q_goal|     (JointGoal)
     |  or posture             R^n     weak pull to mid-range             (PoseGoal)
     |- joint limits           R_+ x2n the limits widened by ``joint_limit_margin``
+    |- [joint speeds, braking to the joint limits]          (hardware limits, below)
     '- kinematics node        ArmKinematics(robot, all spheres, frame)
        |- arm vs <kind>       R_+ x(S K) per kind of the world with K > 0 slots (masked)
        |- self-collision      R_+ xP   the robot's sphere pairs
        |- frame position      R^3      soft quadratic of |p - p_goal|, damped  (PoseGoal)
-       '- frame orientation   SO(3)    Frobenius |R - R_goal|^2, damped        (PoseGoal)
+       |- frame orientation   SO(3)    Frobenius |R - R_goal|^2, damped        (PoseGoal)
+       '- [braking per arm-vs-kind family, frame speed]     (hardware limits, below)
+
+Hardware limits (issue 17; ``ReachDesign.hardware_limits``, on by default): for a robot with
+``robot.hardware_limits`` (the Panda; a URDF with ``<limit velocity= effort=>``) the
+bracketed tangent-bundle tasks of ``pbds.tasks.limits.arm_limit_tasks`` join the tree and
+the acceleration box is a final stage on eq. 7's solution (``pbds.limit_stage``), in every
+call and rollout; ``ReachDesign(hardware_limits=False)`` is the policy without them.
 
 The world (:class:`pbds.world.World`) and the goal (:class:`JointGoal`, :class:`PoseGoal`)
 are *runtime inputs*: the returned :class:`ReachPolicy` keeps its task tree as a template with
@@ -68,6 +76,7 @@ from pbds.scenes.reach_tasks import (
     JointGoal,
     PoseGoal,
     ReachDesign,
+    acceleration_stage,
     as_goal,
     barrier_for_length,
     build_tree,
@@ -180,6 +189,8 @@ class ReachPolicy(TimeVaryingPolicy):
     robot: Any = static()
     frame: str = static()
     design: ReachDesign = static()
+    stage: Any = None
+    """The acceleration stage (``reach_tasks.acceleration_stage``) or None."""
 
     @property
     def manifold(self):
@@ -227,7 +238,7 @@ class ReachPolicy(TimeVaryingPolicy):
     def _program(self, mode: str, n: int = 0):
         """The compiled program of ``mode`` ("call", "checked", "rollout" of n samples) bound
         to this template's JAX leaves (shared by every template of this structure)."""
-        leaves, treedef = jax.tree.flatten(self.template)
+        leaves, treedef = jax.tree.flatten((self.template, self.stage))
         const = tuple(
             (i, a.dtype.str, a.shape, a.tobytes())
             for i, a in enumerate(leaves)
@@ -344,7 +355,10 @@ class ReachPolicy(TimeVaryingPolicy):
 
     # -- the time-varying protocol (pbds.rollout, pbds.safe.rollout) --------------------------
     def chart_acceleration_at(self, chart: Any, q: Array, qd: Array, t: Array):
-        return self.at(t).chart_acceleration(chart, q, qd)
+        if self.stage is None:
+            return self.at(t).chart_acceleration(chart, q, qd)
+        qdd, (cond, _, _) = _accelerate(self.at(t), q, qd, self.stage)
+        return qdd, cond
 
     def chart_barrier_distances(self, chart: Any, q: Array, t: Array) -> Array:
         from pbds.safe import static_barrier_distances
@@ -364,19 +378,24 @@ class ReachPolicy(TimeVaryingPolicy):
         return jnp.where(self.world.moving | jnp.isnan(limit), jnp.inf, limit)
 
 
-def _accelerate(policy: Policy, q: Array, qd: Array) -> tuple[Array, tuple[Array, ...]]:
-    """(qdd, (rcond, V, log barrier energy)) from one evaluation of the shares."""
+def _accelerate(
+    policy: Policy, q: Array, qd: Array, stage: Any = None
+) -> tuple[Array, tuple[Array, ...]]:
+    """(qdd, (rcond, V, log barrier energy)) from one evaluation of the shares; ``stage``
+    (``pbds.limit_stage.AccelerationLimit`` or None) limits eq. 7's solution."""
     P, r, V, lb = sum_shares(policy.shares(0, q, qd), policy.manifold.dim)
     qdd, cond = pinv_solve(P, r)
+    if stage is not None:
+        qdd = stage.limit(P, r, qdd)
     return qdd, (cond, V, lb)
 
 
 @functools.lru_cache(maxsize=32)
 def _program(treedef: Any, const: tuple, mode: str, n: int):
-    """The compiled program of every reach template of this structure and these constant
-    (NumPy) leaves, taking the template's JAX leaves first: ``"call"`` (q, qd, world, goal)
-    -> qdd; ``"checked"`` the same -> (qdd, rcond, finite) in one vector; ``"values"`` (q,
-    world, goal) -> every leaf task's value; ``"rollout"``
+    """The compiled program of every reach template (and acceleration stage) of this
+    structure and these constant (NumPy) leaves, taking their JAX leaves first: ``"call"``
+    (q, qd, world, goal) -> qdd; ``"checked"`` the same -> (qdd, rcond, finite) in one
+    vector; ``"values"`` (q, world, goal) -> every leaf task's value; ``"rollout"``
     (q0, qd0, world, goal, dt) -> the outputs of ``pbds.rollout.finish`` for n samples."""
     fixed = {i: np.frombuffer(b, dtype=d).reshape(shape) for i, d, shape, b in const}
 
@@ -386,20 +405,21 @@ def _program(treedef: Any, const: tuple, mode: str, n: int):
         return jax.tree.unflatten(treedef, full)
 
     def values(leaves, q, world, goal):
-        return tuple(fold.values(fill(template(leaves), world, goal).children, q))
+        return tuple(fold.values(fill(template(leaves)[0], world, goal).children, q))
 
     def call(leaves, q, qd, world, goal):
-        qdd, (cond, _, _) = _accelerate(fill(template(leaves), world, goal), q, qd)
+        tree, stage = template(leaves)
+        qdd, (cond, _, _) = _accelerate(fill(tree, world, goal), q, qd, stage)
         if mode == "call":
             return qdd
         ok = jnp.all(jnp.isfinite(qdd)) & jnp.isfinite(cond)
         return jnp.concatenate([qdd, jnp.stack([cond, ok.astype(qdd.dtype)])])
 
     def run(leaves, q0, qd0, world, goal, dt):
-        tree = template(leaves)
+        tree, stage = template(leaves)
 
         def field(t, y, s):
-            qdd, aux = _accelerate(fill(tree, world.at(t), goal), *y)
+            qdd, aux = _accelerate(fill(tree, world.at(t), goal), *y, stage)
             return (y[1], qdd), aux
 
         def observe(t, y, s, aux):
@@ -460,4 +480,5 @@ def reach(
         frame = "hand_centre" if "hand_centre" in robot.frame_names else robot.link_names[-1]
     groups = tuple(tuple((g,) if isinstance(g, str) else g) for g in contact_groups)
     policy = build_tree(robot, world, goal, D, frame, groups, bool(self_collision))
-    return ReachPolicy(_holes(policy), world, goal, robot, frame, D)
+    stage = acceleration_stage(robot, D)
+    return ReachPolicy(_holes(policy), world, goal, robot, frame, D, stage)

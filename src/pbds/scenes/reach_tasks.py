@@ -1,5 +1,6 @@
 """The tasks of a reaching scene (``pbds.scenes.reach``): design parameters, goals, the
-goal potentials (goal values as leaves, so new goals never recompile) and the task tree."""
+goal potentials (goal values as leaves, so new goals never recompile), the task tree and the
+hardware-limit stage (``acceleration_stage``)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pbds import maps, tasks
 from pbds._pytree import pytree, static
 from pbds._validate import float_array
 from pbds.errors import DomainError, NonFiniteError, ShapeError
+from pbds.limit_stage import AccelerationLimit
 from pbds.manifolds import SO3, Euclidean
 from pbds.maps.primitives import (
     SphereBoxSlots,
@@ -26,6 +28,7 @@ from pbds.maps.primitives import (
 from pbds.maps.robot import ArmKinematics, SpherePairDistances
 from pbds.policy import Node, Policy
 from pbds.tasks.components import STIFFNESS_REF, ConstantMetric, LinearDamping, Potential
+from pbds.tasks.limits import arm_limit_tasks
 from pbds.world import World, rotation_from_quaternion
 
 __all__ = [
@@ -39,6 +42,7 @@ __all__ = [
     "PositionGoalPotential",
     "PosturePotential",
     "ReachDesign",
+    "acceleration_stage",
     "as_goal",
     "barrier_for_length",
     "build_tree",
@@ -83,6 +87,15 @@ class ReachDesign:
     150 of MotionBenchMaker's goals) has a finite, positive barrier distance; the policy can
     overshoot a limit by at most the margin. ``stiffness`` is the G_ref of the constraint
     weights (``tasks.BarrierWeight``).
+
+    ``hardware_limits`` (default True): where ``robot.hardware_limits`` is not None (the
+    Panda's published limits, a URDF's ``<limit velocity= effort=>``), the limit tasks of
+    ``pbds.tasks.limits.arm_limit_tasks`` (joint speeds below ``velocity_fraction`` of the
+    rated, the frame's speed below ``frame_speed`` m/s, approaches to every world kind and
+    to the joint limits slow enough to stop at ``braking_deceleration`` m/s^2 and
+    ``joint_braking`` rad/s^2) and the acceleration stage of ``pbds.limit_stage`` (eq. 7
+    with the acceleration box as bounds, where the limits give one). False: the paper's
+    policy exactly.
     """
 
     joint_damping: float | tuple[float, ...] = 14.0
@@ -103,8 +116,20 @@ class ReachDesign:
     beta_joint: float = 0.2
     joint_limit_margin: float = 0.01
     stiffness: float = STIFFNESS_REF
+    hardware_limits: bool = True
+    velocity_fraction: float = 0.9
+    frame_speed: float = 1.5
+    braking_deceleration: float = 1.0
+    joint_braking: float = 2.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.hardware_limits, (bool, np.bool_)):
+            raise DomainError(
+                f"ReachDesign.hardware_limits must be a bool: {self.hardware_limits!r}"
+            )
+        rates = ("velocity_fraction", "frame_speed", "braking_deceleration", "joint_braking")
+        if not all(getattr(self, n) > 0 for n in rates):  # NaN fails too
+            raise DomainError(f"ReachDesign: {rates} must be > 0")
         for f in dataclasses.fields(self):
             v = np.asarray(getattr(self, f.name), dtype=np.float64)
             if not np.all(np.isfinite(v)) or np.any(v < 0):
@@ -365,6 +390,29 @@ def build_tree(
         root.append(tasks.Attractor(maps.Identity(Rn), pot, name="posture"))
     lo, hi = _limits(robot, D.joint_limit_margin)
     root.append(tasks.JointLimit(lo, hi, D.joint_barrier, D.beta_joint, stiffness=D.stiffness))
+    limits = robot.hardware_limits if D.hardware_limits else None
+    if limits is not None:  # issue 17: the limit tasks, braking from the widened limits
+        at_root, at_node = arm_limit_tasks(
+            limits.with_positions(lo, hi),
+            maps.Coordinate(tuple(range(L.position.start, L.position.stop)), L.dim),
+            [(t.name, t.map) for t in children if t.name.startswith("arm_vs_")],
+            velocity_fraction=D.velocity_fraction,
+            hand_speed=D.frame_speed,
+            deceleration=D.braking_deceleration,
+            joint_deceleration=D.joint_braking,
+        )
+        root.extend(at_root)
+        children.extend(at_node)
     if children:
         root.append(Node(kin, children, name="kinematics"))
     return Policy(Rn, root)
+
+
+def acceleration_stage(robot: Any, design: ReachDesign) -> AccelerationLimit | None:
+    """The acceleration box of ``robot.hardware_limits`` as the final stage on eq. 7's
+    solution (``pbds.limit_stage``), or None (limits off, none known, or all accelerations
+    unlimited)."""
+    limits = robot.hardware_limits if design.hardware_limits else None
+    if limits is None or not np.isfinite(limits.numpy("acceleration")).any():
+        return None
+    return AccelerationLimit(limits.numpy("acceleration"))

@@ -2,7 +2,9 @@
 
 ``python -m pbds.bench.hardware_limits mug [--mujoco] [--scenarios 1,2,3,4,5]``: the five mug
 scenarios, kinematic rollout (and the MuJoCo loop at 1 kHz, the limits passed to it);
-``python -m pbds.bench.hardware_limits reach [--mujoco] [--problems DIR]``: the
+``python -m pbds.bench.hardware_limits perturbed [--mujoco]``: the 32 perturbed mug runs of
+``pbds.bench.panda_robustness`` (seed 0, limits on; one vmapped kinematic rollout, then each
+run in MuJoCo); ``python -m pbds.bench.hardware_limits reach [--mujoco] [--problems DIR]``: the
 MotionBenchMaker problems (default ``tests/data/mbm``) with the reaching-scene builder
 (``pbds.scenes.reach``, the ``pbds bench mbm`` controller), in the MuJoCo loop on a scene
 whose boxes are the problem's boxes (cylinders are not in the MuJoCo model: their contacts
@@ -28,7 +30,7 @@ import numpy as np
 from pbds.errors import PBDSError
 from pbds.robots.limits import PANDA_LIMITS
 
-__all__ = ["ReachSimScene", "kinematic_ratios", "mug_rows", "reach_rows"]
+__all__ = ["ReachSimScene", "kinematic_ratios", "mug_rows", "perturbed_rows", "reach_rows"]
 
 LIM = PANDA_LIMITS
 
@@ -80,6 +82,32 @@ def mug_rows(scenarios: Any = (1, 2, 3, 4, 5), mujoco: bool = False) -> list[dic
     return rows
 
 
+def perturbed_rows(mujoco: bool = False) -> list[dict]:
+    """One row per perturbed run (and per MuJoCo run), the mug scene's default design."""
+    from pbds.bench import panda_robustness as pr
+    from pbds.demos.sim import simulate_scene
+
+    cases = pr.generate(0)
+    out, _ = pr.rollout_cases(cases)
+    dt = float(cases[0].scene.dt)
+    rows = []
+    for j, c in enumerate(cases):
+        rec = pr.evaluate_case(c, out, j)
+        base = {"case": c.name, "cls": c.cls, "success": bool(rec["success"])}
+        base |= {"goal_or_rest": bool(rec["goal_or_rest"]), "inside": bool(rec["inside"])}
+        rows.append(base | {"run": "kinematic"} | kinematic_ratios(out["qd"][j], dt))
+        print(rows[-1], flush=True)
+    for c in cases if mujoco else ():
+        res = simulate_scene(c.scene, reference=None, limits=c.scene.hardware_limits)
+        rows.append(
+            {"case": c.name, "cls": c.cls, "run": "mujoco", "success": res["success"]}
+            | _mujoco_ratios(res)
+            | {"contacts": res["contacts"]["robot_obstacle"]}
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
 @dataclasses.dataclass
 class ReachSimScene:
     """A reaching problem in the scene interface of ``pbds.sim.Simulator``: the policy's
@@ -106,8 +134,9 @@ class ReachSimScene:
 
 
 def _boxes(world: Any) -> list:
-    table = ("floor", np.array([0.0, 0.0, -0.51]), np.eye(3), np.array([2.0, 2.0, 0.5]))
-    out = [table]
+    """The problem's boxes as ``(name, centre, R_world_box, half extents)`` (no floor: some
+    starts are below the base's plane, under a table)."""
+    out = []
     for k, (c, R, size) in enumerate(
         zip(world.box_centre, world.box_rotation, world.box_size, strict=True)
     ):
@@ -176,13 +205,15 @@ def reach_rows(problems: str | Path = "tests/data/mbm", mujoco: bool = False) ->
 
 def main(argv: Any = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m pbds.bench.hardware_limits")
-    ap.add_argument("what", choices=("mug", "reach"))
+    ap.add_argument("what", choices=("mug", "perturbed", "reach"))
     ap.add_argument("--mujoco", action="store_true")
     ap.add_argument("--scenarios", default="1,2,3,4,5")
     ap.add_argument("--problems", default="tests/data/mbm")
     a = ap.parse_args(argv)
     if a.what == "mug":
         mug_rows([int(s) for s in a.scenarios.split(",")], a.mujoco)
+    elif a.what == "perturbed":
+        perturbed_rows(a.mujoco)
     else:
         reach_rows(a.problems, a.mujoco)
 

@@ -122,3 +122,19 @@ def test_reach_within_limits_and_beyond_them_without(arm, runs):
     # goal (2.0 rad) before it brakes; without the limits it does not (docs/reach.md)
     over = {on: runs[on][1].x[:, 0].max() - 2.0 for on in (True, False)}
     assert over[False] < 0.01 < over[True], over
+
+
+@pytest.mark.slow  # 14 MotionBenchMaker problems, 10 s each, with and without limits (~3 min)
+def test_mbm_problems_within_limits():
+    """Issue 17's acceptance on the reaching problems of tests/data/mbm (kinematic rollout):
+    with the limits every ratio <= 1 and no mesh collision; as many successes as without."""
+    from pbds.bench.hardware_limits import reach_rows
+
+    rows = reach_rows("tests/data/mbm")
+    on = [r for r in rows if r["limits"]]
+    off = [r for r in rows if not r["limits"]]
+    assert len(on) == len(off) == 14 and not any("error" in r for r in rows)
+    for r in on:
+        assert max(r[k] for k in ("velocity", "acceleration", "jerk")) <= 1.0 + 1e-9, r
+        assert not r["collided"], r
+    assert sum(r["success"] for r in on) >= sum(r["success"] for r in off)

@@ -14,7 +14,8 @@ Ratios are the worst over the run and the joints of |x_i| / x_max,i of the Panda
 limits: joint velocity, commanded acceleration, jerk (differences of the commanded
 acceleration at the rate of the loop: each sample of the kinematic rollout, each 1 ms period
 in MuJoCo), motor torque (MuJoCo). The kinematic rollout's acceleration is its velocities'
-differences (what an independent check reads), its jerk their second differences.
+differences (what an independent check reads), its jerk their second differences; for the
+mug also the commanded ones (``*_cmd``: the scene's ``traj.a`` and its differences).
 """
 
 from __future__ import annotations
@@ -65,8 +66,12 @@ def mug_rows(scenarios: Any = (1, 2, 3, 4, 5), mujoco: bool = False) -> list[dic
             ev = scene.evaluate(traj)
             base = {"scenario": int(s), "limits": on}
             r = kinematic_ratios(np.asarray(traj.v), float(scene.dt))
+            a = np.asarray(traj.a)  # the commanded accelerations at the samples
+            r["acceleration_cmd"] = float(LIM.ratios("acceleration", a).max())
+            r["jerk_cmd"] = float(LIM.ratios("jerk", np.diff(a, axis=0) / scene.dt).max())
             rows.append(base | {"run": "kinematic", "grasp": ev["grasp_time"]} | r)
             rows[-1]["success"] = bool(ev["success"])
+            print(rows[-1], flush=True)
             if mujoco:
                 res = simulate_scene(
                     scene, kinematic=traj, reference=None, limits=scene.hardware_limits
@@ -78,7 +83,7 @@ def mug_rows(scenarios: Any = (1, 2, 3, 4, 5), mujoco: bool = False) -> list[dic
                     | _mujoco_ratios(res)
                     | {"contacts": res["contacts"]["robot_obstacle"]}
                 )
-            print(rows[-1], flush=True)
+                print(rows[-1], flush=True)
     return rows
 
 

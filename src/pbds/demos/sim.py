@@ -196,7 +196,7 @@ def simulate_scene(
             "min_clearance": float(kcl.min()),
             "first_t": float(kev[0].t) if kev else None,
         }
-    limits = {
+    position_limits = {
         "margin": sim.joint_limit_margin(record, lo, hi),
         "margin_mujoco_range": sim.joint_limit_margin(record, mj_lo, mj_hi),
         "mujoco_limit_active": int(record.limit_active.sum()),
@@ -207,8 +207,8 @@ def simulate_scene(
         and own["approach_deg"] < SIM_ANGLE_TOL
         and own["closing_deg"] < SIM_ANGLE_TOL
         and contacts["robot_obstacle"] == 0
-        and limits["margin"] > 0
-        and limits["mujoco_limit_active"] == 0
+        and position_limits["margin"] > 0
+        and position_limits["mujoco_limit_active"] == 0
     )
     return {
         "rate": float(rate),
@@ -225,7 +225,7 @@ def simulate_scene(
         "tracking": track,
         "timing": tm,
         "contacts": contacts,
-        "joint_limits": limits,
+        "joint_limits": position_limits,
         "hardware": sim.hardware_usage(record),
         "torque_limited": runner.torque_limits is not None,
         "saturated_steps": int(record.saturated.sum()),

@@ -238,7 +238,9 @@ class Simulator:
         tau_lim = self.torque_limits
         lims = self.limits
         if lims is not None:
-            amax, jerk = lims.numpy("acceleration"), lims.numpy("jerk")
+            # a hair inside the jerk limit: the reported jerk, (qdd_k - qdd_k-1) * rate,
+            # then stays <= the limit after rounding (it was 1 + 2e-16 of it)
+            amax, jerk = lims.numpy("acceleration"), (1.0 - 1e-9) * lims.numpy("jerk")
         qdd_prev = np.zeros(7)
         saturated = np.zeros(n, dtype=bool)
         bar = progress.bar(n, f"simulating {duration:.2f} s at {rate:.0f} Hz")

@@ -184,6 +184,7 @@ ATTRACT = tasks.Attractor(maps.Identity(R3), potential=lambda y: 50 * jnp.sum((y
 DAMP = tasks.Damping(maps.Identity(R3), gain=2.0)
 LIMITS = [
     joint_velocity_limit([1.0, 2.0, 0.5]),
+    joint_velocity_limit([1.5, 1.0, 0.8], damping=3.0, name="damped_velocity_limits"),
     speed_limit(maps.Coordinate((0, 1), 3), 1.5),
     braking_limit(maps.DistanceToPoint(np.array([[2.0, 0, 0], [0, 0, 2.0]])), 1.0),
 ]
@@ -202,6 +203,19 @@ def test_base_form_equals_tangent_task(q, qd):
     scale = 1 + float(jnp.max(jnp.abs(P1)))
     np.testing.assert_allclose(np.asarray(P2), np.asarray(P1), rtol=1e-10, atol=1e-10 * scale)
     np.testing.assert_allclose(np.asarray(r2), np.asarray(r1), rtol=1e-10, atol=1e-9 * scale)
+
+
+def test_fibre_damping_asks_for_deceleration_and_dissipates():
+    """The damped speed task's base-form force is F' = -c xdot (what it asks of the task
+    acceleration), and its F_D dissipates: xdot . F_D <= 0."""
+    task = speed_limit(maps.Identity(Euclidean(2)), 1.0, activation=0.2, damping=4.0)
+    force = jax.jit(base_form(task).dissipation.__call__)
+    for xdot in ([0.3, -0.2], [0.7, 0.6], [-0.05, 0.9]):
+        x, v = jnp.zeros(2), jnp.asarray(xdot)
+        np.testing.assert_allclose(np.asarray(force(x, v)), -4.0 * np.asarray(xdot), rtol=1e-12)
+        assert float(v @ task.dissipation(x, v)) <= 0.0
+    with pytest.raises(DomainError, match="damping"):
+        speed_limit(maps.Identity(Euclidean(2)), 1.0, damping=-1.0)
 
 
 # -- chart invariance on SO(3) and S^1 ---------------------------------------------------------
@@ -372,8 +386,9 @@ def _worst_ratios(traj, dt):
 def test_mug_scenarios_within_limits(scenario):
     from pbds.scenes import mug_grasp
 
-    # grasp times today (limits off, measured): 1.5x is the acceptance bound
-    paper_grasp = {1: 2.52, 2: 3.11, 3: 5.87, 4: 5.34, 5: 10.45}
+    # grasp times with the limits off (measured on the conservative spheres, 2026-12-16):
+    # 1.5x is the acceptance bound
+    paper_grasp = {1: 2.13, 2: 3.24, 3: 6.33, 4: 5.50, 5: 9.88}
     scene = mug_grasp(scenario)
     traj = scene.rollout()
     r = scene.evaluate(traj)

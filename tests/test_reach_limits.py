@@ -49,17 +49,28 @@ def arm():
     return limited_arm(**LIMITS)
 
 
+GOAL = np.array([2.0, 1.0, -1.2])
+DESIGNS = {
+    "on": ReachDesign(),
+    "off": ReachDesign(hardware_limits=False),
+    "undamped": ReachDesign(speed_damping=0.0),  # the speed tasks ask for no deceleration
+}
+
+
 @pytest.fixture(scope="module")
 def runs(arm):
-    """The same far joint goal with and without the limits: (policy, trajectory, qdd)."""
+    """The same far joint goal under each design: (policy, trajectory, qdd); the commanded
+    qdd at the samples for the default design only (one compile less each)."""
     world = World.from_primitives([Box((0.05, 0.05, 0.05), (0.4, 0.4, 0.1))], Capacity(box=1))
     out = {}
-    for on in (True, False):
-        pol = reach(arm, world, np.array([2.0, 1.0, -1.2]), ReachDesign(hardware_limits=on))
+    for key, design in DESIGNS.items():
+        pol = reach(arm, world, GOAL, design)
         traj = pol.rollout(np.zeros(3), duration=DURATION, dt=DT)
-        f = pol.jit()
-        qdd = jax.vmap(lambda q, v, f=f, p=pol: f(q, v, p.world, p.goal))(traj.x, traj.v)
-        out[on] = (pol, traj, np.asarray(qdd))
+        qdd = np.diff(traj.v, axis=0) / DT
+        if key == "on":
+            f = pol.jit()
+            qdd = jax.vmap(lambda q, v, f=f, p=pol: f(q, v, p.world, p.goal))(traj.x, traj.v)
+        out[key] = (pol, traj, np.asarray(qdd))
     return out
 
 
@@ -99,29 +110,32 @@ def test_robot_limits_from_joints_and_urdf(arm):
 
 
 def test_reach_limit_tasks_on_by_default_and_off_switch(runs):
-    on = {t.name for t in runs[True][0].tasks}
-    off = {t.name for t in runs[False][0].tasks}
+    on = {t.name for t in runs["on"][0].tasks}
+    off = {t.name for t in runs["off"][0].tasks}
     assert on - off == {
         "joint_velocity_limits",
         "braking_joint_limits",
         "braking_arm_vs_box",
         "hand_speed_limit",
     }
-    assert runs[True][0].stage is not None and runs[False][0].stage is None
+    assert runs["on"][0].stage is not None and runs["off"][0].stage is None
     assert reach(limited_arm(), World.empty(Capacity(box=1)), np.zeros(3)).stage is None
 
 
 def test_reach_within_limits_and_beyond_them_without(arm, runs):
     lim = arm.hardware_limits
-    held = _worst(lim, *runs[True][1:])
-    free = _worst(lim, *runs[False][1:])
-    assert max(held.values()) <= 1.0 + 1e-9, held
+    held = {k: _worst(lim, *runs[k][1:]) for k in ("on", "undamped")}
+    free = _worst(lim, *runs["off"][1:])
+    for worst in held.values():
+        assert max(worst.values()) <= 1.0 + 1e-9, held
     # the same run without the limit tasks and the stage exceeds them
     assert free["velocity"] > 1.2 and free["acceleration"] > 2.0, free
-    # Sec. IV-B's "high inertia": the joint that cruised at its speed barrier overshoots its
-    # goal (2.0 rad) before it brakes; without the limits it does not (docs/reach.md)
-    over = {on: runs[on][1].x[:, 0].max() - 2.0 for on in (True, False)}
-    assert over[False] < 0.01 < over[True], over
+    # joint 1 cruises at its speed barrier: with the speed damping it stops at its goal
+    # (2.0 rad), without it overshoots (Sec. IV-B's "high inertia", docs/reach.md)
+    over = {k: runs[k][1].x[:, 0].max() - GOAL[0] for k in DESIGNS}
+    assert over["on"] < 0.01 and over["off"] < 0.01 and over["undamped"] > 0.2, over
+    err = np.abs(runs["on"][1].x[-1] - GOAL).max()
+    assert err < 0.01, err
 
 
 @pytest.mark.slow  # 14 MotionBenchMaker problems, 10 s each, with and without limits (~3 min)

@@ -94,8 +94,10 @@ class ReachDesign:
     rated, the frame's speed below ``frame_speed`` m/s, approaches to every world kind and
     to the joint limits slow enough to stop at ``braking_deceleration`` m/s^2 and
     ``joint_braking`` rad/s^2) and the acceleration stage of ``pbds.limit_stage`` (eq. 7
-    with the acceleration box as bounds, where the limits give one). False: the paper's
-    policy exactly.
+    with the acceleration box as bounds, where the limits give one). The speed tasks come on
+    from ``speed_activation`` of their limit and ask for the deceleration ``speed_damping``
+    times the speed (1/s; 0: none, Sec. IV-B's "high inertia": a joint cruising at its
+    barrier then overshoots its goal). False: the paper's policy exactly.
     """
 
     joint_damping: float | tuple[float, ...] = 14.0
@@ -121,6 +123,8 @@ class ReachDesign:
     frame_speed: float = 1.5
     braking_deceleration: float = 1.0
     joint_braking: float = 2.0
+    speed_damping: float = 5.0
+    speed_activation: float = 0.8
 
     def __post_init__(self) -> None:
         if not isinstance(self.hardware_limits, (bool, np.bool_)):
@@ -130,6 +134,8 @@ class ReachDesign:
         rates = ("velocity_fraction", "frame_speed", "braking_deceleration", "joint_braking")
         if not all(getattr(self, n) > 0 for n in rates):  # NaN fails too
             raise DomainError(f"ReachDesign: {rates} must be > 0")
+        if not 0 <= self.speed_activation < 1:
+            raise DomainError("ReachDesign.speed_activation must be in [0, 1)")
         for f in dataclasses.fields(self):
             v = np.asarray(getattr(self, f.name), dtype=np.float64)
             if not np.all(np.isfinite(v)) or np.any(v < 0):
@@ -400,6 +406,8 @@ def build_tree(
             hand_speed=D.frame_speed,
             deceleration=D.braking_deceleration,
             joint_deceleration=D.joint_braking,
+            speed_damping=D.speed_damping,
+            speed_activation=D.speed_activation,
         )
         root.extend(at_root)
         children.extend(at_node)

@@ -77,11 +77,7 @@ def base_form(task: TangentTask) -> Task:
             "policy solves its least squares in T_x N, Appx. D in the ambient space (use "
             "TangentPolicy)"
         )
-    return Task(
-        task.map,
-        IdentityMetric(),
-        None,
-        TangentFormForce(task),
-        TangentFormWeight(task),
-        name=task.name,
-    )
+    # no force, no potential and a metric of the velocity alone (the speed limits): F' = 0
+    no_force = task.potential is None and task.dissipation is None
+    force = None if no_force and task.metric.position_free else TangentFormForce(task)
+    return Task(task.map, IdentityMetric(), None, force, TangentFormWeight(task), name=task.name)

@@ -39,7 +39,7 @@ from pbds.maps.base import Map
 from pbds.maps.jacobian import Dense
 from pbds.tangent.metrics import VelocityBarrierMetric, _ConformalBase
 from pbds.tangent.task import TangentTask
-from pbds.tasks.components import Metric, Weight, power
+from pbds.tasks.components import Force, Metric, Weight, power
 
 __all__ = [
     "BrakingActivationWeight",
@@ -119,8 +119,35 @@ class SpeedActivationWeight(Weight):
         return True
 
 
+@pytree
+class FibreDamping(Force):
+    r"""F_D = -c G S xdot (G = e^l G0's position block, S = I + L_v): the damping that makes
+    a speed-limit task ask for the task acceleration -c xdot instead of 0 (its base form's
+    force is F' = S^-1 e^-l G0^-1 F_D = -c xdot). Dissipative: xdot^T F_D = -c e^l
+    |xdot|^2_G0 (1 + 1/2 d_xdot l . xdot) <= 0. Near the limit the task's weight S^T w S
+    dominates, so the task no longer resists braking (Sec. IV-B's "high inertia"): it brakes.
+    e^l is capped at e^600 (beyond, the damping fades instead of overflowing)."""
+
+    metric: VelocityBarrierMetric
+    gain: Array
+    coords: str = static(default="embedding")
+
+    def __call__(self, x: Array, xdot: Array) -> Array:
+        m = self.metric
+        gv = m.log_factor_grads(x, xdot)[1]
+        Sx = xdot * (1.0 + 0.5 * jnp.sum(gv * xdot))
+        Gx = Sx if m.G0 is None else m.G0 @ Sx
+        return -self.gain * jnp.exp(jnp.minimum(m.log_factor(x, xdot), 600.0)) * Gx
+
+
 def _limit_task(
-    map: Map, vmax: float, barrier: Any, activation: float, weight: float, name: str
+    map: Map,
+    vmax: float,
+    barrier: Any,
+    activation: float,
+    weight: float,
+    name: str,
+    damping: float = 0.0,
 ) -> TangentTask:
     act = float(activation)
     if not (np.isfinite(act) and 0.0 <= act < 1.0):
@@ -130,7 +157,11 @@ def _limit_task(
         raise ShapeError(f"{name}: weight must be a scalar, got shape {w.shape}")
     metric = VelocityBarrierMetric(vmax, tuple(float(v) for v in barrier))
     wt = SpeedActivationWeight(jnp.asarray(float(vmax)), jnp.asarray(act), jnp.asarray(float(w[0])))
-    return TangentTask(map, metric, weight=wt, name=name)
+    c = float(damping)
+    if not (np.isfinite(c) and c >= 0):
+        raise DomainError(f"{name}: damping must be finite and >= 0, got {damping}")
+    diss = FibreDamping(metric, jnp.asarray(c)) if c > 0 else None
+    return TangentTask(map, metric, weight=wt, dissipation=diss, name=name)
 
 
 def joint_velocity_limit(
@@ -139,6 +170,7 @@ def joint_velocity_limit(
     activation: float = 0.5,
     weight: float = 1.0,
     name: str = "joint_velocity_limits",
+    damping: float = 0.0,
 ) -> TangentTask:
     """|qd_i| < vmax_i for every joint of M = R^n (see the module docstring).
 
@@ -147,7 +179,7 @@ def joint_velocity_limit(
     y_i = q_i / vmax_i, so one barrier with limit 1 serves every joint.
     """
     v = _positive_vector(vmax, f"{name}: vmax")
-    return _limit_task(ScaledCoordinates(1.0 / v), 1.0, barrier, activation, weight, name)
+    return _limit_task(ScaledCoordinates(1.0 / v), 1.0, barrier, activation, weight, name, damping)
 
 
 def speed_limit(
@@ -157,6 +189,7 @@ def speed_limit(
     activation: float = 0.5,
     weight: float = 1.0,
     name: str = "speed_limit",
+    damping: float = 0.0,
 ) -> TangentTask:
     """|d/dt f(q)| < vmax for a map f to a parallelizable N in R^d (e.g. the hand centre: a
     Cartesian speed limit; SO(3) in R^9: |Rdot|_F = sqrt(2) |omega|); the speed is the
@@ -166,7 +199,7 @@ def speed_limit(
     v = _positive_vector(vmax, f"{name}: vmax")
     if v.size != 1:
         raise ShapeError(f"{name}: vmax must be a scalar, got shape {v.shape}")
-    return _limit_task(map, float(v[0]), barrier, activation, weight, name)
+    return _limit_task(map, float(v[0]), barrier, activation, weight, name, damping)
 
 
 # -- braking barriers on distances -----------------------------------------------------------
@@ -203,6 +236,20 @@ class BrakingBarrierMetric(_ConformalBase):
     def log_factor(self, x: Array, xdot: Array) -> Array:
         s = self.slack(x, xdot)
         return self.a / (self.b * power(s, self.b)) - self.a / self.b
+
+    def log_factor_grads(self, x: Array, xdot: Array) -> tuple[Array, Array]:
+        """Closed forms: with u = min(xdot_0, 0), D = max(x_0, x_min), raw s = 1 - u^2 / (2
+        alpha D) and dl/ds = -a / s^(b+1) (0 where s is clamped), d_x0 l = dl/ds u^2 /
+        (2 alpha D^2) (0 where D is clamped), d_xdot0 l = -dl/ds u / (alpha D)."""
+        u = jnp.minimum(xdot[0], 0.0)
+        D = jnp.maximum(x[0], self.x_min)
+        raw = 1.0 - u * u / (2.0 * self.alpha * D)
+        s = jnp.maximum(raw, self.s_min)
+        dl_ds = jnp.where(raw > self.s_min, -self.a / power(s, self.b + 1.0), 0.0)
+        gx0 = jnp.where(x[0] > self.x_min, dl_ds * u * u / (2.0 * self.alpha * D * D), 0.0)
+        gv0 = -dl_ds * u / (self.alpha * D)
+        e0 = jnp.zeros_like(x).at[0].set(1.0)
+        return gx0 * e0, gv0 * e0
 
     @property
     def overflows(self) -> bool:

@@ -81,6 +81,13 @@ class TangentMetric:
         """G (2d, 2d) at (x, xdot)."""
         raise NotImplementedError
 
+    @property
+    def position_free(self) -> bool:
+        """True when the base term L_x xdot is identically 0 (a conformal metric of the
+        velocity alone, ``VelocityBarrierMetric``): the base form of a task without forces
+        then has no force at all (``pbds.tangent.base_form``). The default False is safe."""
+        return False
+
     def _checked(self, x: Array, xdot: Array) -> Array:
         G = self.matrix(x, xdot)
         d = x.shape[-1]
@@ -237,6 +244,10 @@ class _ConformalBase(TangentMetric):
     def _G0(self, d: int) -> Array:
         return jnp.eye(d) if self.G0 is None else self.G0
 
+    def log_factor_grads(self, x: Array, xdot: Array) -> tuple[Array, Array]:
+        """(d_x l, d_xdot l) (d,) each; autodiff by default, closed forms where overridden."""
+        return jax.grad(self.log_factor, argnums=(0, 1))(x, xdot)
+
     def matrix(self, x: Array, xdot: Array) -> Array:
         d = x.shape[-1]
         g = jnp.exp(self.log_factor(x, xdot)) * self._G0(d)
@@ -245,7 +256,7 @@ class _ConformalBase(TangentMetric):
 
     def connection(self, x: Array, xdot: Array) -> tuple[Array, Array]:
         d = x.shape[-1]
-        gx, gv = jax.grad(self.log_factor, argnums=(0, 1))(x, xdot)
+        gx, gv = self.log_factor_grads(x, xdot)
         eye = jnp.eye(d)
         if self.G0 is None:
             back = jnp.outer(gx, xdot)
@@ -259,12 +270,12 @@ class _ConformalBase(TangentMetric):
     # u = xdot / 2 and gv = d_xdot l, so S^-1 = I - u gv^T / (1 + gv . u) (Sherman-Morrison)
     # and S^T W S = W + gv (W^T u)^T + (W u) gv^T + (u . W u) gv gv^T.
     def fibre_solve(self, x: Array, xdot: Array, rhs: Array) -> Array:
-        gv = jax.grad(self.log_factor, argnums=1)(x, xdot)
+        gv = self.log_factor_grads(x, xdot)[1]
         u = 0.5 * xdot
         return rhs - u * (jnp.sum(gv * rhs) / (1.0 + jnp.sum(gv * u)))
 
     def fibre_weight(self, x: Array, xdot: Array, W: Array) -> Array:
-        gv = jax.grad(self.log_factor, argnums=1)(x, xdot)
+        gv = self.log_factor_grads(x, xdot)[1]
         u = 0.5 * xdot
         Wu = jnp.sum(W * u[None, :], axis=1)
         uW = jnp.sum(W * u[:, None], axis=0)
@@ -276,7 +287,9 @@ class _ConformalBase(TangentMetric):
         )
 
     def base_term(self, x: Array, xdot: Array) -> Array:
-        gx = jax.grad(self.log_factor, argnums=0)(x, xdot)
+        if self.position_free:
+            return jnp.zeros_like(x)
+        gx = self.log_factor_grads(x, xdot)[0]
         if self.G0 is None:
             return jnp.sum(gx * xdot) * xdot - 0.5 * jnp.sum(xdot * xdot) * gx
         return jnp.sum(gx * xdot) * xdot - 0.5 * (xdot @ self.G0 @ xdot) * jnp.linalg.solve(
@@ -373,6 +386,19 @@ class VelocityBarrierMetric(_ConformalBase):
     def log_factor(self, x: Array, xdot: Array) -> Array:
         s = self.slack(xdot)
         return self.a / (self.b * power(s, self.b)) - self.a / self.b
+
+    def log_factor_grads(self, x: Array, xdot: Array) -> tuple[Array, Array]:
+        """d_x l = 0, d_xdot l = (dl/ds) (ds/dxdot) = 2 a xdot / (vmax^2 s^(b+1)) (0 where s
+        is clamped)."""
+        raw = 1.0 - (xdot @ xdot) / self.vmax**2
+        s = jnp.maximum(raw, self.s_min)
+        dl_ds = -self.a / power(s, self.b + 1.0)
+        gv = jnp.where(raw > self.s_min, dl_ds * (-2.0 / self.vmax**2), 0.0) * xdot
+        return jnp.zeros_like(x), gv
+
+    @property
+    def position_free(self) -> bool:
+        return True
 
     @property
     def overflows(self) -> bool:

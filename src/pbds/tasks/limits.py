@@ -38,15 +38,22 @@ def arm_limit_tasks(
     joint_deceleration: float | None = 2.0,
     barrier: tuple[float, float] = (1.0, 1.0),
     activation: float = 0.5,
+    speed_damping: float = 0.0,
+    speed_activation: float | None = None,
 ) -> tuple[list[Task], list[Task]]:
     """(root tasks, kinematics-node tasks) enforcing ``limits``' joint velocities (scaled by
     ``velocity_fraction``), the hand speed (m/s; ``hand_map``: the hand-centre coordinates
     of the kinematics node, None: no hand limit), braking on each ``(label, distance
     family map)`` of ``distance_maps`` (``deceleration`` alpha in m/s^2) and on the distances
     to the joints' position limits (``joint_deceleration`` in rad/s^2, None: none).
-    ``barrier`` (a, b) and ``activation`` are shared by all (see ``pbds.tangent.limits``)."""
+    ``barrier`` (a, b) and ``activation`` are shared by all (see ``pbds.tangent.limits``);
+    ``speed_damping`` c > 0 makes the joint and hand speed tasks ask for the deceleration
+    -c xdot (``pbds.tangent.limits.FibreDamping``) instead of none, ``speed_activation``
+    (default ``activation``) is theirs."""
     vmax = velocity_fraction * limits.numpy("velocity")
-    root = [base_form(joint_velocity_limit(vmax, barrier, activation))]
+    c = speed_damping
+    act = activation if speed_activation is None else speed_activation
+    root = [base_form(joint_velocity_limit(vmax, barrier, act, damping=c))]
     if joint_deceleration is not None:
         to_limits = JointLimitDistances(limits.numpy("lower"), limits.numpy("upper"))
         brake = braking_limit(
@@ -60,7 +67,7 @@ def arm_limit_tasks(
     if hand_map is not None:
         node.append(
             base_form(
-                speed_limit(hand_map, hand_speed, barrier, activation, name="hand_speed_limit")
+                speed_limit(hand_map, hand_speed, barrier, act, name="hand_speed_limit", damping=c)
             )
         )
     return root, node

@@ -199,10 +199,10 @@ def reach_rows(problems: str | Path = "tests/data/mbm", mujoco: bool = False) ->
                 rows.append(
                     base
                     | {"run": "mujoco", "success": err < 0.05 and rec.aborted is None}
-                    | {
-                        k: hw[k]["max_ratio"]
-                        for k in ("velocity", "acceleration", "jerk", "torque")
-                    }
+                    | {k: hw[k]["max_ratio"] for k in ("velocity", "acceleration", "jerk")}
+                    | {"torque": hw["torque"]["max_ratio"]}
+                    | {"contacts": int(rec.contacts_obstacle.sum())}
+                    | {"touched": sorted({e.obstacle for e in rec.events})}
                 )
                 print(rows[-1], flush=True)
     return rows

@@ -16,6 +16,9 @@ on): below the activation speed the task is off and the policy is the paper's.
 The price is Sec. IV-B's "high inertia": near the limit the task resists *every* change of its
 speed, braking included, since a metric is a quadratic form (it cannot tell speeding up from
 slowing down). The joint limits of the mug scene measure what this costs (docs/robot.md).
+A ``damping`` c > 0 (``FibreDamping``: F_D = -c G S xdot, dissipative) makes the task ask for
+the deceleration -c xdot instead of none: near the limit its heavy weight then brakes the
+motion rather than resisting the braking (the reaching builder's default, docs/reach.md).
 
 ``joint_velocity_limit(vmax)`` is a family of n one-dimensional tasks on y_i = q_i / vmax_i
 (limit 1 each: one compiled member, diagonal weight rows); ``speed_limit(map, vmax)`` one task
@@ -44,6 +47,7 @@ from pbds.tasks.components import Force, Metric, Weight, power
 __all__ = [
     "BrakingActivationWeight",
     "BrakingBarrierMetric",
+    "FibreDamping",
     "ScaledCoordinates",
     "SpeedActivationWeight",
     "braking_limit",

@@ -220,7 +220,8 @@ def _check_trials(results):
 
 
 def test_ctrl_c_exits_130_cleanly(tmp_path):
-    _check_trials(_interrupt_trials(4, tmp_path, seed=1))
+    # two trials in every run (each a fresh process: ~10 s); twenty behind -m slow
+    _check_trials(_interrupt_trials(2, tmp_path, seed=1))
 
 
 @pytest.mark.slow

@@ -81,17 +81,17 @@ def test_padding_does_not_change_the_policy():
 
 
 def test_benchmark_small(tmp_path):
-    res = minima.run(n_scenes=3, seed=0, out_dir=tmp_path)
+    res = minima.run(n_scenes=1, seed=0, out_dir=tmp_path)  # 200 scenes: -m slow
     table = minima.format_table(res)
     for m in minima.METHODS:
         assert m in table
     assert "corridor" in table
-    assert res["summary"]["PBDS"]["success"] == 3
+    assert res["summary"]["PBDS"]["success"] == 1
     assert res["summary"]["PBDS"]["collisions"] == 0
     for name, per in res["traps"].items():
         assert per["PBDS"]["success"] and not per["PBDS"]["collision"], name
     data = json.loads((tmp_path / "minima.json").read_text())
-    assert data["n_scenes"] == 3 and len(data["records"]["APF"]) == 3 + 4
+    assert data["n_scenes"] == 1 and len(data["records"]["APF"]) == 1 + 4
     assert (tmp_path / "minima.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -29,7 +29,12 @@ def scene5():
 
 
 # --------------------------------------------------------------------------- success
-@pytest.mark.parametrize("scenario", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize(
+    "scenario",
+    # 1 (static mug) and 5 (moving mug) in every run; 2-4 behind -m slow to keep `make test`
+    # within its 10-minute budget (15-25 s each; the MuJoCo loop and the demos cover 5 and 1)
+    [pytest.param(s, marks=() if s in (1, 5) else pytest.mark.slow) for s in (1, 2, 3, 4, 5)],
+)
 def test_scenario_succeeds(scenario):
     scene = mug_grasp(scenario)
     traj = scene.rollout()

@@ -11,6 +11,7 @@ __all__ = [
     "DivergenceError",
     "DomainError",
     "IllPosedPolicyError",
+    "MissingDependencyError",
     "NonFiniteError",
     "OffManifoldError",
     "OutputError",
@@ -69,3 +70,8 @@ class ConfigurationError(PBDSError, RuntimeError):
 
 class OutputError(PBDSError, OSError):
     """An output file or folder cannot be written safely (missing, read-only, a link, ...)."""
+
+
+class MissingDependencyError(PBDSError, ImportError):
+    """An optional extra a call needs is not installed (the message names the ``pip install``
+    line, e.g. ``pip install 'pbds[plan]'`` for the motion planner)."""

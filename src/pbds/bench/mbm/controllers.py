@@ -71,7 +71,8 @@ class Rollout:
     rollout's dt, and ``status``: ``"ran"`` (the whole duration), ``"diverged"`` (NaN or a
     ``pbds.DivergenceError``: the samples up to the last finite one), ``"ill_posed"``, or
     ``"start_refused"`` (the controller's own model puts the start inside a constraint: one
-    sample); ``message`` says why for the others."""
+    sample); ``message`` says why for the others; ``info`` a controller's own figures (the
+    plan-guided controller's planning time, replans, path lengths) for the run's record."""
 
     t: np.ndarray
     q: np.ndarray
@@ -79,6 +80,7 @@ class Rollout:
     status: str
     message: str = ""
     seconds: float = 0.0
+    info: dict = dataclasses.field(default_factory=dict)
 
 
 @pytree
@@ -331,11 +333,17 @@ class APFController(ReachController):
 def make_controller(robot: Any, name: str = "pbds") -> Any:
     """The controller ``name`` for ``robot``: ``"pbds"`` the public reaching-scene builder
     (:mod:`pbds.bench.mbm.reach_controller`), ``"pbds-tree"`` the hand-built task tree of
-    this module, ``"rmpflow"`` RMPflow on that tree's tasks, ``"apf"`` the potential field."""
+    this module, ``"rmpflow"`` RMPflow on that tree's tasks, ``"apf"`` the potential field,
+    ``"pbds-plan"`` the reach policy guided by OMPL plans
+    (:mod:`pbds.bench.mbm.plan_controller`, needs ``pbds[plan]``)."""
     if name == "apf":
         return APFController(robot)
     if name == "pbds":
         from pbds.bench.mbm.reach_controller import ReachSceneController
 
         return ReachSceneController(robot)
+    if name == "pbds-plan":
+        from pbds.bench.mbm.plan_controller import PlanController
+
+        return PlanController(robot)
     return ReachController(robot, framework="pbds" if name == "pbds-tree" else name)

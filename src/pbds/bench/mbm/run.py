@@ -133,7 +133,7 @@ def evaluate(problem: Problem, rollout: Any, verdict: Any, settings: Settings) -
         "rollout_s": rollout.seconds,
         "per_call_us": 1e6 * rollout.seconds / (4 * steps) if rollout.seconds else float("nan"),
         "allowed": verdict.allowed,
-    }
+    } | dict(rollout.info)
 
 
 def _aggregate(records: list[dict]) -> dict:
@@ -149,6 +149,13 @@ def _aggregate(records: list[dict]) -> dict:
     out["speed_use_median"] = med("speed_use", records)
     out["speed_use_max"] = max((r["speed_use"] for r in records), default=float("nan"))
     out["per_call_us_median"] = med("per_call_us", records)
+    if any("planning_s" in r for r in records):
+        plan_s = [r["planning_s"] for r in records if np.isfinite(r.get("planning_s", np.nan))]
+        out["planning_s_median"] = float(np.median(plan_s)) if plan_s else float("nan")
+        out["planning_s_p95"] = float(np.percentile(plan_s, 95)) if plan_s else float("nan")
+        out["plan_failed"] = sum(r.get("plan_status") == "failed" for r in records)
+        out["replans"] = int(sum(r.get("replans", 0) for r in records))
+        out["path_length_median"] = med("path_length", records)
     return out
 
 
@@ -278,6 +285,18 @@ def format_tables(result: dict) -> str:
                 f"| {_fmt(a['per_call_us_median'], '.0f')} |"
             )
         lines.append("")
+        if "planning_s_median" in c["total"]:
+            lines += [
+                "| scenario | plan (s) median / p95 | plans failed | replans | path (rad) |",
+                "|---|---|---|---|---|",
+            ]
+            for s, a in rows:
+                lines.append(
+                    f"| {s} | {_fmt(a['planning_s_median'], '.2f')} / "
+                    f"{_fmt(a['planning_s_p95'], '.2f')} | {a['plan_failed']} | {a['replans']} "
+                    f"| {_fmt(a['path_length_median'], '.2f')} |"
+                )
+            lines.append("")
     names = list(result["controllers"])
     if len(names) > 1:
         lines += [

@@ -1,0 +1,201 @@
+"""Joint-space plans with the Open Motion Planning Library (OMPL): RRT-Connect between two
+configurations within the robot's joint limits, states and motions checked by
+:class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of edge samples
+per compiled call), the path shortened by OMPL's simplifier (shortcutting, B-spline smoothing,
+vertex reduction), and checked again at the validity's resolution.
+
+OMPL is the optional extra ``pip install 'pbds[plan]'`` (the ``ompl`` wheel on PyPI); it is
+imported on the first plan, and :class:`pbds.MissingDependencyError` names that line when it
+is missing. Nothing else in pbds imports it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from typing import Any
+
+import numpy as np
+
+from pbds._validate import float_array
+from pbds.errors import DomainError, MissingDependencyError, NonFiniteError, ShapeError
+from pbds.plan.validity import Validity
+
+__all__ = ["SEED", "Plan", "PlannerSettings", "plan", "require_ompl"]
+
+SEED = 1
+"""OMPL's random seed, set once per process at the first plan (OMPL cannot reseed later)."""
+
+
+@functools.lru_cache(maxsize=1)
+def require_ompl() -> tuple[Any, Any, Any]:
+    """OMPL's ``(base, geometric, util)`` modules, quiet (warnings only);
+    :class:`pbds.MissingDependencyError` when the wheel is not installed."""
+    try:
+        from ompl import base, geometric, util
+    except ImportError as e:
+        raise MissingDependencyError(
+            "planning needs the Open Motion Planning Library: pip install 'pbds[plan]' "
+            f"(the ompl wheel; {e})"
+        ) from e
+    util.setLogLevel(util.LogLevel.LOG_ERROR)
+    util.RNG.setSeed(SEED)  # before any sampler exists: the process's plans are repeatable
+    return base, geometric, util
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerSettings:
+    """RRT-Connect settings: ``time_limit`` (s) of one attempt and ``attempts`` attempts,
+    ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
+    OMPL's simplification budget, and the
+    validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
+
+    time_limit: float = 3.0
+    attempts: int = 2
+    range: float = 1.0
+    simplify: float = 0.5
+    margin: float = 0.02
+    ramp: float = 0.3
+    resolution: float = 0.03
+
+    def __post_init__(self) -> None:
+        for name in ("time_limit", "range", "resolution", "ramp"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise DomainError(f"PlannerSettings.{name} must be finite and > 0, got {v}")
+        if not (np.isfinite(self.simplify) and self.simplify >= 0):
+            raise DomainError("PlannerSettings.simplify must be finite and >= 0")
+        if not (np.isfinite(self.margin) and self.margin >= 0):
+            raise DomainError("PlannerSettings.margin must be finite and >= 0")
+        if int(self.attempts) < 1:
+            raise DomainError("PlannerSettings.attempts must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A plan: ``path`` (P, n) waypoints from the start to the goal (None when none was
+    found), ``status`` (``"exact"``, ``"failed"``, ``"trivial"`` for a direct segment),
+    ``seconds`` wall time (planning + simplification + the final check), ``checks`` states
+    checked, ``clearance`` the smallest validity clearance along the path (m)."""
+
+    path: np.ndarray | None
+    status: str
+    seconds: float
+    checks: int = 0
+    clearance: float = float("nan")
+
+    @property
+    def ok(self) -> bool:
+        return self.path is not None
+
+    @property
+    def length(self) -> float:
+        """Joint-space length (rad, Euclidean) of the path (NaN without one)."""
+        if self.path is None:
+            return float("nan")
+        return float(np.sum(np.linalg.norm(np.diff(self.path, axis=0), axis=1)))
+
+
+def _config(q: Any, what: str, n: int) -> np.ndarray:
+    q = float_array(q, what, nonfinite=NonFiniteError)
+    if q.shape != (n,):
+        raise ShapeError(f"{what} must have shape ({n},), got {q.shape}")
+    return q
+
+
+def _vector(state: Any, n: int) -> np.ndarray:
+    return np.array([state[i] for i in range(n)])
+
+
+def plan(
+    validity: Validity,
+    q_start: Any,
+    q_goal: Any,
+    settings: PlannerSettings | None = None,
+) -> Plan:
+    """A plan from ``q_start`` to ``q_goal`` (n,) in ``validity``'s world (module docstring);
+    the margin ramp is set at the two configurations. Within the robot's joint limits (a goal
+    beyond them: DomainError). A direct segment that is valid is returned at once."""
+    S = settings or PlannerSettings()
+    t0 = time.perf_counter()
+    robot = validity.policy.robot
+    n = validity.dim
+    a, b = _config(q_start, "q_start", n), _config(q_goal, "q_goal", n)
+    lo, hi = (np.asarray(x, np.float64) for x in robot.joint_limits)
+    for q, what in ((a, "q_start"), (b, "q_goal")):
+        bad = np.flatnonzero((q < lo - 1e-9) | (q > hi + 1e-9))
+        if bad.size:
+            raise DomainError(f"{what} is outside the joint limits at joints {bad.tolist()}")
+    a, b = np.clip(a, lo, hi), np.clip(b, lo, hi)
+    v = dataclasses.replace(
+        validity, margin=S.margin, ramp=S.ramp, resolution=S.resolution
+    ).for_query(a, b)
+    if v.motion(a, b):
+        path = np.stack([a, b])
+        return Plan(path, "trivial", time.perf_counter() - t0, v.states, float(v.path(path).min()))
+    ob, og, util = require_ompl()
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i in range(n):
+        bounds.setLow(i, float(lo[i]))
+        bounds.setHigh(i, float(hi[i]))
+    space.setBounds(bounds)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(lambda s: v.valid(_vector(s, n)))
+    si = ss.getSpaceInformation()
+    motion = _motion_validator(ob)(si, v, n)
+    si.setMotionValidator(motion)
+    start, goal = space.allocState(), space.allocState()
+    for i in range(n):
+        start[i], goal[i] = float(a[i]), float(b[i])
+    ss.setStartAndGoalStates(start, goal)
+    planner = og.RRTConnect(si)
+    planner.setRange(float(S.range))
+    ss.setPlanner(planner)
+    found = False
+    for _ in range(int(S.attempts)):
+        ss.solve(float(S.time_limit))
+        if ss.haveExactSolutionPath():
+            found = True
+            break
+    if not found:
+        return Plan(None, "failed", time.perf_counter() - t0, v.states)
+    if S.simplify > 0:
+        ss.simplifySolution(float(S.simplify))
+    p = ss.getSolutionPath()
+    path = np.stack([_vector(p.getState(i), n) for i in range(p.getStateCount())])
+    path[0], path[-1] = a, b
+    c = v.path(path)
+    if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
+        path = _repair(v, path)
+        c = v.path(path) if path is not None else np.array([np.nan])
+    status = "exact" if path is not None else "failed"
+    return Plan(path, status, time.perf_counter() - t0, v.states, float(np.min(c)))
+
+
+def _repair(v: Validity, path: np.ndarray) -> np.ndarray | None:
+    """Split every invalid segment at its midpoint once (a simplified path that cut a corner
+    by less than the resolution); None when that does not make it valid."""
+    out = [path[0]]
+    for p, q in zip(path[:-1], path[1:], strict=True):
+        if not v.motion(p, q):
+            out.append(0.5 * (p + q))
+        out.append(q)
+    path = np.stack(out)
+    return path if np.all(v.path(path) > 0) else None
+
+
+@functools.lru_cache(maxsize=1)
+def _motion_validator(ob: Any) -> type:
+    """An OMPL MotionValidator checking a segment with :meth:`Validity.motion`."""
+
+    class SegmentValidator(ob.MotionValidator):
+        def __init__(self, si: Any, validity: Validity, n: int) -> None:
+            super().__init__(si)
+            self.validity, self.n = validity, n
+
+        def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 (OMPL)
+            return self.validity.motion(_vector(s1, self.n), _vector(s2, self.n))
+
+    return SegmentValidator

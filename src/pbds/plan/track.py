@@ -1,0 +1,284 @@
+r"""The plan-guided policy: a reaching-scene PBDS policy tracking a carrot along a global plan,
+with every constraint task of the scene active, replanning when progress stalls or the world
+invalidates the path.
+
+The policy is a :func:`pbds.scenes.reach` policy for a *joint* goal; its goal is a runtime
+input, so the carrot is new data for the one compiled program (no recompile per problem, per
+plan or per step). Per control period k (dt), a discrete progress ``sigma_k`` along the path
+(:class:`pbds.plan.path.JointPath`, arc length in rad) and the carrot ``q_c`` are updated
+once (``pbds.integrate.fixed_step``'s ``update``)::
+
+    sigma_k = max(sigma_{k-1}, proj_[sigma_{k-1}, sigma_{k-1} + window](q_k))
+    q_c     = q(min(sigma_k + lookahead, L))
+
+then the policy ``qdd = f(q, qd; world(t), JointGoal(q_c))`` is integrated (RK4) with the
+carrot held. Near the end the carrot is the goal itself, and the policy is the plain reaching
+policy: it converges to the goal (the scene's Lyapunov function with a fixed goal). On the
+way the obstacle barriers, joint limits and self-collision stay in the tree: an obstacle that
+moves onto the path after planning is avoided by the barriers (they do not depend on the
+plan), and the progress simply waits while the arm is pushed off the path.
+
+Supervision (:meth:`PlanGuided.execute`, every ``chunk`` seconds of simulated time, on the
+host): the run *stalls* when the progress grew by less than ``stall_progress`` over the last
+``stall_time`` seconds before the end of the path while the arm rests away from the goal, and the path is *invalidated* when a moving
+world puts the rest of the path inside a constraint at the current time (validity with zero
+margin); either replans from the current state in the world at that time (up to
+``max_replans`` times). A plan that fails leaves the current path (or, with none, the straight
+segment to the goal: the reactive policy alone).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import integrate
+from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
+from pbds.errors import DomainError, NonFiniteError
+from pbds.plan.path import JointPath
+from pbds.plan.planner import Plan, PlannerSettings, plan
+from pbds.plan.validity import Validity
+from pbds.scenes.reach import ReachPolicy, _accelerate, fill
+from pbds.scenes.reach_tasks import JointGoal
+from pbds.world import World
+
+__all__ = ["Execution", "PlanGuided", "TrackSettings"]
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackSettings:
+    """Carrot and supervision settings (module docstring): ``lookahead`` and ``window``
+    (rad of arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
+    also needs the arm at rest (``|qd|_inf < rest_speed``, rad/s) away from the goal
+    (``|q - q_goal|_inf > goal_tolerance``, rad); ``max_replans``, ``capacity`` the
+    waypoints of a compiled path."""
+
+    lookahead: float = 0.4
+    window: float = 1.0
+    chunk: float = 0.5
+    stall_time: float = 1.5
+    stall_progress: float = 0.05
+    rest_speed: float = 0.05
+    goal_tolerance: float = 0.02
+    max_replans: int = 4
+    capacity: int = 64
+
+    def __post_init__(self) -> None:
+        for name in (
+            "lookahead",
+            "window",
+            "chunk",
+            "stall_time",
+            "stall_progress",
+            "rest_speed",
+            "goal_tolerance",
+        ):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise DomainError(f"TrackSettings.{name} must be finite and > 0, got {v}")
+        if int(self.max_replans) < 0 or int(self.capacity) < 2:
+            raise DomainError("TrackSettings needs max_replans >= 0 and capacity >= 2")
+
+
+@dataclasses.dataclass(frozen=True)
+class Execution:
+    """An executed run: ``t`` (N,), ``q``, ``qd`` (N, n), ``progress`` (N,) sampled at dt from
+    the start; ``plans`` every plan made (the first, then the replans), ``replans`` how many
+    replaced the path, ``status`` ``"ran"`` or ``"diverged"`` (the samples up to the last
+    finite one), ``message``, ``seconds`` of execution (wall, plans excluded) and
+    ``planning_s`` (wall, all plans)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    progress: np.ndarray
+    plans: list[Plan]
+    replans: int
+    status: str
+    message: str
+    seconds: float
+    planning_s: float
+
+    @property
+    def path_length(self) -> float:
+        """The executed joint-space path length (rad, Euclidean)."""
+        return float(np.sum(np.linalg.norm(np.diff(self.q, axis=0), axis=1)))
+
+
+def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float):
+    """The compiled ``(q, qd, sigma, t0, world, path, dt) -> ((q, qd, sigma), (q_k, qd_k,
+    sigma_k))`` of n periods (module docstring), kept on the policy."""
+    calls = policy.__dict__.setdefault("_calls", {})
+    key = ("track", n, float(lookahead), float(window))
+    if key in calls:
+        return calls[key]
+
+    def run(q0, qd0, sigma0, t0, world, path, dt):
+        def update(t, y, s):
+            sigma, _ = s
+            p, _ = path.project(y[0], sigma, sigma + window)
+            sigma = jnp.maximum(sigma, p)
+            return y, (sigma, path.point(jnp.minimum(sigma + lookahead, path.length)))
+
+        def field(t, y, s):
+            tree = fill(policy.template, world.at(t0 + t), JointGoal(s[1]))
+            qdd, _ = _accelerate(tree, *y)
+            return (y[1], qdd), ()
+
+        def observe(t, y, s, aux):
+            return (y[0], y[1], s[0])
+
+        s0 = (sigma0, path.point(sigma0))
+        (y, s), outs = integrate.fixed_step(
+            integrate.RK4,
+            field,
+            (q0, qd0),
+            s0,
+            n,
+            dt,
+            update=update,
+            observe=observe,
+            scan_stages=True,
+        )
+        return (y[0], y[1], s[0]), outs
+
+    calls[key] = jit(run, options=BATCHED_COMPILE_OPTIONS)
+    return calls[key]
+
+
+class PlanGuided:
+    """A reach policy (joint goal) guided by OMPL plans (module docstring).
+
+    ``policy``: a :func:`pbds.scenes.reach` policy built for a :class:`JointGoal` (its world
+    capacity fixes the worlds it runs in); ``planner``: :class:`PlannerSettings`;
+    ``settings``: :class:`TrackSettings`.
+    """
+
+    def __init__(
+        self,
+        policy: ReachPolicy,
+        planner: PlannerSettings | None = None,
+        settings: TrackSettings | None = None,
+    ) -> None:
+        if not isinstance(policy, ReachPolicy) or policy.goal.kind != "joint":
+            raise DomainError("PlanGuided needs a pbds.scenes.reach policy with a joint goal")
+        self.policy = policy
+        self.planner = planner or PlannerSettings()
+        self.settings = settings or TrackSettings()
+        self.validity = Validity(policy, policy.world)
+
+    def plan(self, q_start: Any, world: World, q_goal: Any) -> Plan:
+        """A plan in ``world`` (its objects where they are now) from q_start to q_goal."""
+        v = dataclasses.replace(self.validity, world=world)
+        return plan(v, q_start, q_goal, self.planner)
+
+    def execute(
+        self,
+        q0: Any,
+        world: World,
+        q_goal: Any,
+        duration: float = 10.0,
+        dt: float = 0.01,
+        qd0: Any = None,
+        first_plan: Plan | None = None,
+    ) -> Execution:
+        """Plan (or take ``first_plan``) and execute for ``duration`` s at dt from (q0, qd0 =
+        0) in ``world`` (objects moving with their velocities) towards ``q_goal``, replanning
+        as the module docstring says. The start is checked (ConstraintViolationError naming
+        the constraint, as ``ReachPolicy.check_start``)."""
+        bound = self.policy.with_inputs(world, q_goal)
+        world, q_goal = bound.world, np.asarray(bound.goal.q_goal)
+        S = self.settings
+        n = self.policy.manifold.dim
+        q = np.asarray(q0, np.float64)
+        qd = np.zeros(n) if qd0 is None else np.asarray(qd0, np.float64)
+        if (
+            q.shape != (n,)
+            or qd.shape != (n,)
+            or not (np.isfinite(q).all() and np.isfinite(qd).all())
+        ):
+            raise NonFiniteError(f"q0 and qd0 must be finite ({n},) vectors")
+        self.policy.check_start(q, world)
+        t_plan = time.perf_counter()
+        first = first_plan or self.plan(q, world, q_goal)
+        planning = time.perf_counter() - t_plan
+        plans = [first]
+        waypoints = first.path if first.ok else np.stack([q, q_goal])
+        path = JointPath.of(waypoints, S.capacity)
+        m = max(int(round(S.chunk / dt)), 1)
+        total = max(int(round(duration / dt)), 1)
+        program = _chunk_program(self.policy, m, S.lookahead, S.window)
+        stall = max(int(round(S.stall_time / S.chunk)), 1)
+        ts, qs, qds, ps = [], [], [], []
+        history: list[float] = []
+        sigma, k, replans, status, message = 0.0, 0, 0, "ran", ""
+        t_exec, moving = 0.0, bool(world.moving)
+        while k < total:
+            t0 = time.perf_counter()
+            (q1, qd1, s1), (Q, QD, P) = program(q, qd, sigma, k * dt, world, path, dt)
+            Q, QD, P = np.asarray(Q), np.asarray(QD), np.asarray(P)
+            t_exec += time.perf_counter() - t0
+            take = min(m, total - k)
+            ok = np.isfinite(Q[:take]).all(1) & np.isfinite(QD[:take]).all(1)
+            if not ok.all():
+                j = max(int(np.argmin(ok)), 1)
+                ts.append((k + np.arange(j)) * dt)
+                qs.append(Q[:j]), qds.append(QD[:j]), ps.append(P[:j])
+                status, message = "diverged", f"non-finite state at t = {(k + j) * dt:g} s"
+                break
+            ts.append((k + np.arange(take)) * dt)
+            qs.append(Q[:take]), qds.append(QD[:take]), ps.append(P[:take])
+            k += take
+            q, qd, sigma = np.asarray(q1), np.asarray(qd1), float(s1)
+            if k >= total or not np.isfinite(q).all():
+                break
+            history.append(sigma)
+            length = float(path.length)
+            if sigma >= length - 1e-9 or replans >= S.max_replans:
+                continue
+            stalled = (
+                len(history) > stall
+                and history[-1] - history[-1 - stall] < S.stall_progress
+                and np.max(np.abs(qd)) < S.rest_speed
+                and np.max(np.abs(q - q_goal)) > S.goal_tolerance
+            )
+            invalid = moving and self._invalidated(path, sigma, world.at(k * dt))
+            if stalled or invalid:
+                tp = time.perf_counter()
+                new = self.plan(q, world.at(k * dt), q_goal)
+                planning += time.perf_counter() - tp
+                plans.append(new)
+                if new.ok:
+                    path, sigma, replans = JointPath.of(new.path, S.capacity), 0.0, replans + 1
+                    history = []
+        return Execution(
+            np.concatenate(ts),
+            np.concatenate(qs),
+            np.concatenate(qds),
+            np.concatenate(ps),
+            plans,
+            replans,
+            status,
+            message,
+            t_exec,
+            planning,
+        )
+
+    def _invalidated(self, path: JointPath, sigma: float, world: World) -> bool:
+        """True when the rest of the path (from sigma) has a sample inside a constraint of
+        ``world`` (zero margin)."""
+        W = path.waypoints()
+        s = np.asarray(path.s)[np.r_[True, np.diff(np.asarray(path.s)) > 0]]
+        rest = np.concatenate([np.asarray(path.point(sigma))[None], W[s > sigma]])
+        if len(rest) < 2:
+            return False
+        v = dataclasses.replace(self.validity, world=world, margin=0.0, self_margin=0.0)
+        return bool(np.min(v.for_query(rest[0], rest[-1]).path(rest)) <= 0)

@@ -1,0 +1,217 @@
+r"""State and motion validity from a reaching scene's own collision model, batched over states.
+
+A configuration q is *valid* for a :class:`pbds.scenes.reach.ReachPolicy` and a world when
+every constraint task of the policy's tree keeps a clearance::
+
+    c(q) = min( min_rows d_obstacle(q) - m(q),  min_pairs d_self(q) - m_self,
+                min_joints d_limit(q) )  >  0
+
+with ``d_obstacle`` the robot-sphere-vs-slot distances of every ``arm_vs_<kind>`` family
+(masked rows and allowed contacts report ``INACTIVE_DISTANCE``), ``d_self`` the
+self-collision pairs and ``d_limit`` the distances to the widened joint limits: exactly the
+barrier tasks' values (``pbds.fold.barrier_values``) of the tree the policy executes, so the
+planner and the policy agree on what is free. The obstacle margin ramps to zero at the
+planning query's endpoints::
+
+    m(q) = margin * min(1, min(|q - q_a|, |q - q_b|) / ramp)
+
+so a start or goal that touches an obstacle within the margin (a grasp in a shelf) stays
+valid while the rest of the path keeps ``margin`` away. An endpoint that the sphere model
+itself puts inside a constraint (a goal the conservative spheres overlap by a few mm) gets a
+slack ``s_e = max(0, -c(q_e)) + 1e-4`` added within ``ramp`` of it,
+``s_e max(0, 1 - |q - q_e| / ramp)``: the plan may end there (the policy's barriers then stop
+the arm at the boundary, as close as its model allows). :class:`Validity` evaluates c on a
+batch (B, n) in one compiled call (one program per policy structure and batch size, shared by
+every world of the capacity); :meth:`Validity.motion` checks a straight joint-space segment at
+a joint resolution ``resolution`` (rad, max norm) in batches of ``batch`` samples.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from pbds import fold
+from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
+from pbds.errors import DomainError
+from pbds.scenes.reach import ReachPolicy, fill
+from pbds.world import World
+
+__all__ = ["Validity", "clearances"]
+
+Array = jax.Array
+
+
+def _barrier_names(policy: ReachPolicy) -> tuple[str, ...]:
+    return tuple(t.name for t in policy.template.tasks if t.metric.is_barrier)
+
+
+def clearances(
+    policy: ReachPolicy,
+    Q: Array,
+    world: World,
+    ends: Array,
+    slack: Array,
+    margin: Array,
+    ramp: Array,
+    self_margin: Array,
+) -> Array:
+    """c(q) (B,) of the module docstring for the configurations ``Q`` (B, n) (trace-safe);
+    ``ends`` (2, n) the query's endpoints of the margin ramp, ``slack`` (2,) theirs."""
+    tree = fill(policy.template, world, policy.goal)
+    names = _barrier_names(policy)
+
+    def one(q):
+        de = jnp.sqrt(jnp.sum((q[None] - ends) ** 2, axis=1))
+        m = margin * jnp.minimum(1.0, jnp.min(de) / ramp)
+        relief = jnp.sum(slack * jnp.maximum(0.0, 1.0 - de / ramp))
+        out = []
+        for name, v in zip(names, fold.barrier_values(tree.children, q), strict=True):
+            v = jnp.min(jnp.reshape(v, -1))
+            if name.startswith("arm_vs_"):
+                v = v - m
+            elif name == "self_collision":
+                v = v - self_margin
+            out.append(v)
+        return jnp.min(jnp.stack(out)) + relief
+
+    return jax.vmap(one)(Q)
+
+
+def _program(policy: ReachPolicy):
+    """The compiled ``(Q, world, ends, slack, margin, ramp, self_margin) -> c`` with this
+    policy's template bound (its arrays constants: no pytree to flatten per call), kept on
+    the policy (one compile per policy and batch size)."""
+    calls = policy.__dict__.setdefault("_calls", {})
+    if "validity" not in calls:
+        calls["validity"] = jit(
+            functools.partial(clearances, policy), options=BATCHED_COMPILE_OPTIONS
+        )
+    return calls["validity"]
+
+
+@dataclasses.dataclass
+class Validity:
+    """Validity of states and segments for ``policy`` in ``world`` (module docstring).
+
+    ``margin`` (m) and ``ramp`` (rad): the obstacle margin and its ramp at ``ends`` (set per
+    query with :meth:`for_query`); ``self_margin`` (m) on the self-collision pairs;
+    ``resolution`` (rad): the largest joint step between checked samples of a segment;
+    ``batch``: samples per compiled call. ``calls`` counts compiled calls, ``states`` the
+    states checked.
+    """
+
+    policy: ReachPolicy
+    world: World
+    margin: float = 0.01
+    ramp: float = 0.2
+    self_margin: float = 0.0
+    resolution: float = 0.03
+    batch: int = 32
+    ends: np.ndarray | None = None
+    slack: np.ndarray | None = None
+    calls: int = 0
+    states: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.policy, ReachPolicy):
+            raise DomainError(f"policy must be a ReachPolicy, got {type(self.policy).__name__}")
+        for name in ("margin", "self_margin"):
+            if not np.isfinite(getattr(self, name)) or getattr(self, name) < 0:
+                raise DomainError(f"Validity.{name} must be finite and >= 0")
+        for name in ("ramp", "resolution"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise DomainError(f"Validity.{name} must be finite and > 0")
+        self.policy.with_inputs(self.world)  # validated: capacity and values
+        n = self.policy.manifold.dim
+        if self.ends is None:
+            self.ends = np.full((2, n), 1e3)
+        if self.slack is None:
+            self.slack = np.zeros(2)
+
+    @property
+    def dim(self) -> int:
+        return self.policy.manifold.dim
+
+    def for_query(self, q_a: Any, q_b: Any, world: World | None = None) -> Validity:
+        """This checker with the margin ramp at ``q_a`` and ``q_b`` (and another world), and
+        the endpoints' slack (module docstring)."""
+        ends = np.stack([np.asarray(q_a, np.float64), np.asarray(q_b, np.float64)])
+        w = self.world if world is None else world
+        out = dataclasses.replace(self, world=w, ends=ends, slack=np.zeros(2), calls=0, states=0)
+        c = out.clearance(ends)
+        out.slack = np.maximum(0.0, -c) + np.where(c <= 0, 1e-4, 0.0)
+        return out
+
+    def clearance(self, Q: Any) -> np.ndarray:
+        """c(q) (B,) for configurations Q (B, n) or (n,) -> (1,); in padded batches."""
+        Q = np.atleast_2d(np.asarray(Q, np.float64))
+        out = []
+        for k in range(0, len(Q), self.batch):
+            chunk = Q[k : k + self.batch]
+            size = 1 if len(chunk) == 1 else self.batch
+            pad = np.concatenate([chunk, np.repeat(chunk[-1:], size - len(chunk), 0)])
+            c = _program(self.policy)(
+                pad,
+                self.world,
+                self.ends,
+                self.slack,
+                float(self.margin),
+                float(self.ramp),
+                float(self.self_margin),
+            )
+            out.append(np.asarray(c)[: len(chunk)])
+            self.calls += 1
+            self.states += len(chunk)
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def valid(self, q: Any) -> bool:
+        """True when c(q) > 0 for one configuration q (n,)."""
+        return bool(self.clearance(q)[0] > 0)
+
+    def segment(self, q_a: Any, q_b: Any) -> np.ndarray:
+        """The samples (m, n) of the segment q_a -> q_b at the resolution, endpoints included."""
+        a, b = np.asarray(q_a, np.float64), np.asarray(q_b, np.float64)
+        m = max(int(np.ceil(np.max(np.abs(b - a)) / self.resolution)), 1)
+        s = np.linspace(0.0, 1.0, m + 1)[:, None]
+        return a + s * (b - a)
+
+    def motion(self, q_a: Any, q_b: Any) -> bool:
+        """True when every sample of the segment q_a -> q_b is valid (checked a batch at a
+        time, the interior first; stops at the first invalid batch)."""
+        S = self.segment(q_a, q_b)
+        inner = S[1:-1] if len(S) > 2 else S
+        # bisection order: spread samples first, so a collision is found early
+        order = np.argsort(_van_der_corput(len(inner)), kind="stable")
+        for k in range(0, len(inner), self.batch):
+            if not np.all(self.clearance(inner[order[k : k + self.batch]]) > 0):
+                return False
+        return True
+
+    def path(self, path: Any) -> np.ndarray:
+        """c at every sample of a piecewise-linear path (P, n) at the resolution: the
+        minimum per segment (P - 1,)."""
+        P = np.asarray(path, np.float64)
+        segs = [self.segment(P[i], P[i + 1]) for i in range(len(P) - 1)]
+        if not segs:
+            return np.zeros(0)
+        c = self.clearance(np.concatenate(segs))
+        ends = np.cumsum([len(s) for s in segs])
+        return np.array([c[a:b].min() for a, b in zip(np.r_[0, ends[:-1]], ends, strict=True)])
+
+
+def _van_der_corput(n: int) -> np.ndarray:
+    """The base-2 radical inverse of 0..n-1 (n,): a coarse-to-fine order of n samples."""
+    i = np.arange(n)
+    out = np.zeros(n)
+    f = 0.5
+    while np.any(i):
+        out += f * (i & 1)
+        i >>= 1
+        f *= 0.5
+    return out

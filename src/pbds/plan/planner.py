@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import time
 from typing import Any
 
@@ -134,7 +135,7 @@ def plan(
     if v.motion(a, b):
         path = np.stack([a, b])
         return Plan(path, "trivial", time.perf_counter() - t0, v.states, float(v.path(path).min()))
-    ob, og, util = require_ompl()
+    ob, og, _util = require_ompl()
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
     for i in range(n):
@@ -178,7 +179,7 @@ def _repair(v: Validity, path: np.ndarray) -> np.ndarray | None:
     """Split every invalid segment at its midpoint once (a simplified path that cut a corner
     by less than the resolution); None when that does not make it valid."""
     out = [path[0]]
-    for p, q in zip(path[:-1], path[1:], strict=True):
+    for p, q in itertools.pairwise(path):
         if not v.motion(p, q):
             out.append(0.5 * (p + q))
         out.append(q)
@@ -195,7 +196,7 @@ def _motion_validator(ob: Any) -> type:
             super().__init__(si)
             self.validity, self.n = validity, n
 
-        def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:  # noqa: N802 (OMPL)
+        def checkMotion(self, s1: Any, s2: Any, *rest: Any) -> bool:
             return self.validity.motion(_vector(s1, self.n), _vector(s2, self.n))
 
     return SegmentValidator

@@ -20,17 +20,16 @@ plan), and the progress simply waits while the arm is pushed off the path.
 
 Supervision (:meth:`PlanGuided.execute`, every ``chunk`` seconds of simulated time, on the
 host): the run *stalls* when the progress grew by less than ``stall_progress`` over the last
-``stall_time`` seconds before the end of the path while the arm rests away from the goal, and the path is *invalidated* when a moving
-world puts the rest of the path inside a constraint at the current time (validity with zero
-margin); either replans from the current state in the world at that time (up to
-``max_replans`` times). A plan that fails leaves the current path (or, with none, the straight
-segment to the goal: the reactive policy alone).
+``stall_time`` seconds before the end of the path while the arm rests away from the goal, and
+the path is *invalidated* when a moving world puts the rest of the path inside a constraint
+at the current time (validity with zero margin); either replans from the current state in the
+world at that time (up to ``max_replans`` times). A plan that fails leaves the current path
+(or, with none, the straight segment to the goal: the reactive policy alone).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from typing import Any
 
@@ -213,10 +212,10 @@ class PlanGuided:
         plans = [first]
         waypoints = first.path if first.ok else np.stack([q, q_goal])
         path = JointPath.of(waypoints, S.capacity)
-        m = max(int(round(S.chunk / dt)), 1)
-        total = max(int(round(duration / dt)), 1)
+        m = max(round(S.chunk / dt), 1)
+        total = max(round(duration / dt), 1)
         program = _chunk_program(self.policy, m, S.lookahead, S.window)
-        stall = max(int(round(S.stall_time / S.chunk)), 1)
+        stall = max(round(S.stall_time / S.chunk), 1)
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []
         sigma, k, replans, status, message = 0.0, 0, 0, "ran", ""

@@ -178,12 +178,13 @@ BENCH_FLAGS = {
     "requests": "--requests",
     "baselines": "--baselines",
     "duration": "--duration",
+    "plan": "--plan",
 }
 BENCH_USES = {
     "perf": ("json",),
     "minima": ("scenes", "seed"),
     "robustness": ("per_class", "panda", "markdown", "seed"),
-    "mbm": ("problems", "scenarios", "requests", "baselines", "duration"),
+    "mbm": ("problems", "scenarios", "requests", "baselines", "duration", "plan"),
 }
 """Which of ``BENCH_FLAGS`` each benchmark reads (``--quick`` and ``--out``: all of them)."""
 
@@ -309,7 +310,11 @@ def _bench_mbm(args: argparse.Namespace, t0: float) -> int:
 
     scenarios = _mbm_list(args.scenarios, SCENARIOS, "--scenarios")
     first, last = _mbm_requests(args.requests, args.quick)
-    baselines = _mbm_list(args.baselines, MBM_BASELINES, "--baselines") or []
+    choices = (*MBM_BASELINES, "pbds") if args.plan else MBM_BASELINES
+    baselines = _mbm_list(args.baselines, choices, "--baselines") or []
+    if args.plan and importlib.util.find_spec("ompl") is None:
+        raise CLIError("pbds bench mbm --plan needs OMPL (pip install 'pbds[plan]')")
+    first_name = "pbds-plan" if args.plan else "pbds"
     duration = args.duration if args.duration is not None else (2.0 if args.quick else 10.0)
     if not (np.isfinite(duration) and 0.0 < duration <= 120.0):
         raise CLIError(f"--duration must be in (0, 120] seconds, got {duration}")
@@ -327,7 +332,7 @@ def _bench_mbm(args: argparse.Namespace, t0: float) -> int:
     from pbds.bench.mbm import run as mbm
     from pbds.bench.mbm.controllers import make_controller
 
-    files, *summaries = mbm.output_files(out, selection, ["pbds", *baselines])
+    files, *summaries = mbm.output_files(out, selection, [first_name, *baselines])
     for f in [*(f for fs in files.values() for f in fs), *summaries]:
         _out_file(str(f), "--out")
     try:  # parse every problem before any rollout
@@ -341,7 +346,7 @@ def _bench_mbm(args: argparse.Namespace, t0: float) -> int:
         problems,
         selection,
         out,
-        ["pbds", *baselines],
+        [first_name, *baselines],
         mbm.Settings(duration=float(duration)),
         make_controller=make_controller,
         command=command.strip(),
@@ -446,6 +451,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--duration", type=float, default=None, help="mbm: rollout duration in s (default 10)"
+    )
+    b.add_argument(
+        "--plan",
+        action="store_true",
+        default=None,
+        help="mbm: plan with OMPL (RRT-Connect) and track the plan with the reach policy "
+        "(pbds.plan; --baselines may then add pbds, the reactive policy)",
     )
     b.set_defaults(func=cmd_bench)
     return p

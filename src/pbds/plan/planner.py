@@ -1,8 +1,10 @@
 """Joint-space plans with the Open Motion Planning Library (OMPL): RRT-Connect between two
-configurations within the robot's joint limits, states and motions checked by
+configurations within the robot's joint limits, motions checked by
 :class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of edge samples
-per compiled call), the path shortened by OMPL's simplifier (shortcutting, B-spline smoothing,
-vertex reduction), and checked again at the validity's resolution.
+per compiled call; a state is checked with the segment that reaches it, its end sample), the
+path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
+checked again at the validity's resolution. Attempts relax the margin: the first keeps
+``margin``, the later ones none (the sphere model itself is conservative).
 
 OMPL is the optional extra ``pip install 'pbds[plan]'`` (the ``ompl`` wheel on PyPI); it is
 imported on the first plan, and :class:`pbds.MissingDependencyError` names that line when it
@@ -47,7 +49,8 @@ def require_ompl() -> tuple[Any, Any, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
-    """RRT-Connect settings: ``time_limit`` (s) of one attempt and ``attempts`` attempts,
+    """RRT-Connect settings: ``time_limit`` (s) of one attempt and ``attempts`` attempts (the
+    later ones without margin),
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
@@ -56,7 +59,7 @@ class PlannerSettings:
     attempts: int = 2
     range: float = 1.0
     simplify: float = 0.5
-    margin: float = 0.02
+    margin: float = 0.01
     ramp: float = 0.3
     resolution: float = 0.03
 
@@ -135,7 +138,28 @@ def plan(
     if v.motion(a, b):
         path = np.stack([a, b])
         return Plan(path, "trivial", time.perf_counter() - t0, v.states, float(v.path(path).min()))
-    ob, og, _util = require_ompl()
+    path = None
+    for k in range(int(S.attempts)):
+        if k:  # relax: no margin (the conservative sphere model alone)
+            v = dataclasses.replace(v, margin=0.0).for_query(a, b)
+        path = _rrt_connect(v, a, b, S)
+        if path is not None:
+            break
+    if path is None:
+        return Plan(None, "failed", time.perf_counter() - t0, v.states)
+    c = v.path(path)
+    if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
+        path = _repair(v, path)
+        c = v.path(path) if path is not None else np.array([np.nan])
+    status = "exact" if path is not None else "failed"
+    return Plan(path, status, time.perf_counter() - t0, v.states, float(np.min(c)))
+
+
+def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings):
+    """One RRT-Connect query a -> b (``S.time_limit``), simplified: waypoints (P, n) or None."""
+    ob, og, _ = require_ompl()
+    n = len(a)
+    lo, hi = (np.asarray(x, np.float64) for x in v.policy.robot.joint_limits)
     space = ob.RealVectorStateSpace(n)
     bounds = ob.RealVectorBounds(n)
     for i in range(n):
@@ -143,10 +167,11 @@ def plan(
         bounds.setHigh(i, float(hi[i]))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: v.valid(_vector(s, n)))
+    # States are checked with the segments that reach them (one batched call per tree
+    # extension); the start and goal were checked by the direct segment first.
+    ss.setStateValidityChecker(lambda s: True)
     si = ss.getSpaceInformation()
-    motion = _motion_validator(ob)(si, v, n)
-    si.setMotionValidator(motion)
+    si.setMotionValidator(_motion_validator(ob)(si, v, n))
     start, goal = space.allocState(), space.allocState()
     for i in range(n):
         start[i], goal[i] = float(a[i]), float(b[i])
@@ -154,25 +179,15 @@ def plan(
     planner = og.RRTConnect(si)
     planner.setRange(float(S.range))
     ss.setPlanner(planner)
-    found = False
-    for _ in range(int(S.attempts)):
-        ss.solve(float(S.time_limit))
-        if ss.haveExactSolutionPath():
-            found = True
-            break
-    if not found:
-        return Plan(None, "failed", time.perf_counter() - t0, v.states)
+    ss.solve(float(S.time_limit))
+    if not ss.haveExactSolutionPath():
+        return None
     if S.simplify > 0:
         ss.simplifySolution(float(S.simplify))
     p = ss.getSolutionPath()
     path = np.stack([_vector(p.getState(i), n) for i in range(p.getStateCount())])
     path[0], path[-1] = a, b
-    c = v.path(path)
-    if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
-        path = _repair(v, path)
-        c = v.path(path) if path is not None else np.array([np.nan])
-    status = "exact" if path is not None else "failed"
-    return Plan(path, status, time.perf_counter() - t0, v.states, float(np.min(c)))
+    return path
 
 
 def _repair(v: Validity, path: np.ndarray) -> np.ndarray | None:

@@ -219,7 +219,7 @@ class PlanGuided:
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []
         sigma, k, replans, status, message = 0.0, 0, 0, "ran", ""
-        t_exec, moving = 0.0, bool(world.moving)
+        t_exec, moving, gave_up = 0.0, bool(world.moving), not first.ok
         while k < total:
             t0 = time.perf_counter()
             (q1, qd1, s1), (Q, QD, P) = program(q, qd, sigma, k * dt, world, path, dt)
@@ -241,7 +241,7 @@ class PlanGuided:
                 break
             history.append(sigma)
             length = float(path.length)
-            if sigma >= length - 1e-9 or replans >= S.max_replans:
+            if sigma >= length - 1e-9 or replans >= S.max_replans or gave_up:
                 continue
             stalled = (
                 len(history) > stall
@@ -255,6 +255,7 @@ class PlanGuided:
                 new = self.plan(q, world.at(k * dt), q_goal)
                 planning += time.perf_counter() - tp
                 plans.append(new)
+                gave_up = not new.ok  # a plan that failed here fails again: stop replanning
                 if new.ok:
                     path, sigma, replans = JointPath.of(new.path, S.capacity), 0.0, replans + 1
                     history = []

@@ -182,14 +182,14 @@ class Validity:
         return a + s * (b - a)
 
     def motion(self, q_a: Any, q_b: Any) -> bool:
-        """True when every sample of the segment q_a -> q_b is valid (checked a batch at a
-        time, the interior first; stops at the first invalid batch)."""
+        """True when every sample of the segment q_a -> q_b, both ends included, is valid
+        (OMPL's trees check a new state through the segment that reaches it, from either end);
+        checked a batch at a time in a coarse-to-fine order,
+        stopping at the first invalid batch."""
         S = self.segment(q_a, q_b)
-        inner = S[1:-1] if len(S) > 2 else S
-        # bisection order: spread samples first, so a collision is found early
-        order = np.argsort(_van_der_corput(len(inner)), kind="stable")
-        for k in range(0, len(inner), self.batch):
-            if not np.all(self.clearance(inner[order[k : k + self.batch]]) > 0):
+        order = np.argsort(_van_der_corput(len(S)), kind="stable")
+        for k in range(0, len(S), self.batch):
+            if not np.all(self.clearance(S[order[k : k + self.batch]]) > 0):
                 return False
         return True
 

@@ -1,0 +1,163 @@
+"""pbds.plan: arc-length paths, the validity checker against the scene model, the missing
+planner extra, and a few MotionBenchMaker problems planned and executed (no collision in the
+pbds model nor on the meshes)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import pbds
+from pbds.plan.path import JointPath
+
+DATA = Path(__file__).parent / "data" / "mbm"
+
+
+# -- paths (no compile) ---------------------------------------------------------------------
+def test_path_point_and_project_on_a_polyline():
+    W = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    path = JointPath.of(W, 6)
+    assert float(path.length) == pytest.approx(3.0)
+    np.testing.assert_allclose(path.point(0.5), [0.5, 0.0])
+    np.testing.assert_allclose(path.point(2.0), [1.0, 1.0])
+    np.testing.assert_allclose(path.point(9.0), [1.0, 2.0])  # clipped to the end
+    s, d = path.project(np.array([1.5, 1.0]), 0.0, 3.0)
+    assert float(s) == pytest.approx(2.0) and float(d) == pytest.approx(0.5)
+    s, _ = path.project(np.array([1.5, 1.0]), 0.0, 1.2)  # the window stops the jump
+    assert float(s) == pytest.approx(1.0)
+    np.testing.assert_allclose(path.waypoints(), W)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(2, 9), st.integers(0, 10_000))
+def test_path_projection_of_a_path_point_is_itself(m, seed):
+    rng = np.random.default_rng(seed)
+    path = JointPath.of(rng.normal(size=(m, 3)), 12)
+    s = rng.uniform(0.0, float(path.length))
+    s_hat, d = path.project(path.point(s), 0.0, float(path.length))
+    assert float(d) < 1e-9
+    np.testing.assert_allclose(path.point(s_hat), path.point(s), atol=1e-9)
+
+
+def test_long_paths_are_resampled_to_the_capacity():
+    W = np.stack([np.linspace(0, 1, 50), np.zeros(50)], axis=1)
+    path = JointPath.of(W, 8)
+    assert path.q.shape == (8, 2)
+    assert float(path.length) == pytest.approx(1.0)
+
+
+def test_bad_paths_are_pbds_errors():
+    with pytest.raises(pbds.NonFiniteError):
+        JointPath.of([[0.0, np.nan]], 4)
+    with pytest.raises(pbds.ShapeError):
+        JointPath.of(np.zeros(3), 4)
+    with pytest.raises(pbds.DomainError):
+        JointPath.of(np.zeros((2, 2)), 1)
+
+
+# -- the missing extra ----------------------------------------------------------------------
+def test_planning_without_ompl_names_the_extra(monkeypatch):
+    from pbds.plan import planner
+
+    planner.require_ompl.cache_clear()
+    monkeypatch.setitem(sys.modules, "ompl", None)  # import ompl -> ImportError
+    try:
+        with pytest.raises(pbds.MissingDependencyError, match=r"pip install 'pbds\[plan\]'"):
+            planner.require_ompl()
+    finally:
+        monkeypatch.undo()
+        planner.require_ompl.cache_clear()
+
+
+def test_the_reactive_core_does_not_import_ompl():
+    import subprocess
+
+    code = (
+        "import sys, pbds, pbds.scenes.reach, pbds.plan.track, pbds.bench.mbm.run; "
+        "print('ompl' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+# -- the scene model ------------------------------------------------------------------------
+pytest.importorskip("yaml")
+pytest.importorskip("mujoco")
+pytest.importorskip("ompl")
+
+
+@pytest.fixture(scope="module")
+def problems():
+    from pbds.bench.mbm.loader import ProblemSet
+
+    return ProblemSet(DATA)
+
+
+@pytest.fixture(scope="module")
+def controller():
+    from pbds.bench.mbm.controllers import open_hand_panda
+    from pbds.bench.mbm.plan_controller import PlanController
+
+    return PlanController(open_hand_panda())
+
+
+@pytest.fixture(scope="module")
+def judge():
+    from pbds.bench.mbm.judge import MeshJudge
+
+    return MeshJudge(0.04, 1e-3, 5)
+
+
+def _scene(problems, judge, scenario, index):
+    from pbds.bench.mbm.reach_controller import to_world
+
+    p = problems.load(scenario, index)
+    allowed = judge.grasped_object(p.world, p.q_goal)
+    return p, allowed, to_world(p.world, allowed)
+
+
+def test_validity_is_the_scene_models_clearance(controller, problems, judge):
+    """c(q) with zero margins = the smallest distance of every constraint task of the
+    policy (ReachPolicy.clearances), state by state."""
+    from pbds.plan.validity import Validity
+
+    _, _, world = _scene(problems, judge, "bookshelf_small", 1)
+    v = Validity(controller.policy, world, margin=0.0)
+    lo, hi = controller.robot.joint_limits
+    Q = np.random.default_rng(3).uniform(lo, hi, size=(40, 7))
+    c = v.clearance(Q)
+    want = [min(float(d.min()) for d in controller.policy.clearances(q, world).values()) for q in Q]
+    np.testing.assert_allclose(c, want, atol=1e-12)
+    assert (c < 0).any() and (c > 0).any()  # the sample sees both sides
+    assert v.valid(Q[int(np.argmax(c))]) and not v.valid(Q[int(np.argmin(c))])
+    # the margin counts on the obstacle rows only, fully away from the query's endpoints
+    m = Validity(controller.policy, world, margin=0.01).clearance(Q)
+    assert np.all(m <= c + 1e-12) and np.all(m >= c - 0.01 - 1e-12)
+    # a segment is valid when its samples are
+    a, b = Q[int(np.argmax(c))], Q[int(np.argmin(c))]
+    assert not v.motion(a, b)
+    assert v.motion(a, a + 1e-3)
+
+
+@pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])
+def test_planned_and_executed_without_collision(controller, problems, judge, scenario, index):
+    from pbds.bench.mbm.run import Settings, evaluate
+
+    p, allowed, world = _scene(problems, judge, scenario, index)
+    r = controller.rollout(p.q_start, p.world, p.q_goal, 8.0, 0.01, allowed)
+    assert r.status == "ran" and r.info["plan_status"] in ("exact", "trivial")
+    # the plan is valid in the planner's own model, the run in the policy's
+    assert np.isfinite(r.q).all()
+    d = [
+        min(float(x.min()) for x in controller.policy.clearances(q, world).values())
+        for q in r.q[::10]
+    ]
+    assert min(d) > 0
+    rec = evaluate(p, r, judge.judge(p.world, r.q, r.t, allowed), Settings(duration=8.0))
+    assert rec["outcome"] == "success", rec
+    assert rec["speed_use"] < 1.0  # within the Panda's rated joint speeds

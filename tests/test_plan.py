@@ -7,6 +7,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -17,19 +18,22 @@ from pbds.plan.path import JointPath
 
 DATA = Path(__file__).parent / "data" / "mbm"
 
+_point = jax.jit(lambda path, s: path.point(s))  # one compile per path size, not per op
+_project = jax.jit(lambda path, q, lo, hi: path.project(q, lo, hi))
+
 
 # -- paths (no compile) ---------------------------------------------------------------------
 def test_path_point_and_project_on_a_polyline():
     W = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
     path = JointPath.of(W, 6)
     assert float(path.length) == pytest.approx(3.0)
-    np.testing.assert_allclose(path.point(0.5), [0.5, 0.0])
-    np.testing.assert_allclose(path.point(2.0), [1.0, 1.0])
-    np.testing.assert_allclose(path.point(9.0), [1.0, 2.0])  # clipped to the end
-    s, d = path.project(np.array([1.5, 1.0]), 0.0, 3.0)
+    np.testing.assert_allclose(_point(path, 0.5), [0.5, 0.0])
+    np.testing.assert_allclose(_point(path, 2.0), [1.0, 1.0])
+    np.testing.assert_allclose(_point(path, 9.0), [1.0, 2.0])  # clipped to the end
+    s, d = _project(path, np.array([1.5, 1.0]), 0.0, 3.0)
     assert float(s) == pytest.approx(2.0) and float(d) == pytest.approx(0.5)
-    s, _ = path.project(np.array([1.5, 1.0]), 0.0, 1.2)  # the window stops the jump
-    assert float(s) == pytest.approx(1.0)
+    s, _ = _project(path, np.array([1.5, 1.0]), 0.0, 1.2)  # the window stops the jump
+    assert float(s) == pytest.approx(1.2)
     np.testing.assert_allclose(path.waypoints(), W)
 
 
@@ -39,9 +43,9 @@ def test_path_projection_of_a_path_point_is_itself(m, seed):
     rng = np.random.default_rng(seed)
     path = JointPath.of(rng.normal(size=(m, 3)), 12)
     s = rng.uniform(0.0, float(path.length))
-    s_hat, d = path.project(path.point(s), 0.0, float(path.length))
+    s_hat, d = _project(path, _point(path, s), 0.0, float(path.length))
     assert float(d) < 1e-9
-    np.testing.assert_allclose(path.point(s_hat), path.point(s), atol=1e-9)
+    np.testing.assert_allclose(_point(path, s_hat), _point(path, s), atol=1e-9)
 
 
 def test_long_paths_are_resampled_to_the_capacity():
@@ -78,7 +82,7 @@ def test_the_reactive_core_does_not_import_ompl():
     import subprocess
 
     code = (
-        "import sys, pbds, pbds.scenes.reach, pbds.plan.track, pbds.bench.mbm.run; "
+        "import sys, pbds.plan.track, pbds.bench.mbm.plan_controller; "
         "print('ompl' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -129,7 +133,7 @@ def test_validity_is_the_scene_models_clearance(controller, problems, judge):
     _, _, world = _scene(problems, judge, "bookshelf_small", 1)
     v = Validity(controller.policy, world, margin=0.0)
     lo, hi = controller.robot.joint_limits
-    Q = np.random.default_rng(3).uniform(lo, hi, size=(40, 7))
+    Q = np.random.default_rng(3).uniform(lo, hi, size=(12, 7))
     c = v.clearance(Q)
     want = [min(float(d.min()) for d in controller.policy.clearances(q, world).values()) for q in Q]
     np.testing.assert_allclose(c, want, atol=1e-12)

@@ -58,7 +58,8 @@ class TrackSettings:
     (rad of arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
     also needs the arm at rest (``|qd|_inf < rest_speed``, rad/s) away from the goal
     (``|q - q_goal|_inf > goal_tolerance``, rad); ``max_replans``, ``capacity`` the
-    waypoints of a compiled path."""
+    waypoints of a compiled path; ``substeps`` RK4 steps per period (a fast obstacle's
+    barrier is stiff: 4 keep a 0.5 m/s ball at dt = 0.01 s stable)."""
 
     lookahead: float = 0.4
     window: float = 1.0
@@ -69,6 +70,7 @@ class TrackSettings:
     goal_tolerance: float = 0.02
     max_replans: int = 4
     capacity: int = 64
+    substeps: int = 1
 
     def __post_init__(self) -> None:
         for name in (
@@ -112,11 +114,11 @@ class Execution:
         return float(np.sum(np.linalg.norm(np.diff(self.q, axis=0), axis=1)))
 
 
-def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float):
+def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float, substeps: int):
     """The compiled ``(q, qd, sigma, t0, world, path, dt) -> ((q, qd, sigma), (q_k, qd_k,
     sigma_k))`` of n periods (module docstring), kept on the policy."""
     calls = policy.__dict__.setdefault("_calls", {})
-    key = ("track", n, float(lookahead), float(window))
+    key = ("track", n, float(lookahead), float(window), int(substeps))
     if key in calls:
         return calls[key]
 
@@ -145,6 +147,7 @@ def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float)
             dt,
             update=update,
             observe=observe,
+            substeps=substeps,
             scan_stages=True,
         )
         return (y[0], y[1], s[0]), outs
@@ -214,7 +217,7 @@ class PlanGuided:
         path = JointPath.of(waypoints, S.capacity)
         m = max(round(S.chunk / dt), 1)
         total = max(round(duration / dt), 1)
-        program = _chunk_program(self.policy, m, S.lookahead, S.window)
+        program = _chunk_program(self.policy, m, S.lookahead, S.window, S.substeps)
         stall = max(round(S.stall_time / S.chunk), 1)
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []

@@ -1,0 +1,142 @@
+"""The dynamic check of the plan-guided policy: a ball crosses the planned path while the arm
+follows it.
+
+Scene: the open-hand Panda over a table (a box whose top is 2 cm below the base), a joint
+goal that swings the arm across the front (joint 1 from -1.1 to 1.1 rad) and one sphere slot.
+Per seeded motion: radius ``r ~ U(0.05, 0.1)`` m, speed ``v ~ U(0.2, 0.5)`` m/s, a horizontal
+direction at a random angle to the hand's path; the ball is placed so that it reaches the
+hand's position at the path's middle (progress L / 2 of a nominal run without it) at the time
+the hand gets there, and moves on at constant velocity (``World.v_world_obj``). The plan is
+made before the ball appears (the nominal plan), so only the policy's barriers (and a replan
+when the ball invalidates the path) can avoid it.
+
+A run passes when it reaches the goal (``|q - q_goal|_inf < 0.05`` rad at the end) with no
+collision: the smallest distance between the ball and the robot's *meshes* (MuJoCo's Panda,
+:class:`pbds.bench.mbm.judge.MeshJudge`'s vertices, every sample) stays > 0, and every
+constraint of the policy's own sphere model stays > 0. The policy integrates 4 RK4 steps per
+period (``TrackSettings.substeps``: the ball's barrier is stiff). Needs the ``mbm`` and ``plan``
+extras.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pbds.world import Capacity, World
+
+__all__ = ["Q_GOAL", "Q_START", "motions", "run"]
+
+Q_START = np.array([-1.1, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785])
+Q_GOAL = np.array([1.1, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785])
+
+
+def motions(n: int, seed: int = 0) -> list[tuple[float, float, float]]:
+    """n seeded (radius m, speed m/s, heading rad relative to the hand's path) triples."""
+    rng = np.random.default_rng(seed)
+    return [
+        (float(rng.uniform(0.05, 0.1)), float(rng.uniform(0.2, 0.5)), float(rng.uniform(0.4, 2.7)))
+        for _ in range(n)
+    ]
+
+
+def _world(ball: tuple[Any, Any, float] | None) -> World:
+    w = World.empty(Capacity(sphere=1, box=1))
+    w = w.with_box(0, (0.5, 0.8, 0.02), (0.45, 0.0, -0.04), name="table")
+    if ball is not None:
+        p, v, r = ball
+        w = w.with_sphere(0, r, p, v, name="ball")
+    return w
+
+
+def run(n: int = 20, seed: int = 0, duration: float = 8.0, dt: float = 0.01) -> dict:
+    """The check for n seeded motions (module docstring): one record per motion and the
+    nominal run; ``passed`` when every motion reaches the goal without collision."""
+    from pbds.bench.mbm.controllers import open_hand_panda
+    from pbds.bench.mbm.judge import MeshJudge
+    from pbds.plan.track import PlanGuided, TrackSettings
+    from pbds.scenes.reach import reach
+
+    robot = open_hand_panda()
+    policy = reach(robot, _world(None), Q_GOAL, contact_groups=())
+    guided = PlanGuided(policy, settings=TrackSettings(substeps=4))
+    judge = MeshJudge(0.04, 1e-3, 1)
+    static = _world(None)
+    nominal = guided.execute(Q_START, static, Q_GOAL, duration, dt)
+    first = nominal.plans[0]
+    L = first.length
+    k_mid = int(np.argmax(nominal.progress >= 0.5 * L))
+    t_mid = float(nominal.t[k_mid])
+    p_mid = np.asarray(robot.frame_pose(nominal.q[k_mid], "hand_centre"))[:3, 3]
+    p_next = np.asarray(robot.frame_pose(nominal.q[k_mid + 5], "hand_centre"))[:3, 3]
+    along = p_next - p_mid
+    along[2] = 0.0
+    along /= np.linalg.norm(along)
+    records = []
+    for r, speed, heading in motions(n, seed):
+        c, s = np.cos(heading), np.sin(heading)
+        d = np.array([c * along[0] - s * along[1], s * along[0] + c * along[1], 0.0])
+        v = speed * d
+        p0 = p_mid - v * t_mid
+        world = _world((p0, v, r))
+        ex = guided.execute(Q_START, world, Q_GOAL, duration, dt, first_plan=first)
+        ball = p0[None] + ex.t[:, None] * v[None]
+        mesh = np.array(
+            [
+                np.min(np.linalg.norm(judge.vertices(q)[0] - b, axis=1)) - r
+                for q, b in zip(ex.q, ball, strict=True)
+            ]
+        )
+        model = np.array(
+            [
+                min(float(x.min()) for x in policy.clearances(q, world.at(t)).values())
+                for q, t in zip(ex.q[::5], ex.t[::5], strict=True)
+            ]
+        )
+        err = float(np.max(np.abs(ex.q[-1] - Q_GOAL)))
+        records.append(
+            {
+                "radius": r,
+                "speed": speed,
+                "heading": heading,
+                "min_mesh_distance": float(mesh.min()),
+                "min_model_clearance": float(model.min()),
+                "final_error": err,
+                "replans": ex.replans,
+                "status": ex.status,
+                "reached": err < 0.05,
+                "collided": bool(mesh.min() <= 0 or model.min() <= 0),
+                "t": ex.t,
+                "mesh_distance": mesh,
+            }
+        )
+    ok = all(r["reached"] and not r["collided"] for r in records)
+    return {
+        "passed": ok,
+        "t_mid": t_mid,
+        "plan_length": L,
+        "nominal_final_error": float(np.max(np.abs(nominal.q[-1] - Q_GOAL))),
+        "records": records,
+    }
+
+
+def figure(result: dict, path: Any) -> None:
+    """The ball-to-mesh distance over time of every motion (a line each; the nominal
+    crossing time dashed), written to ``path`` (PNG, matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for r in result["records"]:
+        ax.plot(r["t"], 100 * r["mesh_distance"], lw=0.8)
+    ax.axvline(result["t_mid"], ls="--", c="k", lw=0.8)
+    ax.axhline(0, c="r", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("ball to robot mesh (cm)")
+    ax.set_title(f"{len(result['records'])} crossing balls: smallest distance per run > 0")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

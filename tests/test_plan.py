@@ -82,8 +82,7 @@ def test_the_reactive_core_does_not_import_ompl():
     import subprocess
 
     code = (
-        "import sys, pbds.plan.track, pbds.bench.mbm.plan_controller; "
-        "print('ompl' in sys.modules)"
+        "import sys, pbds.plan.track, pbds.bench.mbm.plan_controller; print('ompl' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
@@ -165,3 +164,39 @@ def test_planned_and_executed_without_collision(controller, problems, judge, sce
     rec = evaluate(p, r, judge.judge(p.world, r.q, r.t, allowed), Settings(duration=8.0))
     assert rec["outcome"] == "success", rec
     assert rec["speed_use"] < 1.0  # within the Panda's rated joint speeds
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        "bookshelf_small",
+        "bookshelf_tall",
+        "bookshelf_thin",
+        "box",
+        "cage",
+        "table_pick",
+        "table_under_pick",
+    ],
+)
+def test_every_scenario_is_reached_without_mesh_collision(controller, problems, judge, scenario):
+    from pbds.bench.mbm.run import Settings, evaluate
+
+    outcomes = []
+    for index in (1, 2):
+        p, allowed, _ = _scene(problems, judge, scenario, index)
+        r = controller.rollout(p.q_start, p.world, p.q_goal, 10.0, 0.01, allowed)
+        rec = evaluate(p, r, judge.judge(p.world, r.q, r.t, allowed), Settings())
+        assert not rec["collided"], rec
+        outcomes.append(rec["outcome"])
+    assert "success" in outcomes, outcomes
+
+
+@pytest.mark.slow
+def test_crossing_balls_are_avoided():
+    from pbds.bench import plan_dynamic
+
+    result = plan_dynamic.run(20, seed=0)
+    collided = [r for r in result["records"] if r["collided"]]
+    assert not collided, collided
+    assert result["passed"], [(r["status"], r["final_error"]) for r in result["records"]]

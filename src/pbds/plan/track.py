@@ -61,8 +61,8 @@ class TrackSettings:
     waypoints of a compiled path; ``substeps`` RK4 steps per period (a fast obstacle's
     barrier is stiff: 4 keep a 0.5 m/s ball at dt = 0.01 s stable)."""
 
-    lookahead: float = 0.7
-    window: float = 1.4
+    lookahead: float = 0.4
+    window: float = 1.0
     chunk: float = 0.5
     stall_time: float = 1.5
     stall_progress: float = 0.05

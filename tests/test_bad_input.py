@@ -906,7 +906,7 @@ def _rollout_cases() -> list[Bad]:
             Bad(
                 f"{mode} start inside an obstacle",
                 lambda run=run: run(s=([0.5, 0.5], z)),
-                "inside a constraint",
+                "inside the constraint of task 'balls'",
                 ConstraintViolationError,
             )
         )
@@ -936,7 +936,7 @@ def _rollout_cases() -> list[Bad]:
         Bad(
             "rollout_batch start inside",
             lambda: pbds.rollout_batch(P(), [[0.5, 0.5]], X, 0.1, 0.01),
-            "inside a constraint",
+            "inside the constraint of task 'balls'",
             ConstraintViolationError,
         ),
         Bad(

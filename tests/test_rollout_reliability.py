@@ -4,6 +4,7 @@ and oversized requests are clear errors before any work."""
 
 from typing import Any
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -11,7 +12,7 @@ import pbds
 from pbds import integrate, manifolds, maps, safe, tasks
 from pbds._pytree import pytree
 from pbds.bench import stress_scenes as ss
-from pbds.errors import DivergenceError, DomainError, NonFiniteError
+from pbds.errors import ConstraintViolationError, DivergenceError, DomainError, NonFiniteError
 
 R2 = manifolds.Euclidean(2)
 
@@ -153,3 +154,37 @@ def test_output_limit_counts_the_batch():
     n = int(integrate.MAX_OUTPUT_BYTES / (8 * B * 8)) + 100  # just above the limit
     with pytest.raises(DomainError, match="GiB"):
         pbds.rollout_batch(p, np.zeros((B, 2)), np.zeros((B, 2)), n * 0.01, 0.01)
+
+
+# -- the task is named ----------------------------------------------------------------------------
+def test_a_map_that_turns_nan_mid_rollout_is_named():
+    # a map that is NaN beyond x = 0.5: the rollout starts well before it and runs into it
+    def wall(x):
+        return jnp.where(x[:1] > 0.5, jnp.nan, 2.0 - x[:1])
+
+    p = pbds.Policy(
+        R2,
+        [
+            tasks.Attractor(
+                maps.DistanceToPoint(np.array([1.0, 0.0])), potential=lambda y: y[0] ** 2
+            ),
+            tasks.Damping(maps.Identity(R2), gain=1.0),
+            tasks.Task(
+                maps.FunctionMap(wall, 1, domain_dim=2),
+                potential=lambda y: 0.1 * y[0] ** 2,
+                name="bad wall",
+            ),
+        ],
+    )
+    with pytest.raises(
+        NonFiniteError, match=r"t = 1.2.*'bad wall' \(FunctionMap\) maps it .* to \[nan\]"
+    ):
+        pbds.rollout(p, np.zeros(2), np.zeros(2), 3.0, 0.01)
+
+
+def test_a_start_in_collision_names_the_constraint():
+    p = _policy(np.array([[1.0, 0.0]]), np.array([0.3]), (2.0, 0.0))
+    with pytest.raises(ConstraintViolationError, match=r"inside the constraint of task 'ball'"):
+        pbds.rollout(p, np.array([0.9, 0.0]), np.zeros(2), 1.0, 0.01)
+    with pytest.raises(ConstraintViolationError, match=r"task 'ball'"):
+        safe.rollout(p, np.array([0.9, 0.0]), np.zeros(2), 1.0, 0.01)

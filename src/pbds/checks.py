@@ -97,12 +97,16 @@ def bad_result(policy: Any, x: np.ndarray, a: np.ndarray, cond: float) -> PBDSEr
     return NonFiniteError(f"non-finite acceleration at x={x}{policy.nonfinite_cause(x)}")
 
 
-def nonfinite_task(policy: Any, x: np.ndarray) -> str:
-    """A clause naming the first leaf task of ``policy`` whose map value at x is non-finite."""
-    vals = task_values(policy, np.asarray(x))
-    for task, val in zip(policy.tasks, vals, strict=True):
-        if not np.all(np.isfinite(np.asarray(val))):
-            return f": task {task.name!r} ({type(task.map).__name__}) maps it to {val}"
+def nonfinite_task(policy: Any, x: np.ndarray, probes: Any = ()) -> str:
+    """A clause naming the first leaf task of ``policy`` whose map value at x (else at the
+    first of ``probes``, states near x such as a step's stage points, where one is) is
+    non-finite."""
+    for k, y in enumerate([x, *probes]):
+        vals = task_values(policy, np.asarray(y))
+        for task, val in zip(policy.tasks, vals, strict=True):
+            if not np.all(np.isfinite(np.asarray(val))):
+                at = "" if k == 0 else f" at x={np.asarray(y)} (within the next step)"
+                return f": task {task.name!r} ({type(task.map).__name__}) maps it{at} to {val}"
     return ": every task's value is finite there (a metric, force or weight is not)"
 
 

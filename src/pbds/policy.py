@@ -335,9 +335,10 @@ class PolicyBase:
             cache[key] = functools.partial(program, dyn)
         return cache[key]
 
-    def nonfinite_cause(self, x: np.ndarray) -> str:
-        """A clause naming what made the acceleration at x non-finite (for error messages);
-        the default knows nothing more."""
+    def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
+        """A clause naming what made the acceleration at x non-finite (for error messages;
+        ``probes``: nearby states to look at too, e.g. where a rollout step went); the
+        default knows nothing more."""
         return ""
 
     def constraint_cause(self, x: np.ndarray, margin: float) -> str:
@@ -499,9 +500,9 @@ class Policy(PolicyBase):
         _, _, V, log_barrier = sum_shares(self.shares(chart, q, qd), self.manifold.dim)
         return V, log_barrier
 
-    def nonfinite_cause(self, x: np.ndarray) -> str:
-        """Names the first leaf task whose map value at x is non-finite, if any."""
-        return checks.nonfinite_task(self, x)
+    def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
+        """Names the first leaf task whose map value at x (or at a probe) is non-finite."""
+        return checks.nonfinite_task(self, x, probes)
 
     def constraint_cause(self, x: np.ndarray, margin: float) -> str:
         """Names the first constraint task (and member) at distance <= ``CONTACT_DISTANCE``

@@ -365,7 +365,21 @@ def _raise_on_failure(policy, x, v, V, cond, n: int, dt: float, limit: Any) -> N
             "adaptive pbds.safe.rollout"
         )
     if k_nan < n:
-        raise NonFiniteError(f"the rollout became non-finite at step {k_nan} (t = {k_nan * dt:g})")
+        b = int(np.argmax((~finite).reshape(-1, n)[:, k_nan]))
+        where = f" (rollout {b} of the batch)" if finite.ndim > 1 else ""
+        xs, vs = x.reshape(-1, n, x.shape[-1])[b], v.reshape(-1, n, v.shape[-1])[b]
+        # the step from the last finite sample gave the NaN: name the task whose map fails
+        # there or on the way (RK4's stage points lie near x + s dt v, s in [0, 1])
+        k0 = max(k_nan - 1, 0)
+        cause = ""
+        if k_nan > 0 and np.all(np.isfinite(xs[k0])) and np.all(np.isfinite(vs[k0])):
+            M = policy.manifold
+            probes = [np.asarray(M.project(xs[k0] + s * dt * vs[k0])) for s in (0.5, 1.0)]
+            cause = policy.nonfinite_cause(xs[k0], probes)
+            cause = f"; at the last finite sample x={xs[k0]}{cause}"
+        raise NonFiniteError(
+            f"the rollout became non-finite at step {k_nan} (t = {k_nan * dt:g}){where}{cause}"
+        )
 
 
 def finish(
@@ -414,9 +428,8 @@ def check_start(policy: Any, x0: Any) -> None:
     """ConstraintViolationError when x0 lies on or inside a constraint (distance <= 0)."""
     d = barrier_distances(policy, x0)
     if d.size and np.min(d) <= 0:
-        raise ConstraintViolationError(
-            f"the start lies inside a constraint (smallest distance {np.min(d):.3g})"
-        )
+        cause = policy.constraint_cause(np.asarray(x0), float(np.min(d)))
+        raise ConstraintViolationError(f"the start is not a valid state: {cause}")
 
 
 _limit_one = jax.jit(lambda p, a, b: _speed_limit(p, a, b))

@@ -327,3 +327,12 @@ def test_safe_and_plain_rollouts_of_the_time_varying_policy(toy, joint_policy):
     plain = pbds.rollout(bound, Q0, np.zeros(4), DURATION, 0.01)
     own = joint_policy.rollout(Q0, duration=DURATION)
     np.testing.assert_allclose(plain.x[-1], own.x[-1], atol=1e-8)
+
+
+def test_urdf_arm_example():
+    """examples/urdf_arm_reach.py: a six-joint arm from its URDF (cylinder links, a fixed
+    tool point) reaches a pose past a wall (its own compiled program)."""
+    out = runpy.run_path(str(EXAMPLES / "urdf_arm_reach.py"), run_name="example")["run"]()
+    assert out["position_error"] < 5e-3
+    assert out["angle_error_deg"] < 1.0
+    assert out["min_clearance"] > 0

@@ -329,17 +329,17 @@ def _simulate(scenario: int, ideal: bool = False):
     [pytest.param(s, marks=() if s == 5 else pytest.mark.slow) for s in SCENARIOS],
 )
 def test_mug_scenario_in_simulation(scenario: int) -> None:
-    """Issue 8 acceptance in MuJoCo: grasp within 1 cm / 15 deg, no MuJoCo contact between
-    the robot and the table, boxes or mug, joint limits never reached, the realised joints
-    on the kinematic rollout."""
+    """Issue 8 acceptance in MuJoCo, at the scene's own targets (issue 18): grasp within
+    5 mm / 10 deg, no MuJoCo contact between the robot and the table, boxes or mug, joint
+    limits never reached, the realised joints on the kinematic rollout."""
     from pbds.demos.sim import format_table
 
     r = _simulate(scenario, ideal=scenario == 1)
     r["scenario"] = scenario
     print(format_table(r))
     f = r["final"]
-    assert f["rim_distance"] < 0.01
-    assert f["approach_deg"] < 15.0 and f["closing_deg"] < 15.0
+    assert f["rim_distance"] < 0.005
+    assert f["approach_deg"] < 10.0 and f["closing_deg"] < 10.0
     assert r["contacts"]["robot_obstacle"] == 0, r["contacts"]["first"]
     assert r["joint_limits"]["margin"] > 0 and r["joint_limits"]["mujoco_limit_active"] == 0
     assert r["success"]

@@ -142,3 +142,38 @@ def test_unsupported_joints(tmp_path: pathlib.Path) -> None:
         from_urdf(path, tip="tool")
     with pytest.raises(DomainError):
         from_urdf(tmp_path / "missing.urdf")
+
+
+def test_fixed_joints_fold_into_frames() -> None:
+    """without_fixed_joints: same q -> same sphere centres and the same pose of every link
+    and frame (the fixed links become frames); ArmKinematics accepts a URDF chain that ends in
+    fixed joints (a flange, a hand, a tool point) and gives the original robot's poses."""
+    from pbds.maps.robot import ArmKinematics
+    from pbds.robots import PANDA_SPHERIZED_URDF, PANDA_SRDF
+
+    robot = from_urdf(PANDA_SPHERIZED_URDF, tip="panda_hand", srdf=PANDA_SRDF)
+    assert "fixed" in robot.joint_types
+    chain = robot.without_fixed_joints()
+    assert chain.joint_types == ("revolute",) * 7 and chain.dof == robot.dof
+    assert chain.sphere_names == robot.sphere_names and chain.pairs == robot.pairs
+    assert chain.without_fixed_joints() is chain
+    rng = np.random.default_rng(3)
+    lo, hi = robot.joint_limits
+    kin = ArmKinematics(robot, None, "panda_hand")
+    for q in rng.uniform(lo, hi, size=(3, robot.dof)):
+        c0, r0 = robot.collision_spheres(q)
+        c1, r1 = chain.collision_spheres(q)
+        np.testing.assert_allclose(np.asarray(c1), np.asarray(c0), atol=1e-12)
+        np.testing.assert_array_equal(np.asarray(r1), np.asarray(r0))
+        # a movable link, the last (fixed) link, a frame on it (one compile per name)
+        for name in (robot.link_names[3], robot.link_names[-1], robot.frame_names[-1]):
+            np.testing.assert_allclose(
+                np.asarray(chain.frame_pose(q, name)),
+                np.asarray(robot.frame_pose(q, name)),
+                atol=1e-12,
+                err_msg=name,
+            )
+        y = np.asarray(kin(q))
+        T = np.asarray(robot.frame_pose(q, "panda_hand"))
+        np.testing.assert_allclose(y[kin.layout.position], T[:3, 3], atol=1e-12)
+        np.testing.assert_allclose(y[kin.layout.spheres], np.asarray(c0).reshape(-1), atol=1e-12)

@@ -86,9 +86,12 @@ class KinematicsLayout:
         return x[self.spheres].reshape(self.num_spheres, 3)
 
 
-def _revolute_chain(robot: Any) -> None:
-    if any(t != "revolute" for t in robot.joint_types):
-        raise DomainError("ArmKinematics supports chains of revolute joints only")
+def _revolute_chain(robot: Any) -> Any:
+    """``robot`` with its fixed joints folded away (DomainError for prismatic joints)."""
+    chain = robot.without_fixed_joints()
+    if any(t != "revolute" for t in chain.joint_types):
+        raise DomainError("ArmKinematics supports chains of revolute (and fixed) joints only")
+    return chain
 
 
 @pytree
@@ -114,7 +117,7 @@ class ArmKinematics(Map):
         frame: str = "hand_centre",
         analytic: bool = True,
     ) -> None:
-        _revolute_chain(robot)
+        robot = _revolute_chain(robot)
         idx = np.arange(robot.num_spheres) if spheres is None else np.asarray(spheres)
         idx = idx.astype(np.int64).reshape(-1)
         if idx.size and (idx.min() < 0 or idx.max() >= robot.num_spheres):

@@ -388,6 +388,45 @@ class SerialRobot:
             object.__setattr__(new, n, changes.get(n, getattr(self, n)))
         return new
 
+    def without_fixed_joints(self) -> SerialRobot:
+        """The same robot with every fixed joint folded into the link before it: the same
+        q, poses, spheres (order, names, pairs) and frames, and the links behind fixed joints
+        (a URDF's flange, hand or tool point) become frames of the same name on their movable
+        ancestor. T_anchor_link = prod of the fixed joints' origins between them. Maps that
+        need a chain of movable joints (:class:`pbds.maps.robot.ArmKinematics`) use this."""
+        if "fixed" not in self.joint_types:
+            return self
+        T_pj = np.asarray(self.T_parent_joint, dtype=np.float64)
+        anchor, T_al = [0], [np.eye(4)]  # per original link: new link index, T_anchor_link
+        keep = []
+        for i, t in enumerate(self.joint_types):  # joint i: link i -> link i + 1
+            if t == "fixed":
+                anchor.append(anchor[i])
+                T_al.append(T_al[i] @ T_pj[i])
+            else:
+                keep.append((i, T_al[i] @ T_pj[i]))
+                anchor.append(len(keep))
+                T_al.append(np.eye(4))
+        fixed_links = [i + 1 for i, t in enumerate(self.joint_types) if t == "fixed"]
+        T_lf = np.asarray(self.T_link_frame, dtype=np.float64).reshape(-1, 4, 4)
+        frames = [(anchor[l], T_al[l] @ T) for l, T in zip(self.frame_links, T_lf, strict=True)]
+        frames += [(anchor[l], T_al[l]) for l in fixed_links]
+        c = np.asarray(self.sphere_centres_link, dtype=np.float64).reshape(-1, 3)
+        links = self.sphere_links
+        centres = [T_al[l][:3, :3] @ p + T_al[l][:3, 3] for l, p in zip(links, c, strict=True)]
+        return self.replace(
+            T_parent_joint=np.stack([T for _, T in keep]),
+            joint_axis=np.asarray(self.joint_axis)[[i for i, _ in keep]],
+            joint_types=tuple(self.joint_types[i] for i, _ in keep),
+            joint_names=tuple(self.joint_names[i] for i, _ in keep),
+            link_names=(self.link_names[0], *(self.link_names[i + 1] for i, _ in keep)),
+            T_link_frame=np.asarray([T for _, T in frames], dtype=np.float64).reshape(-1, 4, 4),
+            frame_names=(*self.frame_names, *(self.link_names[l] for l in fixed_links)),
+            frame_links=tuple(a for a, _ in frames),
+            sphere_centres_link=np.asarray(centres, dtype=np.float64).reshape(-1, 3),
+            sphere_links=tuple(anchor[l] for l in links),
+        )
+
     def with_base(self, T_world_base: Any) -> SerialRobot:
         """A copy standing at the validated base pose ``T_world_base`` (4, 4)."""
         return self.replace(T_world_base=_as_transform(T_world_base, "base"))

@@ -361,11 +361,13 @@ def test_mug_scenario_in_simulation(scenario: int) -> None:
         # Friction off (ideal plant: qacc = qdd to round-off) against the RK4 rollout: the
         # difference is the integrator's (MuJoCo's semi-implicit Euler, first order, against
         # RK4 at the same 1 ms), measured 1.0 mm before the switch (3.75 mm with the previous
-        # weights), 0.02 mm at the end. The friction residual alone (model friction vs ideal
-        # plant): 2.5 mm (6.1 mm). Asserted at 1.5x the larger of the two versions.
+        # weights; 11.1 mm with the conservative finger spheres of issue 15, the ideal run
+        # switching 28 ms after the rollout: the discontinuity above), 0.02 mm at the end.
+        # The friction residual alone (model friction vs ideal plant): 2.5 mm (6.1 mm).
+        # Asserted at 1.5x the largest measured version.
         ideal = r["tracking"]["ideal_vs_control_rate"]
         print("ideal", {k: v for k, v in ideal.items() if k != "per_joint"})
-        assert ideal["max_hand_before_switch"] < 5.6e-3 and ideal["final_hand"] < 1e-3
+        assert ideal["max_hand_before_switch"] < 1.7e-2 and ideal["final_hand"] < 1e-3
         assert r["tracking"]["ideal_plant"]["max_hand_before_switch"] < 9e-3
     # Timing is recorded, not asserted (machine load); see the report for the figures.
     assert (

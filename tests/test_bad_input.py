@@ -1322,6 +1322,157 @@ def _cli_cases() -> list[Bad]:
     return cases
 
 
+# -- worlds and reaching scenes ---------------------------------------------------------------
+@functools.cache
+def two_link() -> Any:
+    """A two-joint arm with three spheres (cheap to compile)."""
+    from pbds.robots import JointSpec, SerialRobot
+
+    def up(z: float) -> np.ndarray:
+        T = np.eye(4)
+        T[2, 3] = z
+        return T
+
+    return SerialRobot.build(
+        [
+            JointSpec("j1", "revolute", up(0.1), "l1", (0, 0, 1), -2.9, 2.9),
+            JointSpec("j2", "revolute", up(0.3), "l2", (0, 1, 0), -1.8, 1.8),
+        ],
+        base="l0",
+        frames=[("tip", "l2", up(0.3))],
+        spheres=[("l1", (0, 0, 0.15), 0.05), ("l2", (0, 0, 0.15), 0.05), ("l2", (0, 0, 0.3), 0.03)],
+        name="two",
+    )
+
+
+def _world(objects: list, **capacity: int) -> Any:
+    from pbds.world import Capacity, World
+
+    return World.from_primitives(objects, Capacity(**capacity) if capacity else None)
+
+
+@functools.cache
+def reach_policy() -> Any:
+    from pbds.scenes import reach
+    from pbds.world import Box
+
+    return reach(two_link(), _world([Box((0.1,) * 3, (0.5, 0, 0.3))], box=2, sphere=1), z2())
+
+
+def z2() -> np.ndarray:
+    return np.zeros(2)
+
+
+def _world_cases() -> list[Bad]:
+    from pbds.scenes import JointGoal, PoseGoal, ReachDesign, reach
+    from pbds.world import Box, Capacity, Capsule, Cylinder, HalfSpace, Sphere, World, primitive
+
+    box = (0.1, 0.1, 0.1)
+    W = lambda: _world([Box(box, (0.5, 0, 0.3))], box=2, sphere=1)  # noqa: E731
+    arm = two_link
+    out = [
+        Bad("Box NaN pose", lambda: _world([Box(box, (NAN, 0, 0))]), "p_world_obj", NonFiniteError),
+        Bad("Box negative size", lambda: _world([Box((-0.1, 0.1, 0.1))]), "half_extents"),
+        Bad("Box size (2,)", lambda: _world([Box((0.1, 0.1))]), "half_extents", ShapeError),
+        Bad("Box R not a rotation", lambda: _world([Box(box, (0, 0, 0), np.ones((3, 3)))]), "R"),
+        Bad("Box R str", lambda: _world([Box(box, (0, 0, 0), "x")]), "R_world_obj"),
+        Bad("Box v inf", lambda: _world([Box(box, (0, 0, 0), None, (INF, 0, 0))]), "v_world_obj"),
+        Bad("Sphere radius str", lambda: _world([Sphere("a")]), "radius"),
+        Bad("Cylinder half_length nan", lambda: _world([Cylinder(0.1, NAN)]), "half_length"),
+        Bad("Capsule radius -1", lambda: _world([Capsule(-1.0, 0.1)]), "radius"),
+        Bad("HalfSpace zero normal", lambda: _world([HalfSpace((0, 0, 0))]), "n_world"),
+        Bad("World object dict", lambda: _world([{"type": "box"}]), "primitive"),
+        Bad("World objects int", lambda: World.from_primitives(5), "list of primitives"),
+        Bad("World over capacity", lambda: _world([Box(box), Box(box)], box=1), "capacity"),
+        Bad("Capacity -1", lambda: Capacity(box=-1), "Capacity.box"),
+        Bad("Capacity 1.5", lambda: Capacity(box=1.5), "Capacity.box"),
+        Bad("World capacity str", lambda: World.empty("x"), "capacity"),
+        Bad("with_box slot -1", lambda: W().with_box(-1, box, (0, 0, 0)), "slot"),
+        Bad("with_box slot 5", lambda: W().with_box(5, box, (0, 0, 0)), "capacity"),
+        Bad("without kind cone", lambda: W().without("cone", 0), "cone"),
+        Bad("allowed contact group 99", lambda: W().with_allowed_contact("box", 0, 99), "group"),
+        Bad("allowed contact group -1", lambda: W().with_allowed_contact("box", 0, -1), "group"),
+        Bad("primitive cone", lambda: primitive("cone", (1, 2)), "cone"),
+        Bad("primitive dims nan", lambda: primitive("box", (1, NAN, 1)), "dimensions"),
+        Bad("primitive dims (2,)", lambda: primitive("box", (1, 1)), "dimensions", ShapeError),
+        Bad("primitive quaternion 0", lambda: primitive("box", box, (0, 0, 0), (0,) * 4), "quat"),
+        Bad("reach robot None", lambda: reach(None, W(), z2()), "robot"),
+        Bad("reach world None", lambda: reach(arm(), None, z2()), "world"),
+        Bad("reach world list", lambda: reach(arm(), [Box(box)], z2()), "world"),
+        Bad("reach goal (3,)", lambda: reach(arm(), W(), np.zeros(3)), "goal", ShapeError),
+        Bad("reach goal nan", lambda: reach(arm(), W(), np.array([NAN, 0])), "goal"),
+        Bad("reach goal beyond a limit", lambda: reach(arm(), W(), np.array([0, 2.5])), "j2"),
+        Bad("reach goal str", lambda: reach(arm(), W(), "home"), "goal"),
+        Bad("reach JointGoal (5,)", lambda: reach(arm(), W(), JointGoal(np.zeros(5))), "goal"),
+        Bad(
+            "reach PoseGoal R not a rotation",
+            lambda: reach(arm(), W(), PoseGoal(np.zeros(3), np.ones((3, 3)))),
+            "rotation",
+        ),
+        Bad("reach design dict", lambda: reach(arm(), W(), z2(), {"joint_gain": 1}), "design"),
+        Bad(
+            "reach design gain -1",
+            lambda: reach(arm(), W(), z2(), ReachDesign(joint_gain=-1.0)),
+            "joint_gain",
+        ),
+        Bad(
+            "reach frame unknown",
+            lambda: reach(arm(), W(), PoseGoal(np.zeros(3), np.eye(3)), frame="hand"),
+            "hand",
+        ),
+        Bad(
+            "reach contact group unknown",
+            lambda: reach(arm(), W(), z2(), contact_groups=[("finger",)]),
+            "finger",
+        ),
+        Bad("reach contact group 3", lambda: reach(arm(), W(), z2(), contact_groups=[3]), "group"),
+        Bad(
+            "reach self_collision 'no'",
+            lambda: reach(arm(), W(), z2(), self_collision="no"),
+            "self_collision",
+        ),
+    ]
+    P = reach_policy
+    inside = lambda: _world([Box(box, (0, 0, 0.35))], box=2, sphere=1)  # noqa: E731
+    out += [
+        Bad(
+            "reach acceleration q nan",
+            lambda: P().acceleration(np.array([NAN, 0]), z2()),
+            "q",
+            NonFiniteError,
+        ),
+        Bad("reach acceleration q (3,)", lambda: P().acceleration(np.zeros(3), z2()), "shape"),
+        Bad(
+            "reach acceleration beyond a joint limit",
+            lambda: P().acceleration(np.array([0, 2.5]), z2()),
+            "joint j2 beyond its upper limit",
+            ConstraintViolationError,
+        ),
+        Bad(
+            "reach acceleration inside a box",
+            lambda: P().acceleration(z2(), z2(), world=inside()),
+            "box slot 0",
+            ConstraintViolationError,
+        ),
+        Bad(
+            "reach rollout start inside a box",
+            lambda: P().with_inputs(world=inside()).rollout(z2(), duration=0.1, dt=0.01),
+            "the start",
+            ConstraintViolationError,
+        ),
+        Bad("reach rollout duration -1", lambda: P().rollout(z2(), duration=-1.0), "duration"),
+        Bad("reach rollout dt 0", lambda: P().rollout(z2(), duration=1.0, dt=0.0), "dt"),
+        Bad(
+            "reach world of another capacity",
+            lambda: P().with_inputs(world=_world([Box(box)] * 3)),
+            "capacity",
+        ),
+        Bad("reach new goal nan", lambda: P().with_inputs(goal=np.array([NAN, 0.0])), "goal"),
+        Bad("reach clearances q nan", lambda: P().clearances(np.array([NAN, 0])), "q"),
+    ]
+    return out
+
+
 GROUPS: dict[str, Callable[[], list[Bad]]] = {
     "maps": lambda: _bad(_map_cases()) + _map_arg_cases(),
     "manifolds": lambda: _bad(_manifold_cases()),
@@ -1330,6 +1481,7 @@ GROUPS: dict[str, Callable[[], list[Bad]]] = {
     "policy calls": _policy_call_cases,
     "rollouts": _rollout_cases,
     "mug scene": _scene_cases,
+    "worlds and reaching": _world_cases,
     "command line": _cli_cases,
 }
 SLOW_GROUPS: dict[str, Callable[[], list[Bad]]] = {"mug scene (compiled)": _slow_scene_cases}
@@ -1396,7 +1548,7 @@ def _summarize(walk: list[tuple[str, Bad]], title: str, at_least: int) -> None:
 def test_summary_of_the_walk():
     """The whole default walk: per group, the counts of clear errors, raw exceptions, silent
     results and misleading messages (target 0 / 0 / 0)."""
-    _summarize(WALK, "bad-input walk (issue 19)", 690)
+    _summarize(WALK, "bad-input walk (issue 19)", 750)
 
 
 @pytest.mark.slow  # compiles the mug scene's single-state and batched calls (~20 s)

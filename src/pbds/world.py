@@ -439,6 +439,10 @@ class World:
     def from_primitives(cls, objects: Sequence[Primitive], capacity: Any = None) -> World:
         """A world holding ``objects`` (filled into the slots of their kind in order); the
         remaining slots empty. ``capacity`` None: exactly the objects' counts."""
+        if isinstance(objects, Primitive) or not isinstance(objects, Sequence):
+            raise DomainError(
+                f"World.from_primitives needs a list of primitives, got {type(objects).__name__}"
+            )
         objects = list(objects)
         for obj in objects:
             if not isinstance(obj, Primitive):

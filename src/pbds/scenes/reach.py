@@ -55,6 +55,7 @@ from pbds.errors import (
     ShapeError,
 )
 from pbds.policy import Policy, pinv_solve, sum_shares, validate_state
+from pbds.robots import SerialRobot
 from pbds.rollout import (
     DIVERGENCE_FACTOR,
     SPEED_FLOOR,
@@ -246,7 +247,8 @@ class ReachPolicy(TimeVaryingPolicy):
     ) -> np.ndarray:
         """qdd (n,) at (q, qd) for the given (validated) world and goal, default the bound
         ones. NonFiniteError for a non-finite state or result (naming the task),
-        IllPosedPolicyError where (A2) fails."""
+        ConstraintViolationError on or inside a constraint (naming it, as
+        :meth:`check_start`), IllPosedPolicyError where (A2) fails."""
         bound = self.with_inputs(world, goal)
         n = self.manifold.dim
         q = float_array(q, "q", nonfinite=NonFiniteError)
@@ -257,6 +259,8 @@ class ReachPolicy(TimeVaryingPolicy):
         if "checked" not in calls:
             calls["checked"] = self._program("checked")
         out = np.asarray(calls["checked"](q, qd, bound.world, bound.goal))
+        if not out[n + 2] > 0:  # on or inside a constraint: no PBDS acceleration there
+            bound.check_start(q, what="the state")
         if not out[n + 1]:
             cause = bound.policy.nonfinite_cause(q)
             raise NonFiniteError(f"non-finite acceleration at q={q}{cause}")
@@ -283,9 +287,10 @@ class ReachPolicy(TimeVaryingPolicy):
                 out[task.name] = v
         return out
 
-    def check_start(self, q0: Any, world: World | None = None) -> None:
+    def check_start(self, q0: Any, world: World | None = None, what: str = "the start") -> None:
         """ConstraintViolationError naming the constraint, robot sphere and world slot (or
-        joint, or sphere pair) when q0 lies on or inside one."""
+        joint, or sphere pair) when q0 lies on or inside one (``what``: how the message names
+        q0)."""
         names = self.robot.sphere_names
         moving = np.flatnonzero(self.robot.sphere_link > 0)
         pairs = self.robot.self_collision_pairs
@@ -296,15 +301,16 @@ class ReachPolicy(TimeVaryingPolicy):
             j = np.unravel_index(int(np.argmin(d)), d.shape)
             if task == "joint_limits":
                 side = "lower" if j[0] < len(joints) else "upper"
-                what = f"joint {joints[j[0] % len(joints)]} beyond its {side} limit"
+                where = f"joint {joints[j[0] % len(joints)]} beyond its {side} limit"
             elif task == "self_collision":
                 a, b = pairs[j[0]]
-                what = f"robot spheres {names[a]!r} and {names[b]!r}"
+                where = f"robot spheres {names[a]!r} and {names[b]!r}"
             else:
                 kind = task[len(_ARM_VS) :]
-                what = f"robot sphere {names[moving[j[0]]]!r} and {kind} slot {j[1]}"
+                where = f"robot sphere {names[moving[j[0]]]!r} and {kind} slot {j[1]}"
             raise ConstraintViolationError(
-                f"the start lies inside constraint {task!r}: {what} at distance {d.min():.3g}"
+                f"{what} q={np.asarray(q0)} lies inside constraint {task!r}: {where} at "
+                f"distance {d.min():.3g}"
             )
 
     def rollout(
@@ -375,9 +381,9 @@ def _accelerate(policy: Policy, q: Array, qd: Array) -> tuple[Array, tuple[Array
 def _program(treedef: Any, const: tuple, mode: str, n: int):
     """The compiled program of every reach template of this structure and these constant
     (NumPy) leaves, taking the template's JAX leaves first: ``"call"`` (q, qd, world, goal)
-    -> qdd; ``"checked"`` the same -> (qdd, rcond, finite) in one vector; ``"values"`` (q,
-    world, goal) -> every leaf task's value; ``"rollout"``
-    (q0, qd0, world, goal, dt) -> the outputs of ``pbds.rollout.finish`` for n samples."""
+    -> qdd; ``"checked"`` the same -> (qdd, rcond, finite, smallest constraint distance);
+    ``"values"`` (q, world, goal) -> every leaf task's value; ``"rollout"`` (q0, qd0, world,
+    goal, dt) -> the outputs of ``pbds.rollout.finish`` for n samples."""
     fixed = {i: np.frombuffer(b, dtype=d).reshape(shape) for i, d, shape, b in const}
 
     def template(leaves):
@@ -389,11 +395,14 @@ def _program(treedef: Any, const: tuple, mode: str, n: int):
         return tuple(fold.values(fill(template(leaves), world, goal).children, q))
 
     def call(leaves, q, qd, world, goal):
-        qdd, (cond, _, _) = _accelerate(fill(template(leaves), world, goal), q, qd)
+        tree = fill(template(leaves), world, goal)
+        qdd, (cond, _, _) = _accelerate(tree, q, qd)
         if mode == "call":
             return qdd
         ok = jnp.all(jnp.isfinite(qdd)) & jnp.isfinite(cond)
-        return jnp.concatenate([qdd, jnp.stack([cond, ok.astype(qdd.dtype)])])
+        d = [jnp.min(v) for v in fold.barrier_values(tree.children, q)]
+        d_min = jnp.min(jnp.stack(d)) if d else jnp.asarray(jnp.inf, qdd.dtype)
+        return jnp.concatenate([qdd, jnp.stack([cond, ok.astype(qdd.dtype), d_min])])
 
     def run(leaves, q0, qd0, world, goal, dt):
         tree = template(leaves)
@@ -453,6 +462,20 @@ def reach(
     D = ReachDesign() if design is None else design
     if not isinstance(D, ReachDesign):
         raise DomainError(f"design must be a ReachDesign, got {type(D).__name__}")
+    if not isinstance(robot, SerialRobot):
+        raise DomainError(
+            f"robot must be a pbds.robots.SerialRobot (Panda(), UR5e(), from_urdf(...)), got "
+            f"{type(robot).__name__}"
+        )
+    if not isinstance(self_collision, (bool, np.bool_)):
+        raise DomainError(f"self_collision must be True or False, got {self_collision!r}")
+    for g in contact_groups if isinstance(contact_groups, (list, tuple)) else [contact_groups]:
+        names = (g,) if isinstance(g, str) else g
+        if not (isinstance(names, (list, tuple)) and all(isinstance(x, str) for x in names)):
+            raise DomainError(
+                "contact_groups must be a sequence of groups, each a link/body name or a "
+                f"sequence of names, got {contact_groups!r}"
+            )
     robot = interned(robot)
     world = _check_world(world, None)
     goal = as_goal(robot, goal)

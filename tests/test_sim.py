@@ -368,7 +368,9 @@ def test_mug_scenario_in_simulation(scenario: int) -> None:
         ideal = r["tracking"]["ideal_vs_control_rate"]
         print("ideal", {k: v for k, v in ideal.items() if k != "per_joint"})
         assert ideal["max_hand_before_switch"] < 1.7e-2 and ideal["final_hand"] < 1e-3
-        assert r["tracking"]["ideal_plant"]["max_hand_before_switch"] < 9e-3
+        # ideal plant vs the kinematic rollout: 6.0 mm with the previous spheres, 17.1 mm on
+        # the conservative ones (the same toggle discontinuity); 1.5x the larger
+        assert r["tracking"]["ideal_plant"]["max_hand_before_switch"] < 2.6e-2
     # Timing is recorded, not asserted (machine load); see the report for the figures.
     assert (
         r["timing"]["loop_median"] > 0 and r["timing"]["loop_worst"] >= r["timing"]["loop_median"]

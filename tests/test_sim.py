@@ -329,17 +329,17 @@ def _simulate(scenario: int, ideal: bool = False):
     [pytest.param(s, marks=() if s == 5 else pytest.mark.slow) for s in SCENARIOS],
 )
 def test_mug_scenario_in_simulation(scenario: int) -> None:
-    """Issue 8 acceptance in MuJoCo: grasp within 1 cm / 15 deg, no MuJoCo contact between
-    the robot and the table, boxes or mug, joint limits never reached, the realised joints
-    on the kinematic rollout."""
+    """Issue 8 acceptance in MuJoCo, at the scene's own targets (issue 18): grasp within
+    5 mm / 10 deg, no MuJoCo contact between the robot and the table, boxes or mug, joint
+    limits never reached, the realised joints on the kinematic rollout."""
     from pbds.demos.sim import format_table
 
     r = _simulate(scenario, ideal=scenario == 1)
     r["scenario"] = scenario
     print(format_table(r))
     f = r["final"]
-    assert f["rim_distance"] < 0.01
-    assert f["approach_deg"] < 15.0 and f["closing_deg"] < 15.0
+    assert f["rim_distance"] < 0.005
+    assert f["approach_deg"] < 10.0 and f["closing_deg"] < 10.0
     assert r["contacts"]["robot_obstacle"] == 0, r["contacts"]["first"]
     assert r["joint_limits"]["margin"] > 0 and r["joint_limits"]["mujoco_limit_active"] == 0
     assert r["success"]
@@ -361,12 +361,16 @@ def test_mug_scenario_in_simulation(scenario: int) -> None:
         # Friction off (ideal plant: qacc = qdd to round-off) against the RK4 rollout: the
         # difference is the integrator's (MuJoCo's semi-implicit Euler, first order, against
         # RK4 at the same 1 ms), measured 1.0 mm before the switch (3.75 mm with the previous
-        # weights), 0.02 mm at the end. The friction residual alone (model friction vs ideal
-        # plant): 2.5 mm (6.1 mm). Asserted at 1.5x the larger of the two versions.
+        # weights; 11.1 mm with the conservative finger spheres of issue 15, the ideal run
+        # switching 28 ms after the rollout: the discontinuity above), 0.02 mm at the end.
+        # The friction residual alone (model friction vs ideal plant): 2.5 mm (6.1 mm).
+        # Asserted at 1.5x the largest measured version.
         ideal = r["tracking"]["ideal_vs_control_rate"]
         print("ideal", {k: v for k, v in ideal.items() if k != "per_joint"})
-        assert ideal["max_hand_before_switch"] < 5.6e-3 and ideal["final_hand"] < 1e-3
-        assert r["tracking"]["ideal_plant"]["max_hand_before_switch"] < 9e-3
+        assert ideal["max_hand_before_switch"] < 1.7e-2 and ideal["final_hand"] < 1e-3
+        # ideal plant vs the kinematic rollout: 6.0 mm with the previous spheres, 17.1 mm on
+        # the conservative ones (the same toggle discontinuity); 1.5x the larger
+        assert r["tracking"]["ideal_plant"]["max_hand_before_switch"] < 2.6e-2
     # Timing is recorded, not asserted (machine load); see the report for the figures.
     assert (
         r["timing"]["loop_median"] > 0 and r["timing"]["loop_worst"] >= r["timing"]["loop_median"]

@@ -126,6 +126,16 @@ class JointLimits:
             *(f * self.numpy(k) for k in _RATES),
         )
 
+    @classmethod
+    def from_rates(cls, lower: Any, upper: Any, rates: Any) -> JointLimits | None:
+        """The limits of joints with position limits (n,) each and ``rates`` (n, 4):
+        velocity, acceleration, jerk, effort (as ``torque``) per joint (``JointSpec.rates``);
+        None when no rate is finite (nothing to limit) or ``rates`` is not one per joint."""
+        r = np.asarray(rates, dtype=np.float64).reshape(-1, 4)
+        if r.shape[0] != np.size(lower) or not np.isfinite(r).any():
+            return None
+        return cls(lower, upper, *r.T)
+
     def with_positions(self, lower: Any, upper: Any) -> JointLimits:
         """The same rate limits with other (validated) position limits (n,) each."""
         return JointLimits(lower, upper, *(self.numpy(k) for k in _RATES))

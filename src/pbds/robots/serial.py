@@ -32,36 +32,12 @@ import numpy as np
 from pbds._pytree import pytree, static
 from pbds._validate import float_array
 from pbds.errors import DomainError, NonFiniteError, ShapeError
+from pbds.robots.joints import JointSpec
 from pbds.robots.limits import JointLimits
 
 __all__ = ["JOINT_TYPES", "ForwardKinematics", "JointSpec", "SerialRobot"]
 
 JOINT_TYPES = ("revolute", "prismatic", "fixed")
-
-
-@dataclasses.dataclass(frozen=True)
-class JointSpec:
-    """One joint of a chain, as given to :meth:`SerialRobot.build`.
-
-    ``T_parent_joint`` (4, 4) is the joint frame in the parent link frame at zero displacement,
-    ``axis`` (3,) the motion axis in the joint frame, ``child`` the name of the child link.
-    ``lower``/``upper`` are ignored for fixed joints (use +-inf for continuous joints);
-    ``velocity``, ``acceleration``, ``jerk`` and ``effort`` are the joint's rated magnitudes
-    (a URDF gives ``<limit velocity= effort=>``; +inf: not given), the rates of
-    :attr:`SerialRobot.hardware_limits`.
-    """
-
-    name: str
-    type: str
-    T_parent_joint: Any
-    child: str
-    axis: Any = (0.0, 0.0, 1.0)
-    lower: float = -np.inf
-    upper: float = np.inf
-    velocity: float = np.inf
-    effort: float = np.inf
-    acceleration: float = np.inf
-    jerk: float = np.inf
 
 
 @pytree
@@ -123,23 +99,6 @@ Q_MAX = 1e6
 """Largest joint value accepted by the validated (eager) kinematics calls: an angle beyond
 1e6 rad has lost 10 of its 16 significant digits modulo 2 pi, and a displacement of 1e6 (m)
 is no configuration; larger values are reported as errors rather than turned into poses."""
-
-
-def _joint_rates(j: JointSpec) -> tuple[float, float, float, float]:
-    """(velocity, acceleration, jerk, effort) of a movable joint: numbers > 0 (+inf: none);
-    DomainError (NonFiniteError for NaN) otherwise."""
-    out = []
-    for what in ("velocity", "acceleration", "jerk", "effort"):
-        try:
-            v = float(getattr(j, what))
-        except (TypeError, ValueError) as exc:
-            raise DomainError(f"joint {j.name!r}: {what} must be a number") from exc
-        if np.isnan(v):
-            raise NonFiniteError(f"joint {j.name!r}: {what} is NaN")
-        if not v > 0:
-            raise DomainError(f"joint {j.name!r}: {what} must be > 0 (inf: none), got {v}")
-        out.append(v)
-    return out[0], out[1], out[2], out[3]
 
 
 def _validated_q_args(
@@ -258,7 +217,7 @@ class SerialRobot:
                 if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
                     raise DomainError(f"joint {j.name!r}: bad limits ({lo}, {hi})")
                 limits.append((lo, hi))
-                rates.append(_joint_rates(j))
+                rates.append(j.rates())
             link_names.append(j.child)
         if len(set(link_names)) != len(link_names):
             raise DomainError(f"link names must be unique, got {link_names}")
@@ -375,15 +334,10 @@ class SerialRobot:
 
     @property
     def hardware_limits(self) -> JointLimits | None:
-        """The joints' rated limits (:class:`pbds.robots.limits.JointLimits`: the position
-        limits and the rates of each joint's :class:`JointSpec`, ``effort`` as ``torque``; from
-        a URDF its ``<limit velocity= effort=>``, acceleration and jerk +inf), or None when no
-        joint gives a rate. :class:`pbds.robots.Panda` has the published ones."""
-        rates = np.asarray(self.rates, dtype=np.float64).reshape(-1, 4)
-        if rates.shape[0] != self.dof or not np.isfinite(rates).any():
-            return None
-        lo, hi = self.joint_limits
-        return JointLimits(lo, hi, *rates.T)
+        """The joints' rated limits (:meth:`JointLimits.from_rates` of the position limits and
+        each :class:`JointSpec`'s rates), None when no joint gives a rate; the Panda's are
+        the published ones."""
+        return JointLimits.from_rates(*self.joint_limits, self.rates)
 
     @property
     def sphere_link(self) -> np.ndarray:

@@ -97,7 +97,7 @@ class ReachDesign:
     with the acceleration box as bounds, where the limits give one). The speed tasks come on
     from ``speed_activation`` of their limit and ask for the deceleration ``speed_damping``
     times the speed (1/s; 0: none, Sec. IV-B's "high inertia": a joint cruising at its
-    barrier then overshoots its goal). False: the paper's policy exactly.
+    barrier then overshoots its goal). False: the policy without them.
     """
 
     joint_damping: float | tuple[float, ...] = 14.0

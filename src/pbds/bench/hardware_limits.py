@@ -2,7 +2,11 @@
 
 ``python -m pbds.bench.hardware_limits mug [--mujoco] [--scenarios 1,2,3,4,5]``: the five mug
 scenarios, kinematic rollout (and the MuJoCo loop at 1 kHz, the limits passed to it);
-``python -m pbds.bench.hardware_limits perturbed [--mujoco]``: the 32 perturbed mug runs of
+``python -m pbds.bench.hardware_limits cost [--reps N]``: the mug scene's compiled call with
+the limits on against off in one process (run it pinned: ``taskset -c 1``), its HLO instruction
+counts and per-call times (each call timed alone, the two interleaved, 60 states of scenario
+5's limited rollout); ``python -m pbds.bench.hardware_limits perturbed [--mujoco]``: the 32
+perturbed mug runs of
 ``pbds.bench.panda_robustness`` (seed 0, limits on; one vmapped kinematic rollout, then each
 run in MuJoCo); ``python -m pbds.bench.hardware_limits reach [--mujoco] [--problems DIR]``: the
 MotionBenchMaker problems (default ``tests/data/mbm``) with the reaching-scene builder
@@ -31,7 +35,14 @@ import numpy as np
 from pbds.errors import PBDSError
 from pbds.robots.limits import PANDA_LIMITS
 
-__all__ = ["ReachSimScene", "kinematic_ratios", "mug_rows", "perturbed_rows", "reach_rows"]
+__all__ = [
+    "ReachSimScene",
+    "cost_figures",
+    "kinematic_ratios",
+    "mug_rows",
+    "perturbed_rows",
+    "reach_rows",
+]
 
 LIM = PANDA_LIMITS
 
@@ -208,9 +219,54 @@ def reach_rows(problems: str | Path = "tests/data/mbm", mujoco: bool = False) ->
     return rows
 
 
+def cost_figures(reps: int = 16, states: int = 60) -> dict[str, Any]:
+    """Same-run cost of scenario 5's compiled call, limits off and on: HLO instructions, the
+    median per-call time [us] and three ratios (sum of each state's fastest call, median of
+    the per-call ratios, ratio of the medians)."""
+    import re
+    import time
+
+    import jax
+
+    from pbds.scenes import mug_grasp
+    from pbds.scenes.mug_tasks import MugDesign
+
+    scenes = {k: mug_grasp(5, design=MugDesign(hardware_limits=k == "on")) for k in ("off", "on")}
+    ref = scenes["on"]
+    traj = ref.rollout()
+    pick = set(np.linspace(0, len(traj) - 1, states).astype(int).tolist())
+    args, st = [], ref.initial_state
+    for k in range(len(traj)):
+        q, v, t = traj.x[k], traj.v[k], float(traj.t[k])
+        if k in pick:
+            args.append((jnp.asarray(q), jnp.asarray(v), jnp.asarray(t), st))
+        _, st = ref.acceleration(q, v, t, st)
+    out: dict[str, Any] = {}
+    for name, sc in scenes.items():
+        f = sc._core.accel
+        jax.block_until_ready(f(sc._mug, *args[0]))
+        text = f.lower(sc._mug, *args[0]).compile().as_text()
+        out[f"hlo_{name}"] = len(re.findall(r" [a-z][\w\-]*\(", text))
+    T: dict[str, list[float]] = {"off": [], "on": []}
+    for rep in range(reps):
+        for a in args:
+            for name in ("off", "on") if rep % 2 else ("on", "off"):
+                sc = scenes[name]
+                t0 = time.perf_counter()
+                jax.block_until_ready(sc._core.accel(sc._mug, *a))
+                T[name].append(time.perf_counter() - t0)
+    off, on = (1e6 * np.asarray(T[k]).reshape(reps, -1) for k in ("off", "on"))
+    out |= {"median_off_us": float(np.median(off)), "median_on_us": float(np.median(on))}
+    out["ratio_minima"] = float(on.min(axis=0).sum() / off.min(axis=0).sum())
+    out["ratio_per_call"] = float(np.median(on / off))
+    out["ratio_medians"] = out["median_on_us"] / out["median_off_us"]
+    return out
+
+
 def main(argv: Any = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m pbds.bench.hardware_limits")
-    ap.add_argument("what", choices=("mug", "perturbed", "reach"))
+    ap.add_argument("what", choices=("mug", "perturbed", "reach", "cost"))
+    ap.add_argument("--reps", type=int, default=16)
     ap.add_argument("--mujoco", action="store_true")
     ap.add_argument("--scenarios", default="1,2,3,4,5")
     ap.add_argument("--problems", default="tests/data/mbm")
@@ -219,6 +275,8 @@ def main(argv: Any = None) -> None:
         mug_rows([int(s) for s in a.scenarios.split(",")], a.mujoco)
     elif a.what == "perturbed":
         perturbed_rows(a.mujoco)
+    elif a.what == "cost":
+        print(cost_figures(a.reps))
     else:
         reach_rows(a.problems, a.mujoco)
 

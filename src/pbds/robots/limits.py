@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree
@@ -59,6 +58,8 @@ def _vector(value: Any, name: str, n: int | None) -> np.ndarray:
         raise ShapeError(f"JointLimits.{name} has {arr.size} entries for {n} joints")
     if np.any(np.isnan(arr)):
         raise NonFiniteError(f"JointLimits.{name} has NaN entries: {arr}")
+    arr = arr.copy()  # the limits own their (read-only) arrays
+    arr.setflags(write=False)
     return arr
 
 
@@ -96,14 +97,16 @@ class JointLimits:
         if np.any(hi <= lo):
             bad = np.flatnonzero(hi <= lo).tolist()
             raise DomainError(f"JointLimits: lower < upper fails at joints {bad}")
-        object.__setattr__(self, "lower", jnp.asarray(lo))
-        object.__setattr__(self, "upper", jnp.asarray(hi))
+        # NumPy leaves: building limits (PANDA_LIMITS at import) must not start JAX's runtime
+        # (pbds.realtime.pin_cpu has to run before it)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
         for name, value in zip(_RATES, (velocity, acceleration, jerk, torque), strict=True):
             v = _vector(value, name, n)
             if np.any(v <= 0):
                 bad = np.flatnonzero(v <= 0).tolist()
                 raise DomainError(f"JointLimits.{name} must be > 0 (inf: none), fails at {bad}")
-            object.__setattr__(self, name, jnp.asarray(v))
+            object.__setattr__(self, name, v)
 
     @property
     def dof(self) -> int:

@@ -24,7 +24,12 @@ EXPECTED = {
 }
 
 
-@pytest.mark.parametrize("name", list(EXPECTED))
+@pytest.mark.parametrize(
+    "name",
+    # the consistency demo's figures are computed in tests/test_baselines.py too (and its
+    # paper mode in tests/test_paper_mode.py): its CLI run is behind -m slow, for the budget
+    [pytest.param(n, marks=pytest.mark.slow) if n == "consistency" else n for n in EXPECTED],
+)
 def test_demo_writes_and_reports(name, tmp_path, capsys):
     assert main(["--no-progress", "demo", name, "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out

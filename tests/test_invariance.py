@@ -11,8 +11,11 @@ from pbds.manifolds import so3_exp
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)
 vec3 = st.tuples(unit, unit, unit).map(np.array)
+# 12 examples per property (25 before), for the 10-minute `make test` budget: the tests are
+# compile-bound (each new combination of tasks and forced charts is a new program), so the
+# examples beyond the first few combinations cost a compile each
 SETTINGS = settings(
-    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much]
+    max_examples=12, deadline=None, suppress_health_check=[HealthCheck.filter_too_much]
 )
 
 

@@ -262,7 +262,11 @@ def _random_state(M, rng):
     return R.reshape(9), (R @ hat(rng.normal(size=3))).reshape(9)
 
 
-@pytest.mark.parametrize("name", ["R2", "S2-robot", "S1", "SO3"])
+@pytest.mark.parametrize(
+    "name",
+    # R2 (flat: the least curved case of the other three) behind -m slow, for the budget
+    [pytest.param("R2", marks=pytest.mark.slow), "S2-robot", "S1", "SO3"],
+)
 def test_reduction_to_base_policy(name):
     M, ts = _scene(name)
     base = pbds.Policy(M, ts)

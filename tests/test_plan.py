@@ -126,11 +126,11 @@ def _scene(problems, judge, scenario, index):
 
 def test_validity_is_the_scene_models_clearance(controller, problems, judge):
     """c(q) with zero margins = the smallest distance of every constraint task of the
-    policy (ReachPolicy.clearances), state by state."""
+    policy (ReachPolicy.clearances), state by state (the compiled reference)."""
     from pbds.plan.validity import Validity
 
     _, _, world = _scene(problems, judge, "bookshelf_small", 1)
-    v = Validity(controller.policy, world, margin=0.0)
+    v = Validity(controller.policy, world, margin=0.0, host=False)
     lo, hi = controller.robot.joint_limits
     Q = np.random.default_rng(3).uniform(lo, hi, size=(12, 7))
     c = v.clearance(Q)
@@ -139,12 +139,40 @@ def test_validity_is_the_scene_models_clearance(controller, problems, judge):
     assert (c < 0).any() and (c > 0).any()  # the sample sees both sides
     assert v.valid(Q[int(np.argmax(c))]) and not v.valid(Q[int(np.argmin(c))])
     # the margin counts on the obstacle rows only, fully away from the query's endpoints
-    m = Validity(controller.policy, world, margin=0.01).clearance(Q)
+    m = Validity(controller.policy, world, margin=0.01, host=False).clearance(Q)
     assert np.all(m <= c + 1e-12) and np.all(m >= c - 0.01 - 1e-12)
     # a segment is valid when its samples are
     a, b = Q[int(np.argmax(c))], Q[int(np.argmin(c))]
     assert not v.motion(a, b)
     assert v.motion(a, a + 1e-3)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "index"), [("bookshelf_thin", 2), ("cage", 1), ("table_under_pick", 2)]
+)
+def test_host_clearance_agrees_with_the_compiled_tree(controller, problems, judge, scenario, index):
+    """The NumPy model (pbds.plan.host) = the compiled tree program below the cap, with the
+    margin ramp, its floors and the endpoint slack of a query; >= the cap elsewhere."""
+    import dataclasses
+
+    from pbds.plan.validity import Validity
+
+    p, _, world = _scene(problems, judge, scenario, index)
+    lo, hi = controller.robot.joint_limits
+    rng = np.random.default_rng(index)
+    goal = np.clip(p.q_goal, lo, hi)
+    near = np.clip(goal + 0.05 * rng.normal(size=(40, 7)), lo, hi)
+    Q = np.concatenate([rng.uniform(lo, hi, size=(40, 7)), near, [p.q_start, goal]])
+    host = Validity(controller.policy, world, margin=0.01).for_query(p.q_start, goal)
+    ref = dataclasses.replace(host, host=False)
+    a, b = host.clearance(Q), ref.clearance(Q)
+    cap = host.model().cap
+    np.testing.assert_allclose(np.minimum(a, cap), np.minimum(b, cap), atol=1e-12)
+    assert np.all(a[b >= cap] >= cap - 1e-12)
+    assert (b < 0).any() and (b > 0).any()
+    # the endpoints are valid (the floors keep half their own clearance or the slack)
+    assert host.valid(p.q_start) and host.valid(goal)
+    np.testing.assert_array_equal(host.motion(near[0], near[1]), ref.motion(near[0], near[1]))
 
 
 @pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])

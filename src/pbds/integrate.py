@@ -56,6 +56,7 @@ __all__ = [
     "check_output_size",
     "error_norm",
     "fixed_step",
+    "interval",
     "keep",
     "rk_step",
     "sample_count",
@@ -252,6 +253,61 @@ def error_norm(err: Any, y0: Any, y1: Any, rtol: float, atol: float) -> Array:
         y1,
     )
     return jnp.max(jnp.stack(jax.tree.leaves(ratios)))
+
+
+def interval(
+    tableau: Tableau,
+    f: Callable[[Array, Any], tuple[Any, Any]],
+    t: Any,
+    y: Any,
+    dt: Any,
+    h: Any,
+    *,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_steps: int = 4000,
+) -> tuple[Any, Array, Array]:
+    """Integrate ``y' = f(t, y)`` (``f -> (dy, aux)``) over [t, t + dt] with error-controlled
+    steps of an embedded ``tableau`` (e.g. :data:`DP5`), starting with step ``h``: a step is
+    accepted when finite with :func:`error_norm` <= 1, the next is ``h clip(0.9 e^(-1 /
+    (error_order + 1)), 0.2, 5)`` (0.25 after a non-finite one), the last truncated at t + dt.
+    Returns (y(t + dt), the step to start the next interval with, ok); ``ok`` is False (and
+    y NaN) when ``max_steps`` attempts did not reach t + dt. Trace-safe (one
+    ``lax.while_loop``); the stages in a ``lax.scan``."""
+    if tableau.e is None:
+        raise DomainError("interval needs an embedded method (a tableau with error weights)")
+    t = jnp.asarray(t, jnp.float64)
+    dt = jnp.asarray(dt, jnp.float64)
+    power = -1.0 / (tableau.error_order + 1)
+
+    def body(c):
+        tl, y, h, k, _ = c
+        rest = dt - tl
+        hh = jnp.minimum(h, rest)
+        st = rk_step(tableau, f, t + tl, y, hh, scan_stages=True)
+        en = error_norm(st.error, y, st.y, rtol, atol)
+        finite = jnp.isfinite(en) & jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves(st.y)])
+        )
+        ok = finite & (en <= 1.0)
+        fac = jnp.where(en > 0, 0.9 * jnp.where(finite, en, 1.0) ** power, 5.0)
+        fac = jnp.where(finite, jnp.clip(fac, 0.2, 5.0), 0.25)
+        y = jax.tree.map(lambda a, b: jnp.where(ok, a, b), st.y, y)
+        tl = jnp.where(ok, jnp.where(hh >= rest, dt, tl + hh), tl)
+        # keep the step the error allows (not the truncated last one) for the next interval
+        h_next = jnp.where(ok & (hh >= rest) & (fac >= 1.0), jnp.maximum(h, hh * fac), hh * fac)
+        return tl, y, jnp.minimum(h_next, dt), k + 1, tl >= dt
+
+    def more(c):
+        return ~c[4] & (c[3] < max_steps)
+
+    zero = jnp.zeros((), jnp.float64)
+    h0 = jnp.minimum(jnp.asarray(h, jnp.float64), dt)
+    _, y1, h1, _, done = jax.lax.while_loop(
+        more, body, (zero, y, h0, jnp.zeros((), jnp.int32), jnp.asarray(False))
+    )
+    y1 = jax.tree.map(lambda a: jnp.where(done, a, jnp.nan), y1)
+    return y1, h1, done
 
 
 def keep(t: Array, y: Any, s: Any) -> tuple[Any, Any]:

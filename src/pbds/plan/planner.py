@@ -3,8 +3,10 @@ configurations within the robot's joint limits, motions checked by
 :class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of edge samples
 per compiled call; a state is checked with the segment that reaches it, its end sample), the
 path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
-checked again at the validity's resolution. Attempts relax the margin: the first keeps
-``margin``, the later ones none (the sphere model itself is conservative).
+checked again at the validity's resolution. Attempts relax the margin and get more time:
+attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
+conservative) for ``time_limit 2^k`` seconds, so an easy query gets a path with room for the
+policy's barriers at once and a goal deep in a pocket still gets one.
 
 OMPL is the optional extra ``pip install 'pbds[plan]'`` (the ``ompl`` wheel on PyPI); it is
 imported on the first plan, and :class:`pbds.MissingDependencyError` names that line when it
@@ -49,17 +51,17 @@ def require_ompl() -> tuple[Any, Any, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
-    """RRT-Connect settings: ``time_limit`` (s) of one attempt and ``attempts`` attempts (the
-    later ones without margin),
+    """RRT-Connect settings: ``time_limit`` (s) of the first attempt and ``attempts``
+    attempts (module docstring: margins relaxed, times doubled),
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
 
-    time_limit: float = 3.0
-    attempts: int = 2
+    time_limit: float = 1.5
+    attempts: int = 3
     range: float = 1.0
     simplify: float = 0.5
-    margin: float = 0.01
+    margin: float = 0.015
     ramp: float = 0.3
     resolution: float = 0.03
 
@@ -138,25 +140,27 @@ def plan(
     if v.motion(a, b):
         path = np.stack([a, b])
         return Plan(path, "trivial", time.perf_counter() - t0, v.states, float(v.path(path).min()))
-    path = None
-    for k in range(int(S.attempts)):
-        if k:  # relax: no margin (the conservative sphere model alone)
-            v = dataclasses.replace(v, margin=0.0).for_query(a, b)
-        path = _rrt_connect(v, a, b, S)
+    path, K, checked = None, int(S.attempts), v.states
+    for k in range(K):
+        if k:  # relax the margin (the last attempt: the conservative sphere model alone)
+            m = S.margin * (1.0 - k / (K - 1))
+            checked += v.states
+            v = dataclasses.replace(v, margin=m).for_query(a, b)
+        path = _rrt_connect(v, a, b, S, S.time_limit * 2.0**k)
         if path is not None:
             break
     if path is None:
-        return Plan(None, "failed", time.perf_counter() - t0, v.states)
+        return Plan(None, "failed", time.perf_counter() - t0, checked + v.states)
     c = v.path(path)
     if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
         path = _repair(v, path)
         c = v.path(path) if path is not None else np.array([np.nan])
     status = "exact" if path is not None else "failed"
-    return Plan(path, status, time.perf_counter() - t0, v.states, float(np.min(c)))
+    return Plan(path, status, time.perf_counter() - t0, checked + v.states, float(np.min(c)))
 
 
-def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings):
-    """One RRT-Connect query a -> b (``S.time_limit``), simplified: waypoints (P, n) or None."""
+def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, seconds: float):
+    """One RRT-Connect query a -> b within ``seconds``, simplified: waypoints (P, n) or None."""
     ob, og, _ = require_ompl()
     n = len(a)
     lo, hi = (np.asarray(x, np.float64) for x in v.policy.robot.joint_limits)
@@ -179,7 +183,7 @@ def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings):
     planner = og.RRTConnect(si)
     planner.setRange(float(S.range))
     ss.setPlanner(planner)
-    ss.solve(float(S.time_limit))
+    ss.solve(float(seconds))
     if not ss.haveExactSolutionPath():
         return None
     if S.simplify > 0:

@@ -42,6 +42,7 @@ from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError, NonFiniteError
 from pbds.plan.path import JointPath
 from pbds.plan.planner import Plan, PlannerSettings, plan
+from pbds.plan.relief import relieved
 from pbds.plan.validity import Validity
 from pbds.scenes.reach import ReachPolicy, _accelerate, fill
 from pbds.scenes.reach_tasks import JointGoal
@@ -58,8 +59,11 @@ class TrackSettings:
     (rad of arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
     also needs the arm at rest (``|qd|_inf < rest_speed``, rad/s) away from the goal
     (``|q - q_goal|_inf > goal_tolerance``, rad); ``max_replans``, ``capacity`` the
-    waypoints of a compiled path; ``substeps`` RK4 steps per period (a fast obstacle's
-    barrier is stiff: 4 keep a 0.5 m/s ball at dt = 0.01 s stable)."""
+    waypoints of a compiled path; ``substeps`` RK4 steps per period; ``adaptive``: instead,
+    per period, Dormand-Prince 5(4) steps with error control (``integrate.interval``, rtol
+    1e-6): a moving obstacle's barrier is stiff without bound (module docstring);
+    ``relief`` (m): the world objects the start or goal come closer to than this in the
+    sphere model are shrunk until they do not (:func:`pbds.plan.relief.relieved`; 0: off)."""
 
     lookahead: float = 0.4
     window: float = 1.0
@@ -71,6 +75,8 @@ class TrackSettings:
     max_replans: int = 4
     capacity: int = 64
     substeps: int = 1
+    adaptive: bool = False
+    relief: float = 0.005
 
     def __post_init__(self) -> None:
         for name in (
@@ -85,6 +91,8 @@ class TrackSettings:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise DomainError(f"TrackSettings.{name} must be finite and > 0, got {v}")
+        if not (np.isfinite(self.relief) and self.relief >= 0):
+            raise DomainError(f"TrackSettings.relief must be finite and >= 0, got {self.relief}")
         if int(self.max_replans) < 0 or int(self.capacity) < 2:
             raise DomainError("TrackSettings needs max_replans >= 0 and capacity >= 2")
 
@@ -114,11 +122,13 @@ class Execution:
         return float(np.sum(np.linalg.norm(np.diff(self.q, axis=0), axis=1)))
 
 
-def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float, substeps: int):
+def _chunk_program(
+    policy: ReachPolicy, n: int, lookahead: float, window: float, substeps: int, adaptive: bool
+):
     """The compiled ``(q, qd, sigma, t0, world, path, dt) -> ((q, qd, sigma), (q_k, qd_k,
     sigma_k))`` of n periods (module docstring), kept on the policy."""
     calls = policy.__dict__.setdefault("_calls", {})
-    key = ("track", n, float(lookahead), float(window), int(substeps))
+    key = ("track", n, float(lookahead), float(window), int(substeps), bool(adaptive))
     if key in calls:
         return calls[key]
 
@@ -138,6 +148,21 @@ def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float,
             return (y[0], y[1], s[0])
 
         s0 = (sigma0, path.point(sigma0))
+        if adaptive:
+
+            def period(carry, k):
+                y, s, h = carry
+                t = k * dt
+                y, s = update(t, y, s)
+                out = observe(t, y, s, ())
+                y, h, _ = integrate.interval(
+                    integrate.DP5, lambda ti, yi: field(ti, yi, s), t, y, dt, h
+                )
+                return (y, s, h), out
+
+            init = ((q0, qd0), s0, jnp.asarray(dt, jnp.float64))
+            (y, s, _), outs = jax.lax.scan(period, init, jnp.arange(n))
+            return (y[0], y[1], s[0]), outs
         (y, s), outs = integrate.fixed_step(
             integrate.RK4,
             field,
@@ -209,6 +234,8 @@ class PlanGuided:
         ):
             raise NonFiniteError(f"q0 and qd0 must be finite ({n},) vectors")
         self.policy.check_start(q, world)
+        if S.relief > 0:
+            world, _ = relieved(self.policy, world, np.stack([q, q_goal]), S.relief)
         t_plan = time.perf_counter()
         first = first_plan or self.plan(q, world, q_goal)
         planning = time.perf_counter() - t_plan
@@ -217,7 +244,7 @@ class PlanGuided:
         path = JointPath.of(waypoints, S.capacity)
         m = max(round(S.chunk / dt), 1)
         total = max(round(duration / dt), 1)
-        program = _chunk_program(self.policy, m, S.lookahead, S.window, S.substeps)
+        program = _chunk_program(self.policy, m, S.lookahead, S.window, S.substeps, S.adaptive)
         stall = max(round(S.stall_time / S.chunk), 1)
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []

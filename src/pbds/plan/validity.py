@@ -10,26 +10,35 @@ with ``d_obstacle`` the robot-sphere-vs-slot distances of every ``arm_vs_<kind>`
 (masked rows and allowed contacts report ``INACTIVE_DISTANCE``), ``d_self`` the
 self-collision pairs and ``d_limit`` the distances to the widened joint limits: exactly the
 barrier tasks' values (``pbds.fold.barrier_values``) of the tree the policy executes, so the
-planner and the policy agree on what is free. The obstacle margin ramps to zero at the
-planning query's endpoints::
+planner and the policy agree on what is free. The obstacle margin ramps down towards the
+planning query's endpoints q_e, to a floor ``f_e = clip(keep c_0(q_e), 0, margin)`` (c_0 the
+clearance without margin, ``keep`` = 1/2)::
 
-    m(q) = margin * min(1, min(|q - q_a|, |q - q_b|) / ramp)
+    m(q) = min(margin, min_e f_e + margin |q - q_e| / ramp)
 
 so a start or goal that touches an obstacle within the margin (a grasp in a shelf) stays
-valid while the rest of the path keeps ``margin`` away. An endpoint that the sphere model
+valid while the path keeps ``margin`` away from the obstacles except near it, and half the
+endpoint's own clearance even there: the policy's barriers hold the arm a few mm off any
+surface (their metric grows as ``exp((L / x)^2)``), so a path that grazes the obstacles on
+the way into a goal pocket is one it cannot follow. An endpoint that the sphere model
 itself puts inside a constraint (a goal the conservative spheres overlap by a few mm) gets a
 slack ``s_e = max(0, -c(q_e)) + 1e-4`` added within ``ramp`` of it,
 ``s_e max(0, 1 - |q - q_e| / ramp)``: the plan may end there (the policy's barriers then stop
 the arm at the boundary, as close as its model allows). :class:`Validity` evaluates c on a
-batch (B, n) in one compiled call (one program per policy structure and batch size, shared by
-every world of the capacity); :meth:`Validity.motion` checks a straight joint-space segment at
-a joint resolution ``resolution`` (rad, max norm) in batches of ``batch`` samples.
+batch (B, n): by default on the host (:class:`pbds.plan.host.HostClearance`: NumPy kinematics
+and distances with a broad phase, values at or above its cap reported as the cap; ~10x the
+compiled call's states per second on the MotionBenchMaker scenes), or (``host=False``, the
+reference) in one compiled call of the policy's own tree (one program per policy structure and
+batch size, shared by every world of the capacity). :meth:`Validity.motion` checks a straight
+joint-space segment at a joint resolution ``resolution`` (rad, max norm) in batches of
+``batch`` samples.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 from typing import Any
 
 import jax
@@ -39,10 +48,11 @@ import numpy as np
 from pbds import fold
 from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError
+from pbds.plan.host import HostClearance
 from pbds.scenes.reach import ReachPolicy, fill
 from pbds.world import World
 
-__all__ = ["Validity", "clearances"]
+__all__ = ["Validity", "clearances", "ramped"]
 
 Array = jax.Array
 
@@ -56,20 +66,21 @@ def clearances(
     Q: Array,
     world: World,
     ends: Array,
+    floor: Array,
     slack: Array,
     margin: Array,
     ramp: Array,
     self_margin: Array,
 ) -> Array:
     """c(q) (B,) of the module docstring for the configurations ``Q`` (B, n) (trace-safe);
-    ``ends`` (2, n) the query's endpoints of the margin ramp, ``slack`` (2,) theirs."""
+    ``ends`` (2, n) the query's endpoints of the margin ramp, ``floor`` and ``slack`` (2,)
+    theirs."""
     tree = fill(policy.template, world, policy.goal)
     names = _barrier_names(policy)
 
     def one(q):
-        de = jnp.sqrt(jnp.sum((q[None] - ends) ** 2, axis=1))
-        m = margin * jnp.minimum(1.0, jnp.min(de) / ramp)
-        relief = jnp.sum(slack * jnp.maximum(0.0, 1.0 - de / ramp))
+        m, relief = ramped(jnp, q[None], ends, floor, slack, margin, ramp)
+        m, relief = m[0], relief[0]
         out = []
         for name, v in zip(names, fold.barrier_values(tree.children, q), strict=True):
             v = jnp.min(jnp.reshape(v, -1))
@@ -83,8 +94,17 @@ def clearances(
     return jax.vmap(one)(Q)
 
 
+def ramped(xp: Any, Q: Any, ends: Any, floor: Any, slack: Any, margin: Any, ramp: Any):
+    """(m(q), relief(q)) (B,) of the module docstring for Q (B, n), in ``xp`` (numpy or
+    jax.numpy)."""
+    de = xp.sqrt(xp.sum((Q[:, None] - ends[None]) ** 2, -1))  # (B, 2)
+    m = xp.minimum(margin, xp.min(floor[None] + margin * de / ramp, 1))
+    relief = xp.sum(slack[None] * xp.maximum(0.0, 1.0 - de / ramp), 1)
+    return m, relief
+
+
 def _program(policy: ReachPolicy):
-    """The compiled ``(Q, world, ends, slack, margin, ramp, self_margin) -> c`` with this
+    """The compiled ``(Q, world, ends, floor, slack, margin, ramp, self_margin) -> c`` with this
     policy's template bound (its arrays constants: no pytree to flatten per call), kept on
     the policy (one compile per policy and batch size)."""
     calls = policy.__dict__.setdefault("_calls", {})
@@ -102,8 +122,8 @@ class Validity:
     ``margin`` (m) and ``ramp`` (rad): the obstacle margin and its ramp at ``ends`` (set per
     query with :meth:`for_query`); ``self_margin`` (m) on the self-collision pairs;
     ``resolution`` (rad): the largest joint step between checked samples of a segment;
-    ``batch``: samples per compiled call. ``calls`` counts compiled calls, ``states`` the
-    states checked.
+    ``batch``: samples per call, ``first`` those of a segment's first call; ``host``: evaluate on the host (module docstring), else
+    with the compiled tree program. ``calls`` counts calls, ``states`` the states checked.
     """
 
     policy: ReachPolicy
@@ -113,10 +133,14 @@ class Validity:
     self_margin: float = 0.0
     resolution: float = 0.03
     batch: int = 32
+    first: int = 6
     ends: np.ndarray | None = None
+    floor: np.ndarray | None = None
     slack: np.ndarray | None = None
+    host: bool = True
     calls: int = 0
     states: int = 0
+    _model: tuple[World, HostClearance] | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, ReachPolicy):
@@ -133,6 +157,8 @@ class Validity:
             self.ends = np.full((2, n), 1e3)
         if self.slack is None:
             self.slack = np.zeros(2)
+        if self.floor is None:
+            self.floor = np.zeros(2)
 
     @property
     def dim(self) -> int:
@@ -143,14 +169,29 @@ class Validity:
         the endpoints' slack (module docstring)."""
         ends = np.stack([np.asarray(q_a, np.float64), np.asarray(q_b, np.float64)])
         w = self.world if world is None else world
-        out = dataclasses.replace(self, world=w, ends=ends, slack=np.zeros(2), calls=0, states=0)
-        c = out.clearance(ends)
+        out = dataclasses.replace(
+            self, world=w, ends=ends, floor=np.zeros(2), slack=np.zeros(2), calls=0, states=0
+        )
+        c = out.clearance(ends)  # m = 0 at the ends
         out.slack = np.maximum(0.0, -c) + np.where(c <= 0, 1e-4, 0.0)
+        out.floor = np.clip(0.5 * c, 0.0, self.margin)
         return out
 
+    def model(self) -> HostClearance:
+        """The host model of this checker's world (built once per world)."""
+        if self._model is None or self._model[0] is not self.world:
+            self._model = (self.world, HostClearance.of(self.policy, self.world))
+        return self._model[1]
+
     def clearance(self, Q: Any) -> np.ndarray:
-        """c(q) (B,) for configurations Q (B, n) or (n,) -> (1,); in padded batches."""
+        """c(q) (B,) for configurations Q (B, n) or (n,) -> (1,); on the host, or in padded
+        batches of the compiled program (``host=False``)."""
         Q = np.atleast_2d(np.asarray(Q, np.float64))
+        if self.host:
+            m, relief = ramped(np, Q, self.ends, self.floor, self.slack, self.margin, self.ramp)
+            self.calls += 1
+            self.states += len(Q)
+            return self.model().clearance(Q, m, self.self_margin) + relief
         out = []
         for k in range(0, len(Q), self.batch):
             chunk = Q[k : k + self.batch]
@@ -160,6 +201,7 @@ class Validity:
                 pad,
                 self.world,
                 self.ends,
+                self.floor,
                 self.slack,
                 float(self.margin),
                 float(self.ramp),
@@ -184,12 +226,13 @@ class Validity:
     def motion(self, q_a: Any, q_b: Any) -> bool:
         """True when every sample of the segment q_a -> q_b, both ends included, is valid
         (OMPL's trees check a new state through the segment that reaches it, from either end);
-        checked a batch at a time in a coarse-to-fine order,
-        stopping at the first invalid batch."""
+        checked in a coarse-to-fine order, ``first`` samples, then a batch at a time,
+        stopping at the first invalid batch (most rejected segments stop at the first)."""
         S = self.segment(q_a, q_b)
         order = np.argsort(_van_der_corput(len(S)), kind="stable")
-        for k in range(0, len(S), self.batch):
-            if not np.all(self.clearance(S[order[k : k + self.batch]]) > 0):
+        cuts = [0, *range(min(self.first, len(S)), len(S), self.batch), len(S)]
+        for a, b in itertools.pairwise(cuts):
+            if b > a and not np.all(self.clearance(S[order[a:b]]) > 0):
                 return False
         return True
 

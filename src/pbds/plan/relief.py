@@ -10,14 +10,15 @@ surface, short of the goal.
 :func:`relieved` shrinks each world object that a required configuration q_r (start, goal)
 comes closer to than ``keep``: with ``d_k = min_{r, s} d(q_r)_{s,k}`` (every robot sphere s
 against slot k, the policy's own distances) the object shrinks by ``delta_k = keep - d_k``
-where positive: a sphere's radius, a box's half extents, a cylinder's or capsule's radius and
-half length each by ``delta_k`` (each keeping at least the fraction ``least`` of its size), a half-space's
-plane moved by ``delta_k`` along its normal. Shrinking every half extent of a box by delta
-moves its surface inwards by at least delta everywhere, so those configurations then keep
-``keep`` (unless a size hits its least fraction). Only what the configurations themselves contradict is relieved:
-the objects they stay clear of are untouched, and the meshes (the judge) still decide what
-a collision is. Self-collision pairs are part of the robot, not of the world: an endpoint
-inside them is the validity's slack (:mod:`pbds.plan.validity`).
+where positive: a sphere's radius, a box's half extents, a cylinder's or capsule's radius
+and half length each by ``delta_k`` (each keeping at least the fraction ``least`` of its
+size), a half-space's plane moved by ``delta_k`` along its normal. Shrinking every half
+extent of a box by delta moves its surface inwards by at least delta everywhere, so those
+configurations then keep ``keep`` (unless a size hits its least fraction). Only what the
+configurations themselves contradict is relieved: the objects they stay clear of are
+untouched, and the meshes (the judge) still decide what a collision is. Self-collision
+pairs are part of the robot, not of the world: an endpoint inside them is the validity's
+slack (:mod:`pbds.plan.validity`).
 """
 
 from __future__ import annotations

@@ -122,8 +122,9 @@ class Validity:
     ``margin`` (m) and ``ramp`` (rad): the obstacle margin and its ramp at ``ends`` (set per
     query with :meth:`for_query`); ``self_margin`` (m) on the self-collision pairs;
     ``resolution`` (rad): the largest joint step between checked samples of a segment;
-    ``batch``: samples per call, ``first`` those of a segment's first call; ``host``: evaluate on the host (module docstring), else
-    with the compiled tree program. ``calls`` counts calls, ``states`` the states checked.
+    ``batch``: samples per call, ``first`` those of a segment's first call; ``host``:
+    evaluate on the host (module docstring), else with the compiled tree program. ``calls``
+    counts calls, ``states`` the states checked.
     """
 
     policy: ReachPolicy

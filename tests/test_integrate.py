@@ -214,3 +214,26 @@ def test_fig5a_still_agrees_across_charts():
     a = pbds.rollout(policy, START_5A, v0_5a(), 3.0, 0.01, charts="north")
     b = pbds.rollout(policy, START_5A, v0_5a(), 3.0, 0.01, charts="switch")
     np.testing.assert_allclose(a.x, b.x, atol=1e-6)
+
+
+def test_interval_resolves_a_stiff_decay_with_error_control():
+    """y' = -lam (y - 1) over one interval far beyond RK4's stable step: the adaptive steps
+    reach the exact solution; too few attempts give NaN and ok False."""
+    from pbds import integrate
+
+    lam = 3000.0
+
+    def f(t, y):
+        return -lam * (y - 1.0), ()
+
+    run = jax.jit(
+        lambda y0, m: integrate.interval(integrate.DP5, f, 0.0, y0, 0.01, 0.01, max_steps=m),
+        static_argnums=1,
+    )
+    y, h, ok = run(jnp.asarray(0.0), 4000)
+    assert bool(ok) and float(h) > 0
+    assert float(y) == pytest.approx(1.0 - np.exp(-lam * 0.01), abs=1e-6)
+    y, _, ok = run(jnp.asarray(0.0), 3)
+    assert not bool(ok) and np.isnan(float(y))
+    with pytest.raises(pbds.DomainError, match="embedded"):
+        integrate.interval(integrate.RK4, f, 0.0, jnp.asarray(0.0), 0.01, 0.01)

@@ -175,6 +175,33 @@ def test_host_clearance_agrees_with_the_compiled_tree(controller, problems, judg
     np.testing.assert_array_equal(host.motion(near[0], near[1]), ref.motion(near[0], near[1]))
 
 
+def test_relief_shrinks_only_the_objects_a_required_configuration_contradicts(controller):
+    """A box the configuration's spheres penetrate shrinks until every sphere keeps
+    ``keep``; a box it stays clear of is untouched; bad arguments are DomainErrors."""
+    from pbds.bench.mbm.reach_controller import CAPACITY
+    from pbds.plan.relief import relieved
+    from pbds.world import World
+
+    policy = controller.policy
+    q = controller._mid
+    centres = np.asarray(controller.robot.collision_spheres(q)[0])
+    c = centres[np.argmax(centres[:, 0])]  # the outermost sphere along x
+    world = World.empty(CAPACITY)  # a box whose face is 1 cm beyond that sphere's centre
+    world = world.with_box(0, (0.2, 0.2, 0.2), c + np.array([0.21, 0.0, 0.0]), np.eye(3))
+    world = world.with_box(1, (0.05, 0.05, 0.05), (0.0, 2.0, 0.5), np.eye(3))
+    before = policy.clearances(q, world)["arm_vs_box"].min(0)
+    assert before[0] < 0 < 0.005 < before[1]
+    out, delta = relieved(policy, world, q[None], keep=0.005)
+    after = policy.clearances(q, out)["arm_vs_box"].min(0)
+    assert after[0] >= 0.005 - 1e-9 and after[1] == before[1]
+    assert delta["box"][0] == pytest.approx(0.005 - before[0]) and delta["box"][1] == 0
+    np.testing.assert_array_equal(np.asarray(out.boxes.size)[1], np.asarray(world.boxes.size)[1])
+    with pytest.raises(pbds.DomainError):
+        relieved(policy, world, q[None], keep=-1.0)
+    with pytest.raises(pbds.DomainError):
+        relieved(policy, world, q[None], least=0.0)
+
+
 @pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])
 def test_planned_and_executed_without_collision(controller, problems, judge, scenario, index):
     from pbds.bench.mbm.run import Settings, evaluate

@@ -6,7 +6,13 @@ goal that swings the arm across the front (joint 1 from -1.1 to 1.1 rad) and one
 Per seeded motion: radius ``r ~ U(0.05, 0.1)`` m, speed ``v ~ U(0.2, 0.5)`` m/s, a horizontal
 direction at a random angle to the hand's path; the ball is placed so that it reaches the
 hand's position at the path's middle (progress L / 2 of a nominal run without it) at the time
-the hand gets there, and moves on at constant velocity (``World.v_world_obj``). The plan is
+the hand gets there, and moves on at constant velocity (``World.v_world_obj``). Its line must
+pass the robot's base axis at least ``BASE_CLEARANCE`` + r away (headings drawn again until
+it does): a ball aimed at the base column hits the shoulder, whose spheres no joint can move
+away from it (a sphere on joint 1's axis has no lever arm; near it the speed needed to
+escape grows as 1 / lever: 8 rad/s measured before the run went non-finite, in 3 of the 20
+motions of seed 0 drawn without this rule). That is a collision no controller can avoid,
+not a crossing of the path. The plan is
 made before the ball appears (the nominal plan), so only the policy's barriers (and a replan
 when the ball invalidates the path) can avoid it.
 
@@ -26,19 +32,34 @@ import numpy as np
 
 from pbds.world import Capacity, World
 
-__all__ = ["Q_GOAL", "Q_START", "motions", "run"]
+__all__ = ["BASE_CLEARANCE", "Q_GOAL", "Q_START", "motions", "run"]
+
+BASE_CLEARANCE = 0.25
+"""The smallest distance (m, plus the ball's radius) between a ball's line and the base's
+vertical axis."""
 
 Q_START = np.array([-1.1, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785])
 Q_GOAL = np.array([1.1, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785])
 
 
-def motions(n: int, seed: int = 0) -> list[tuple[float, float, float]]:
-    """n seeded (radius m, speed m/s, heading rad relative to the hand's path) triples."""
+def motions(n: int, seed: int = 0, admissible: Any = None) -> list[tuple[float, float, float]]:
+    """n seeded (radius m, speed m/s, heading rad relative to the hand's path) triples; a
+    heading for which ``admissible(radius, heading)`` is False is drawn again."""
     rng = np.random.default_rng(seed)
-    return [
-        (float(rng.uniform(0.05, 0.1)), float(rng.uniform(0.2, 0.5)), float(rng.uniform(0.4, 2.7)))
-        for _ in range(n)
-    ]
+    out = []
+    for _ in range(n):
+        r, v = float(rng.uniform(0.05, 0.1)), float(rng.uniform(0.2, 0.5))
+        heading = float(rng.uniform(0.4, 2.7))
+        while admissible is not None and not admissible(r, heading):
+            heading = float(rng.uniform(0.4, 2.7))
+        out.append((r, v, heading))
+    return out
+
+
+def _direction(along: np.ndarray, heading: float) -> np.ndarray:
+    """The horizontal unit direction at ``heading`` (rad) from ``along``."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.array([c * along[0] - s * along[1], s * along[0] + c * along[1], 0.0])
 
 
 def _world(ball: tuple[Any, Any, float] | None) -> World:
@@ -73,10 +94,14 @@ def run(n: int = 20, seed: int = 0, duration: float = 8.0, dt: float = 0.01) -> 
     along = p_next - p_mid
     along[2] = 0.0
     along /= np.linalg.norm(along)
+
+    def admissible(r: float, heading: float) -> bool:  # the line's distance to the base axis
+        d = _direction(along, heading)
+        return abs(p_mid[0] * d[1] - p_mid[1] * d[0]) >= BASE_CLEARANCE + r
+
     records = []
-    for r, speed, heading in motions(n, seed):
-        c, s = np.cos(heading), np.sin(heading)
-        d = np.array([c * along[0] - s * along[1], s * along[0] + c * along[1], 0.0])
+    for r, speed, heading in motions(n, seed, admissible):
+        d = _direction(along, heading)
         v = speed * d
         p0 = p_mid - v * t_mid
         world = _world((p0, v, r))

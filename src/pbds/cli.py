@@ -310,7 +310,7 @@ def _bench_mbm(args: argparse.Namespace, t0: float) -> int:
 
     scenarios = _mbm_list(args.scenarios, SCENARIOS, "--scenarios")
     first, last = _mbm_requests(args.requests, args.quick)
-    choices = (*MBM_BASELINES, "pbds") if args.plan else MBM_BASELINES
+    choices = (*MBM_BASELINES, "pbds", "rmpflow-plan") if args.plan else MBM_BASELINES
     baselines = _mbm_list(args.baselines, choices, "--baselines") or []
     if args.plan and importlib.util.find_spec("ompl") is None:
         raise CLIError("pbds bench mbm --plan needs OMPL (pip install 'pbds[plan]')")
@@ -457,7 +457,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         default=None,
         help="mbm: plan with OMPL (RRT-Connect) and track the plan with the reach policy "
-        "(pbds.plan; --baselines may then add pbds, the reactive policy)",
+        "(pbds.plan; --baselines may then add pbds, the reactive policy, and rmpflow-plan, "
+        "RMPflow on the same tasks guided by the same planner)",
     )
     b.set_defaults(func=cmd_bench)
     return p

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import integrate
+from pbds.baselines.rmpflow import RMPflow
 from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError, NonFiniteError
 from pbds.plan.path import JointPath
@@ -123,12 +124,19 @@ class Execution:
 
 
 def _chunk_program(
-    policy: ReachPolicy, n: int, lookahead: float, window: float, substeps: int, adaptive: bool
+    policy: ReachPolicy,
+    n: int,
+    lookahead: float,
+    window: float,
+    substeps: int,
+    adaptive: bool,
+    framework: str = "pbds",
 ):
     """The compiled ``(q, qd, sigma, t0, world, path, dt) -> ((q, qd, sigma), (q_k, qd_k,
-    sigma_k))`` of n periods (module docstring), kept on the policy."""
+    sigma_k))`` of n periods (module docstring), kept on the policy; ``framework``
+    ``"rmpflow"`` resolves the same tasks with ``pbds.baselines.RMPflow``."""
     calls = policy.__dict__.setdefault("_calls", {})
-    key = ("track", n, float(lookahead), float(window), int(substeps), bool(adaptive))
+    key = ("track", n, float(lookahead), float(window), int(substeps), bool(adaptive), framework)
     if key in calls:
         return calls[key]
 
@@ -141,7 +149,10 @@ def _chunk_program(
 
         def field(t, y, s):
             tree = fill(policy.template, world.at(t0 + t), JointGoal(s[1]))
-            qdd, _ = _accelerate(tree, *y)
+            if framework == "rmpflow":
+                qdd, _ = RMPflow(tree.manifold, tree.children).chart_acceleration(0, *y)
+            else:
+                qdd, _ = _accelerate(tree, *y)
             return (y[1], qdd), ()
 
         def observe(t, y, s, aux):
@@ -186,7 +197,8 @@ class PlanGuided:
 
     ``policy``: a :func:`pbds.scenes.reach` policy built for a :class:`JointGoal` (its world
     capacity fixes the worlds it runs in); ``planner``: :class:`PlannerSettings`;
-    ``settings``: :class:`TrackSettings`.
+    ``settings``: :class:`TrackSettings`; ``framework``: ``"pbds"``, or ``"rmpflow"`` for the
+    baseline (``pbds.baselines.RMPflow`` on the same tasks, the same carrot and supervision).
     """
 
     def __init__(
@@ -194,9 +206,13 @@ class PlanGuided:
         policy: ReachPolicy,
         planner: PlannerSettings | None = None,
         settings: TrackSettings | None = None,
+        framework: str = "pbds",
     ) -> None:
         if not isinstance(policy, ReachPolicy) or policy.goal.kind != "joint":
             raise DomainError("PlanGuided needs a pbds.scenes.reach policy with a joint goal")
+        if framework not in ("pbds", "rmpflow"):
+            raise DomainError(f"framework must be 'pbds' or 'rmpflow', got {framework!r}")
+        self.framework = framework
         self.policy = policy
         self.planner = planner or PlannerSettings()
         self.settings = settings or TrackSettings()

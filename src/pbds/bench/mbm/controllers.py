@@ -335,15 +335,16 @@ def make_controller(robot: Any, name: str = "pbds") -> Any:
     (:mod:`pbds.bench.mbm.reach_controller`), ``"pbds-tree"`` the hand-built task tree of
     this module, ``"rmpflow"`` RMPflow on that tree's tasks, ``"apf"`` the potential field,
     ``"pbds-plan"`` the reach policy guided by OMPL plans
-    (:mod:`pbds.bench.mbm.plan_controller`, needs ``pbds[plan]``)."""
+    (:mod:`pbds.bench.mbm.plan_controller`, needs ``pbds[plan]``), ``"rmpflow-plan"``
+    RMPflow on the reach policy's tasks guided by the same planner."""
     if name == "apf":
         return APFController(robot)
     if name == "pbds":
         from pbds.bench.mbm.reach_controller import ReachSceneController
 
         return ReachSceneController(robot)
-    if name == "pbds-plan":
+    if name in ("pbds-plan", "rmpflow-plan"):
         from pbds.bench.mbm.plan_controller import PlanController
 
-        return PlanController(robot)
+        return PlanController(robot, framework=name.removesuffix("-plan"))
     return ReachController(robot, framework="pbds" if name == "pbds-tree" else name)

@@ -6,6 +6,9 @@ on the grasped object) executed by :class:`pbds.plan.track.PlanGuided`: an OMPL 
 plan in the scene's own sphere model, the reach policy's joint goal a carrot along it, all
 constraint tasks active, replanning on a stall. Its rollouts carry ``info`` (planning time,
 replans, plan and executed path lengths) that the runner adds to each record.
+``PlanController(robot, framework="rmpflow")`` (``rmpflow-plan``) is the baseline: RMPflow
+resolving the same tasks, guided by the same plans (the planner is seeded once per process,
+so the two controllers' plans are the same planner's, not identical paths).
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ class PlanController(ReachSceneController):
         robot: Any,
         planner: PlannerSettings | None = None,
         settings: TrackSettings | None = None,
+        framework: str = "pbds",
     ) -> None:
         require_ompl()
         super().__init__(robot)
-        self.guided = PlanGuided(self.policy, planner, settings)
+        self.guided = PlanGuided(self.policy, planner, settings, framework)
+        self.name = "pbds-plan" if framework == "pbds" else f"{framework}-plan"
 
     def compile(self, duration: float, dt: float) -> float:
         """Compile the chunk program and the validity checks (empty world, a short plan)."""

@@ -31,6 +31,7 @@ DEMOS: dict[str, str] = {
     "so3": "SO(3) attitude attractor: angle to goal and body-axis traces (PNG)",
     "mug": "7-DoF Panda grasping a (moving) mug in clutter, --scenario 1..5 (NPZ, PNG, HTML)",
     "velocity-metrics": "Sec. IV-B: velocity-barrier metric vs toggled weight on R (PNG)",
+    "shelf": "an MBM bookshelf problem: OMPL plan, plan-guided PBDS, MuJoCo loop (NPZ, PNG, HTML)",
 }
 BENCHES: dict[str, str] = {
     "perf": "per-call speed, batching and scaling against reference implementations",
@@ -146,6 +147,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
             "so3": paper.run_so3,
         }[name]
         _report(name, fn(out), paper.format_table, t0)
+        return 0
+    if name == "shelf":
+        import importlib.util
+
+        if importlib.util.find_spec("ompl") is None or importlib.util.find_spec("yaml") is None:
+            raise CLIError("pbds demo shelf needs OMPL and PyYAML (pip install 'pbds[plan,mbm]')")
+        from pbds.demos import shelf
+
+        _report(name, shelf.run(out), shelf.format_table, t0)
         return 0
     if name == "velocity-metrics":
         from pbds.demos import velocity_metrics

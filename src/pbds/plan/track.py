@@ -49,7 +49,7 @@ from pbds.scenes.reach import ReachPolicy, _accelerate, fill
 from pbds.scenes.reach_tasks import JointGoal
 from pbds.world import World
 
-__all__ = ["Execution", "PlanGuided", "TrackSettings"]
+__all__ = ["Execution", "PlanGuided", "TrackSettings", "advance", "carrot_acceleration"]
 
 Array = jax.Array
 
@@ -123,6 +123,27 @@ class Execution:
         return float(np.sum(np.linalg.norm(np.diff(self.q, axis=0), axis=1)))
 
 
+def advance(
+    path: JointPath, q: Array, sigma: Array, lookahead: float, window: float
+) -> tuple[Array, Array]:
+    """(sigma_k, q_c): the progress and the carrot of the module docstring for q (n,) and
+    the previous progress (trace-safe)."""
+    p, _ = path.project(q, sigma, sigma + window)
+    sigma = jnp.maximum(sigma, p)
+    return sigma, path.point(jnp.minimum(sigma + lookahead, path.length))
+
+
+def carrot_acceleration(
+    policy: ReachPolicy, world: World, q: Array, qd: Array, q_carrot: Array, framework: str
+) -> Array:
+    """The policy's qdd (n,) at (q, qd) with the carrot ``q_carrot`` as its joint goal, the
+    tree resolved by PBDS or (``framework="rmpflow"``) RMPflow (trace-safe)."""
+    tree = fill(policy.template, world, JointGoal(q_carrot))
+    if framework == "rmpflow":
+        return RMPflow(tree.manifold, tree.children).chart_acceleration(0, q, qd)[0]
+    return _accelerate(tree, q, qd)[0]
+
+
 def _chunk_program(
     policy: ReachPolicy,
     n: int,
@@ -142,17 +163,10 @@ def _chunk_program(
 
     def run(q0, qd0, sigma0, t0, world, path, dt):
         def update(t, y, s):
-            sigma, _ = s
-            p, _ = path.project(y[0], sigma, sigma + window)
-            sigma = jnp.maximum(sigma, p)
-            return y, (sigma, path.point(jnp.minimum(sigma + lookahead, path.length)))
+            return y, advance(path, y[0], s[0], lookahead, window)
 
         def field(t, y, s):
-            tree = fill(policy.template, world.at(t0 + t), JointGoal(s[1]))
-            if framework == "rmpflow":
-                qdd, _ = RMPflow(tree.manifold, tree.children).chart_acceleration(0, *y)
-            else:
-                qdd, _ = _accelerate(tree, *y)
+            qdd = carrot_acceleration(policy, world.at(t0 + t), *y, s[1], framework)
             return (y[1], qdd), ()
 
         def observe(t, y, s, aux):

@@ -41,3 +41,30 @@ def test_demo_writes_and_reports(name, tmp_path, capsys):
     if name == "sphere":
         page = (tmp_path / "sphere_fan.html").read_text()
         assert "__VISER_EMBED_DATA__" in page and "S² (unit sphere)" in page
+
+
+@pytest.mark.slow
+def test_shelf_demo_plans_executes_and_runs_in_mujoco(tmp_path, capsys):
+    """pbds demo shelf: the shipped bookshelf problem is reached without a mesh collision,
+    the files are written and listed, and (with MuJoCo's Panda) the closed loop reaches it."""
+    pytest.importorskip("ompl")
+    pytest.importorskip("yaml")
+    pytest.importorskip("mujoco")
+    from pbds.demos import shelf
+
+    assert main(["--no-progress", "demo", "shelf", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "| outcome (mesh-judged) | success |" in out
+    for name in ("shelf.npz", "shelf_success.png", "shelf.html"):
+        assert (tmp_path / name).stat().st_size > 1000
+        assert str(tmp_path / name) in out
+    assert "__VISER_EMBED_DATA__" in (tmp_path / "shelf.html").read_text()
+    assert (shelf.data_dir() / "NOTICE").exists() and (shelf.data_dir() / "LICENSE").exists()
+    from pbds.sim import panda_model_available
+
+    if panda_model_available():
+        import json
+
+        m = json.loads((tmp_path / "shelf_mujoco.json").read_text())
+        assert m["success"], m
+        assert m["speed_use"] < 1.0

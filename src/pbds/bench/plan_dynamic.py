@@ -32,7 +32,7 @@ import numpy as np
 
 from pbds.world import Capacity, World
 
-__all__ = ["BASE_CLEARANCE", "Q_GOAL", "Q_START", "motions", "run"]
+__all__ = ["BASE_CLEARANCE", "Q_GOAL", "Q_START", "figure", "motions", "page", "run"]
 
 BASE_CLEARANCE = 0.25
 """The smallest distance (m, plus the ball's radius) between a ball's line and the base's
@@ -133,6 +133,8 @@ def run(n: int = 20, seed: int = 0, duration: float = 8.0, dt: float = 0.01) -> 
                 "reached": err < 0.05,
                 "collided": bool(mesh.min() <= 0 or model.min() <= 0),
                 "t": ex.t,
+                "q": ex.q,
+                "ball": ball,
                 "mesh_distance": mesh,
             }
         )
@@ -165,3 +167,25 @@ def figure(result: dict, path: Any) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def page(result: dict, path: Any, index: int | None = None) -> Any:
+    """The 3D page (``pbds.viz.robot_page``) of motion ``index`` (default: the one that
+    came closest to the meshes): the arm, the moving ball and the table."""
+    from pbds.bench.mbm.controllers import open_hand_panda
+    from pbds.viz.robot import ball_body, box_body, robot_page
+
+    recs = result["records"]
+    k = int(np.argmin([r["min_mesh_distance"] for r in recs])) if index is None else index
+    r = recs[k]
+    bodies = [
+        box_body("table", (0.45, 0.0, -0.04), (0.5, 0.8, 0.02), frame=False),
+        ball_body("ball", r["ball"], r["radius"], color="#e45756"),
+    ]
+    title = (
+        f"crossing ball {k}: r {r['radius']:.3f} m, {r['speed']:.2f} m/s, "
+        f"closest {100 * r['min_mesh_distance']:.1f} cm to the meshes"
+    )
+    return robot_page(
+        path, open_hand_panda(), r["q"], r["t"], bodies, trail="hand_centre", title=title
+    )

@@ -13,7 +13,8 @@ NOTICE and licence). :func:`run` writes
 - ``shelf_mujoco.json`` (with MuJoCo): the closed loop at 1 kHz (computed torque, the
   model's dry friction, observer compensation: :class:`pbds.sim.Simulator`) tracking the
   same plan with the same carrot (the plan made once, no replanning in the loop; cylinders
-  as their bounding boxes in MuJoCo's model): final joint error, joint-speed use, contacts.
+  as their bounding boxes in MuJoCo's model, the grasped object left out: its bounding box
+  would stop the fingers short of the grasp): final joint error, joint-speed use, contacts.
 
 and returns the figures (:func:`format_table`). Needs the ``plan`` and ``mbm`` extras.
 """
@@ -65,16 +66,19 @@ class _PlanTracking:
         return np.array([0.0, 0.0, -100.0])  # the Simulator's mug body, out of reach
 
 
-def _boxes(world: Any) -> list:
-    """MuJoCo boxes ``(name, centre, R, half extents)`` of the scene; a cylinder as its
-    bounding box."""
+def _boxes(world: Any, grasped: str | None) -> list:
+    """MuJoCo boxes ``(name, centre, R, half extents)`` of the scene but the grasped object;
+    a cylinder as its bounding box."""
     out = [
         (f"{n}_{i}", c, R, s / 2)
         for i, (n, c, R, s) in enumerate(
             zip(world.box_object, world.box_centre, world.box_rotation, world.box_size, strict=True)
         )
+        if n != grasped
     ]
     for i, n in enumerate(world.cylinder_object):
+        if n == grasped:
+            continue
         r, h = world.cylinder_radius[i], world.cylinder_height[i]
         half = np.array([r, r, h / 2])
         out.append((f"{n}_cyl{i}", world.cylinder_centre[i], world.cylinder_rotation[i], half))
@@ -85,10 +89,10 @@ def _closed_loop(guided: Any, world: Any, path: Any, problem: Any, allowed: Any,
     from pbds import sim
     from pbds.bench.mbm.run import RATED_SPEED
 
-    scene = _PlanTracking(guided, world, path, problem, _boxes(problem.world), T)
+    scene = _PlanTracking(guided, world, path, problem, _boxes(problem.world, allowed), T)
     record = sim.Simulator(scene, rate=1000.0).run(show_progress=False)
     touched = sorted({e.obstacle for e in record.events})
-    others = [o for o in touched if allowed is None or not o.startswith(allowed)]
+    others = touched  # the grasped object is not in the model
     err = np.max(np.abs(record.q[-1] - problem.q_goal))
     return {
         "final_error": float(err),
@@ -162,7 +166,10 @@ def run(out: str | Path, duration: float = 10.0, dt: float = 0.01) -> dict[str, 
     verdict = judge.judge(problem.world, ex.q, ex.t, allowed)
     rec = evaluate(problem, rollout, verdict, Settings(duration=duration, dt=dt))
     stride = 5
-    relief, _ = relieved(guided.policy, world, np.stack([problem.q_start, goal]))
+    relief = world  # the world the policy ran in (relieved when the settings ask for it)
+    if guided.settings.relief > 0:
+        ends = np.stack([problem.q_start, goal])
+        relief, _ = relieved(guided.policy, world, ends, guided.settings.relief)
     clearance = np.array(
         [
             min(float(v.min()) for v in guided.policy.clearances(q, relief).values())

@@ -5,7 +5,7 @@ per compiled call; a state is checked with the segment that reaches it, its end 
 path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
 checked again at the validity's resolution. Attempts relax the margin and get more time:
 attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
-conservative) for ``time_limit 4^k`` seconds, so an easy query gets a path with room for the
+conservative) for ``time_limit 8^k`` seconds, so an easy query gets a path with room for the
 policy's barriers at once and a goal deep in a pocket still gets one.
 
 OMPL is the optional extra ``pip install 'pbds[plan]'`` (the ``ompl`` wheel on PyPI); it is
@@ -52,7 +52,7 @@ def require_ompl() -> tuple[Any, Any, Any]:
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
     """RRT-Connect settings: ``time_limit`` (s) of the first attempt and ``attempts``
-    attempts (module docstring: margins relaxed, times x4),
+    attempts (module docstring: margins relaxed, times x8),
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
@@ -146,7 +146,7 @@ def plan(
             m = S.margin * (1.0 - k / (K - 1))
             checked += v.states
             v = dataclasses.replace(v, margin=m).for_query(a, b)
-        path = _rrt_connect(v, a, b, S, S.time_limit * 4.0**k)
+        path = _rrt_connect(v, a, b, S, S.time_limit * 8.0**k)
         if path is not None:
             break
     if path is None:

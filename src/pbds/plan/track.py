@@ -64,7 +64,8 @@ class TrackSettings:
     per period, Dormand-Prince 5(4) steps with error control (``integrate.interval``, rtol
     1e-6): a moving obstacle's barrier is stiff without bound (module docstring);
     ``relief`` (m): the world objects the start or goal come closer to than this in the
-    sphere model are shrunk until they do not (:func:`pbds.plan.relief.relieved`; 0: off)."""
+    sphere model are shrunk until they do not (:func:`pbds.plan.relief.relieved`; 0, the
+    default: off; docs/plan.md has what it gains and costs on MotionBenchMaker)."""
 
     lookahead: float = 0.4
     window: float = 1.0
@@ -77,7 +78,7 @@ class TrackSettings:
     capacity: int = 64
     substeps: int = 1
     adaptive: bool = False
-    relief: float = 0.005
+    relief: float = 0.0
 
     def __post_init__(self) -> None:
         for name in (

@@ -52,13 +52,16 @@ def require_ompl() -> tuple[Any, Any, Any]:
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
     """RRT-Connect settings: ``time_limit`` (s) of the first attempt and ``attempts``
-    attempts (module docstring: margins relaxed, times x8),
+    attempts (module docstring: margins relaxed, times x8), ``planner`` the name of an OMPL
+    geometric planner with a ``setRange`` (``"RRTConnect"``, ``"BiTRRT"``, ``"RRT"``,
+    ``"KPIECE1"``, ...),
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
 
     time_limit: float = 1.5
     attempts: int = 2
+    planner: str = "RRTConnect"
     range: float = 1.0
     simplify: float = 0.5
     margin: float = 0.015
@@ -76,6 +79,10 @@ class PlannerSettings:
             raise DomainError("PlannerSettings.margin must be finite and >= 0")
         if int(self.attempts) < 1:
             raise DomainError("PlannerSettings.attempts must be >= 1")
+        if not (isinstance(self.planner, str) and self.planner.isidentifier()):
+            raise DomainError(
+                f"PlannerSettings.planner must name an OMPL planner: {self.planner!r}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,7 +187,10 @@ def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, 
     for i in range(n):
         start[i], goal[i] = float(a[i]), float(b[i])
     ss.setStartAndGoalStates(start, goal)
-    planner = og.RRTConnect(si)
+    kind = getattr(og, S.planner, None)
+    if kind is None:
+        raise DomainError(f"OMPL has no geometric planner {S.planner!r}")
+    planner = kind(si)
     planner.setRange(float(S.range))
     ss.setPlanner(planner)
     ss.solve(float(seconds))

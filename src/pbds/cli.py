@@ -466,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--plan",
         action="store_true",
         default=None,
-        help="mbm: plan with OMPL (RRT-Connect) and track the plan with the reach policy "
+        help="mbm: plan with OMPL (LBKPIECE1) and track the plan with the reach policy "
         "(pbds.plan; --baselines may then add pbds, the reactive policy, and rmpflow-plan, "
         "RMPflow on the same tasks guided by the same planner)",
     )

@@ -156,14 +156,20 @@ def figure(result: dict, path: Any) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    recs = result["records"]
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    for r in result["records"]:
-        ax.plot(r["t"], 100 * r["mesh_distance"], lw=0.8)
+    for r in recs:
+        ax.semilogy(r["t"], 100 * np.maximum(r["mesh_distance"], 1e-5), lw=0.8)
     ax.axvline(result["t_mid"], ls="--", c="k", lw=0.8)
-    ax.axhline(0, c="r", lw=0.8)
+    ax.set_ylim(0.3, 300)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("ball to robot mesh (cm)")
-    ax.set_title(f"{len(result['records'])} crossing balls: smallest distance per run > 0")
+    closest = 100 * min(r["min_mesh_distance"] for r in recs)
+    reached = sum(r["reached"] for r in recs)
+    ax.set_title(
+        f"{len(recs)} crossing balls: closest {closest:.2f} cm to the meshes, "
+        f"{reached} / {len(recs)} at the goal"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -1,7 +1,10 @@
-"""Joint-space plans with the Open Motion Planning Library (OMPL): RRT-Connect between two
-configurations within the robot's joint limits, motions checked by
-:class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of edge samples
-per compiled call; a state is checked with the segment that reaches it, its end sample), the
+"""Joint-space plans with the Open Motion Planning Library (OMPL) between two configurations
+within the robot's joint limits: by default LBKPIECE1 (lazy bi-directional KPIECE: motions are
+checked only on a candidate solution, which suits a validity check of ~2e4 states/s; on the
+four MotionBenchMaker queries RRT-Connect failed within 6 s, LBKPIECE1 solved each in 2-3 s,
+docs/plan.md), any OMPL planner by name (``PlannerSettings.planner``), motions checked by
+:class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of segment
+samples per call; a state is checked with the segment that reaches it, its end sample), the
 path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
 checked again at the validity's resolution. Attempts relax the margin and get more time:
 attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
@@ -51,17 +54,17 @@ def require_ompl() -> tuple[Any, Any, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
-    """RRT-Connect settings: ``time_limit`` (s) of the first attempt and ``attempts``
+    """Planner settings: ``time_limit`` (s) of the first attempt and ``attempts``
     attempts (module docstring: margins relaxed, times x8), ``planner`` the name of an OMPL
-    geometric planner with a ``setRange`` (``"RRTConnect"``, ``"BiTRRT"``, ``"RRT"``,
-    ``"KPIECE1"``, ...),
+    geometric planner with a ``setRange`` (``"LBKPIECE1"``, ``"RRTConnect"``, ``"BKPIECE1"``,
+    ``"RRT"``, ...),
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
 
     time_limit: float = 1.5
     attempts: int = 2
-    planner: str = "RRTConnect"
+    planner: str = "LBKPIECE1"
     range: float = 1.0
     simplify: float = 0.5
     margin: float = 0.015
@@ -153,7 +156,7 @@ def plan(
             m = S.margin * (1.0 - k / (K - 1))
             checked += v.states
             v = dataclasses.replace(v, margin=m).for_query(a, b)
-        path = _rrt_connect(v, a, b, S, S.time_limit * 8.0**k)
+        path = _query(v, a, b, S, S.time_limit * 8.0**k)
         if path is not None:
             break
     if path is None:
@@ -166,8 +169,9 @@ def plan(
     return Plan(path, status, time.perf_counter() - t0, checked + v.states, float(np.min(c)))
 
 
-def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, seconds: float):
-    """One RRT-Connect query a -> b within ``seconds``, simplified: waypoints (P, n) or None."""
+def _query(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, seconds: float):
+    """One query a -> b of ``S.planner`` within ``seconds``, simplified: waypoints (P, n) or
+    None."""
     ob, og, _ = require_ompl()
     n = len(a)
     lo, hi = (np.asarray(x, np.float64) for x in v.policy.robot.joint_limits)

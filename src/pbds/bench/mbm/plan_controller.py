@@ -2,7 +2,7 @@
 
 ``PlanController(robot)`` is :class:`pbds.bench.mbm.reach_controller.ReachSceneController`'s
 policy (one :func:`pbds.scenes.reach` policy of the benchmark's capacity, the fingers allowed
-on the grasped object) executed by :class:`pbds.plan.track.PlanGuided`: an OMPL RRT-Connect
+on the grasped object) executed by :class:`pbds.plan.track.PlanGuided`: an OMPL LBKPIECE1
 plan in the scene's own sphere model, the reach policy's joint goal a carrot along it, all
 constraint tasks active, replanning on a stall. Its rollouts carry ``info`` (planning time,
 replans, plan and executed path lengths) that the runner adds to each record.

@@ -248,10 +248,16 @@ def test_every_scenario_is_reached_without_mesh_collision(controller, problems, 
 
 
 @pytest.mark.slow
-def test_crossing_balls_are_avoided():
+def test_crossing_balls_are_avoided(tmp_path):
+    """20 seeded balls crossing the path at its middle: no collision (meshes and model),
+    every run at the goal; the figure and the 3D page are written."""
     from pbds.bench import plan_dynamic
 
     result = plan_dynamic.run(20, seed=0)
     collided = [r for r in result["records"] if r["collided"]]
     assert not collided, collided
     assert result["passed"], [(r["status"], r["final_error"]) for r in result["records"]]
+    plan_dynamic.figure(result, tmp_path / "balls.png")
+    page = plan_dynamic.page(result, tmp_path / "ball.html")
+    assert (tmp_path / "balls.png").stat().st_size > 1000
+    assert "__VISER_EMBED_DATA__" in page.read_text()

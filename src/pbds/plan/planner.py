@@ -1,8 +1,9 @@
 """Joint-space plans with the Open Motion Planning Library (OMPL) between two configurations
-within the robot's joint limits: by default LBKPIECE1 (lazy bi-directional KPIECE: motions are
-checked only on a candidate solution, which suits a validity check of ~2e4 states/s; on the
-four MotionBenchMaker queries RRT-Connect failed within 6 s, LBKPIECE1 solved each in 2-3 s,
-docs/plan.md), any OMPL planner by name (``PlannerSettings.planner``), motions checked by
+within the robot's joint limits, any OMPL planner by name per attempt
+(``PlannerSettings.planners``; by default RRT-Connect with the margin, then LBKPIECE1 without:
+lazy bi-directional KPIECE checks motions only on a candidate solution, which suits a
+validity check of ~2e4 states/s: on four MotionBenchMaker queries RRT-Connect failed within
+6 s, LBKPIECE1 solved each in 2-3 s, but its paths are longer; docs/plan.md), motions checked by
 :class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of segment
 samples per call; a state is checked with the segment that reaches it, its end sample), the
 path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
@@ -54,19 +55,18 @@ def require_ompl() -> tuple[Any, Any, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
-    """Planner settings: ``time_limit`` (s) of the first attempt and ``attempts``
-    attempts (module docstring: margins relaxed, times x8), ``planner`` the name of an OMPL
-    geometric planner with a ``setRange`` (``"LBKPIECE1"``, ``"RRTConnect"``, ``"BKPIECE1"``,
-    ``"RRT"``, ...),
+    """Planner settings: ``time_limit`` (s) of the first attempt; ``planners`` the OMPL
+    geometric planner (a class with ``setRange``: ``"RRTConnect"``, ``"LBKPIECE1"``,
+    ``"BKPIECE1"``, ``"RRT"``, ...) of each attempt, one attempt each (module docstring:
+    margins relaxed, times x8);
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
 
     time_limit: float = 1.5
-    attempts: int = 2
-    planner: str = "LBKPIECE1"
+    planners: tuple[str, ...] = ("RRTConnect", "LBKPIECE1")
     range: float = 1.0
-    simplify: float = 0.5
+    simplify: float = 1.0
     margin: float = 0.015
     ramp: float = 0.3
     resolution: float = 0.03
@@ -80,12 +80,13 @@ class PlannerSettings:
             raise DomainError("PlannerSettings.simplify must be finite and >= 0")
         if not (np.isfinite(self.margin) and self.margin >= 0):
             raise DomainError("PlannerSettings.margin must be finite and >= 0")
-        if int(self.attempts) < 1:
-            raise DomainError("PlannerSettings.attempts must be >= 1")
-        if not (isinstance(self.planner, str) and self.planner.isidentifier()):
-            raise DomainError(
-                f"PlannerSettings.planner must name an OMPL planner: {self.planner!r}"
-            )
+        names = self.planners
+        if (
+            not isinstance(names, tuple)
+            or not names
+            or not all(isinstance(p, str) and p.isidentifier() for p in names)
+        ):
+            raise DomainError(f"PlannerSettings.planners must name OMPL planners: {names!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,13 +151,13 @@ def plan(
     if v.motion(a, b):
         path = np.stack([a, b])
         return Plan(path, "trivial", time.perf_counter() - t0, v.states, float(v.path(path).min()))
-    path, K, checked = None, int(S.attempts), v.states
+    path, K, checked = None, len(S.planners), v.states
     for k in range(K):
         if k:  # relax the margin (the last attempt: the conservative sphere model alone)
             m = S.margin * (1.0 - k / (K - 1))
             checked += v.states
             v = dataclasses.replace(v, margin=m).for_query(a, b)
-        path = _query(v, a, b, S, S.time_limit * 8.0**k)
+        path = _query(v, a, b, S, S.planners[k], S.time_limit * 8.0**k)
         if path is not None:
             break
     if path is None:
@@ -169,9 +170,11 @@ def plan(
     return Plan(path, status, time.perf_counter() - t0, checked + v.states, float(np.min(c)))
 
 
-def _query(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, seconds: float):
-    """One query a -> b of ``S.planner`` within ``seconds``, simplified: waypoints (P, n) or
-    None."""
+def _query(
+    v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, name: str, seconds: float
+):
+    """One query a -> b of OMPL's planner ``name`` within ``seconds``, simplified: waypoints
+    (P, n) or None."""
     ob, og, _ = require_ompl()
     n = len(a)
     lo, hi = (np.asarray(x, np.float64) for x in v.policy.robot.joint_limits)
@@ -191,9 +194,9 @@ def _query(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, second
     for i in range(n):
         start[i], goal[i] = float(a[i]), float(b[i])
     ss.setStartAndGoalStates(start, goal)
-    kind = getattr(og, S.planner, None)
+    kind = getattr(og, name, None)
     if kind is None:
-        raise DomainError(f"OMPL has no geometric planner {S.planner!r}")
+        raise DomainError(f"OMPL has no geometric planner {name!r}")
     planner = kind(si)
     planner.setRange(float(S.range))
     ss.setPlanner(planner)

@@ -191,10 +191,13 @@ def test_relief_shrinks_only_the_objects_a_required_configuration_contradicts(co
     world = world.with_box(1, (0.05, 0.05, 0.05), (0.0, 2.0, 0.5), np.eye(3))
     before = policy.clearances(q, world)["arm_vs_box"].min(0)
     assert before[0] < 0 < 0.005 < before[1]
-    out, delta = relieved(policy, world, q[None], keep=0.005)
+    out, delta = relieved(policy, world, q[None], keep=0.005, most=0.1)
     after = policy.clearances(q, out)["arm_vs_box"].min(0)
     assert after[0] >= 0.005 - 1e-9 and after[1] == before[1]
     assert delta["box"][0] == pytest.approx(0.005 - before[0]) and delta["box"][1] == 0
+    capped, delta = relieved(policy, world, q[None], keep=0.005)  # at most 1 cm
+    assert delta["box"][0] == pytest.approx(0.01)
+    assert policy.clearances(q, capped)["arm_vs_box"].min(0)[0] >= before[0] + 0.01 - 1e-9
     np.testing.assert_array_equal(np.asarray(out.boxes.size)[1], np.asarray(world.boxes.size)[1])
     with pytest.raises(pbds.DomainError):
         relieved(policy, world, q[None], keep=-1.0)

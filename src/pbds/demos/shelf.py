@@ -148,7 +148,6 @@ def run(out: str | Path, duration: float = 10.0, dt: float = 0.01) -> dict[str, 
     from pbds.bench.mbm.plan_controller import PlanController
     from pbds.bench.mbm.reach_controller import to_world
     from pbds.bench.mbm.run import Settings, evaluate
-    from pbds.plan.path import JointPath
     from pbds.plan.relief import relieved
     from pbds.sim import mujoco_available, panda_model_available
 
@@ -209,7 +208,7 @@ def run(out: str | Path, duration: float = 10.0, dt: float = 0.01) -> dict[str, 
     }
     if mujoco_available() and panda_model_available() and first.ok:
         plan_path = ex.plans[-1] if ex.plans[-1].ok else first
-        path = JointPath.of(plan_path.path, guided.settings.capacity)
+        path = guided.joint_path(plan_path.path, relief)
         result["mujoco"] = _closed_loop(guided, relief, path, problem, allowed, duration)
         files["json"] = out / "shelf_mujoco.json"
         with atomic_path(files["json"]) as tmp:

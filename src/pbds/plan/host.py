@@ -238,10 +238,22 @@ class HostClearance:
     def clearance(self, Q: Any, margin: np.ndarray, self_margin: float) -> np.ndarray:
         """min(c(q), cap) (B,) for Q (B, n), the obstacle margin ``margin`` (B,) (m(q) of
         :mod:`pbds.plan.validity`) and ``self_margin`` (module docstring)."""
+        return self._clearance(Q, margin, self_margin, True)
+
+    def obstacle_clearance(self, Q: Any) -> np.ndarray:
+        """min(smallest robot-sphere-to-world distance, cap) (B,) for Q (B, n): the obstacle
+        rows alone (no margin, no joint limits, no self-collision)."""
+        Q = np.atleast_2d(np.asarray(Q, np.float64))
+        return self._clearance(Q, np.zeros(len(Q)), 0.0, False)
+
+    def _clearance(
+        self, Q: Any, margin: np.ndarray, self_margin: float, everything: bool
+    ) -> np.ndarray:
         Q = np.atleast_2d(np.asarray(Q, np.float64))
         nb = len(Q)
-        out = np.minimum(np.min(Q - self.lo, 1), np.min(self.hi - Q, 1))
-        out = np.minimum(out, self.cap)
+        out = np.full(nb, self.cap)
+        if everything:
+            out = np.minimum(out, np.minimum(np.min(Q - self.lo, 1), np.min(self.hi - Q, 1)))
         T = self.link_poses(Q)
         C = self.centres(T)  # (B, S, 3)
         Tl = T[:, self._cl_link]
@@ -262,7 +274,7 @@ class HostClearance:
             d = _local_distance(k.kind, p, k.size[s][:, None]) - k.radius[idx]
             d = np.where(ok, d - margin[b][:, None], INACTIVE_DISTANCE).min(1)
             np.minimum.at(out, b, d)
-        if len(self._pc):
+        if everything and len(self._pc):
             ga = B_cl[:, self._pc[:, 0]] - B_cl[:, self._pc[:, 1]]
             gap = np.linalg.norm(ga, axis=-1) - self._cl_radius[self._pc].sum(1)
             b, g = np.nonzero(gap < self.cap + self_margin)

@@ -9,7 +9,10 @@ program. Trace-safe evaluations:
   ``s in [s_i, s_{i+1}]``, clipped to ``[0, L]``;
 - :meth:`JointPath.project`: the arc length of the point of the path nearest to q among the
   points with arc length in a window ``[s_lo, s_hi]`` (the progress of a tracker: a window
-  ahead of the current progress, so a path passing near itself does not jump ahead).
+  ahead of the current progress, so a path passing near itself does not jump ahead);
+- :meth:`JointPath.lead_at`: a per-waypoint quantity ``lead`` (P,) interpolated the same way
+  (a tracker's extra lookahead where the path has room; zeros unless set by
+  :meth:`JointPath.with_lead`).
 """
 
 from __future__ import annotations
@@ -31,10 +34,11 @@ Array = jax.Array
 
 @pytree
 class JointPath:
-    """Waypoints ``q`` (P, n) and arc lengths ``s`` (P,) (module docstring)."""
+    """Waypoints ``q`` (P, n), arc lengths ``s`` (P,) and ``lead`` (P,) (module docstring)."""
 
     q: Array
     s: Array
+    lead: Array
 
     @classmethod
     def of(cls, waypoints: Any, capacity: int) -> JointPath:
@@ -54,7 +58,16 @@ class JointPath:
         pad = capacity - len(W)
         W = np.concatenate([W, np.repeat(W[-1:], pad, 0)])
         s = np.concatenate([s, np.full(pad, s[-1])])
-        return cls(jnp.asarray(W), jnp.asarray(s))
+        return cls(jnp.asarray(W), jnp.asarray(s), jnp.zeros(len(s)))
+
+    def with_lead(self, lead: Any) -> JointPath:
+        """This path with ``lead`` (P,) at its waypoints (finite, >= 0; DomainError)."""
+        x = float_array(lead, "lead", nonfinite=NonFiniteError)
+        if x.shape != self.s.shape:
+            raise ShapeError(f"lead must have shape {self.s.shape}, got {x.shape}")
+        if np.any(x < 0):
+            raise DomainError("lead must be >= 0")
+        return JointPath(self.q, self.s, jnp.asarray(x))
 
     @property
     def length(self) -> Array:
@@ -66,13 +79,20 @@ class JointPath:
         """The last waypoint (n,)."""
         return self.q[-1]
 
-    def point(self, s: Array) -> Array:
-        """q(s) (n,) (module docstring; trace-safe)."""
+    def _interp(self, values: Array, s: Array) -> Array:
         s = jnp.clip(s, 0.0, self.length)
         i = jnp.clip(jnp.searchsorted(self.s, s, side="right") - 1, 0, self.s.shape[0] - 2)
         ds = self.s[i + 1] - self.s[i]
         u = jnp.where(ds > 0, (s - self.s[i]) / jnp.where(ds > 0, ds, 1.0), 0.0)
-        return self.q[i] + u * (self.q[i + 1] - self.q[i])
+        return values[i] + u * (values[i + 1] - values[i])
+
+    def point(self, s: Array) -> Array:
+        """q(s) (n,) (module docstring; trace-safe)."""
+        return self._interp(self.q, s)
+
+    def lead_at(self, s: Array) -> Array:
+        """lead(s) () (module docstring; trace-safe)."""
+        return self._interp(self.lead, s)
 
     def project(self, q: Array, s_lo: Array, s_hi: Array) -> tuple[Array, Array]:
         """(s*, |q - q(s*)|): the arc length in [s_lo, s_hi] of the nearest path point to q

@@ -9,7 +9,15 @@ plan or per step). Per control period k (dt), a discrete progress ``sigma_k`` al
 once (``pbds.integrate.fixed_step``'s ``update``)::
 
     sigma_k = max(sigma_{k-1}, proj_[sigma_{k-1}, sigma_{k-1} + window](q_k))
-    q_c     = q(min(sigma_k + lookahead, L))
+    q_c     = q(min(sigma_k + lookahead + lead(sigma_k), L))
+
+with the extra lead ``lead(sigma) = extra * clip((c(sigma) - c_0) / (c_1 - c_0), 0, 1)``
+where the path has room: ``c(sigma)`` the smallest robot-to-world distance of the sphere model
+along the path over ``[sigma, sigma + lookahead + extra]`` (the stretch the carrot's line may
+cut), ``c_0`` = 1.5 cm, ``c_1`` = 5 cm (computed on the host per path, sampled every
+0.05 rad). The attractor's pull grows with the carrot's distance (a soft quadratic, stiffness
+40 within 0.7 rad), so in free space the arm moves up to ~1.5x faster, and near the shelves
+the carrot stays close to the path.
 
 then the policy ``qdd = f(q, qd; world(t), JointGoal(q_c))`` is integrated (RK4) with the
 carrot held. Near the end the carrot is the goal itself, and the policy is the plain reaching
@@ -56,8 +64,9 @@ Array = jax.Array
 
 @dataclasses.dataclass(frozen=True)
 class TrackSettings:
-    """Carrot and supervision settings (module docstring): ``lookahead`` and ``window``
-    (rad of arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
+    """Carrot and supervision settings (module docstring): ``lookahead``, ``extra`` (the
+    largest extra lead where the path has room; 0: a fixed lookahead) and ``window`` (rad of
+    arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
     also needs the arm at rest (``|qd|_inf < rest_speed``, rad/s) away from the goal
     (``|q - q_goal|_inf > goal_tolerance``, rad); ``max_replans``, ``capacity`` the
     waypoints of a compiled path; ``substeps`` RK4 steps per period; ``adaptive``: instead,
@@ -68,6 +77,7 @@ class TrackSettings:
     default: off; docs/plan.md has what it gains and costs on MotionBenchMaker)."""
 
     lookahead: float = 0.4
+    extra: float = 0.4
     window: float = 1.0
     chunk: float = 0.5
     stall_time: float = 1.5
@@ -81,6 +91,8 @@ class TrackSettings:
     relief: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.extra) and self.extra >= 0):
+            raise DomainError(f"TrackSettings.extra must be finite and >= 0, got {self.extra}")
         for name in (
             "lookahead",
             "window",
@@ -131,7 +143,8 @@ def advance(
     the previous progress (trace-safe)."""
     p, _ = path.project(q, sigma, sigma + window)
     sigma = jnp.maximum(sigma, p)
-    return sigma, path.point(jnp.minimum(sigma + lookahead, path.length))
+    ahead = sigma + lookahead + path.lead_at(sigma)
+    return sigma, path.point(jnp.minimum(ahead, path.length))
 
 
 def carrot_acceleration(
@@ -272,10 +285,12 @@ class PlanGuided:
         planning = time.perf_counter() - t_plan
         plans = [first]
         waypoints = first.path if first.ok else np.stack([q, q_goal])
-        path = JointPath.of(waypoints, S.capacity)
+        path = self.joint_path(waypoints, world)
         m = max(round(S.chunk / dt), 1)
         total = max(round(duration / dt), 1)
-        program = _chunk_program(self.policy, m, S.lookahead, S.window, S.substeps, S.adaptive)
+        program = _chunk_program(
+            self.policy, m, S.lookahead, S.window, S.substeps, S.adaptive, self.framework
+        )
         stall = max(round(S.stall_time / S.chunk), 1)
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []
@@ -318,7 +333,8 @@ class PlanGuided:
                 plans.append(new)
                 gave_up = not new.ok  # a plan that failed here fails again: stop replanning
                 if new.ok:
-                    path, sigma, replans = JointPath.of(new.path, S.capacity), 0.0, replans + 1
+                    path = self.joint_path(new.path, world.at(k * dt))
+                    sigma, replans = 0.0, replans + 1
                     history = []
         return Execution(
             np.concatenate(ts),
@@ -332,6 +348,22 @@ class PlanGuided:
             t_exec,
             planning,
         )
+
+    def joint_path(self, waypoints: Any, world: World) -> JointPath:
+        """The compiled path through ``waypoints`` with its extra lead (module docstring)."""
+        S = self.settings
+        path = JointPath.of(waypoints, S.capacity)
+        L = float(path.length)
+        if S.extra <= 0 or L <= 0:
+            return path
+        u = np.linspace(0.0, L, max(int(np.ceil(L / 0.05)), 1) + 1)
+        W, s = path.waypoints(), np.asarray(path.s)[np.r_[True, np.diff(np.asarray(path.s)) > 0]]
+        Q = np.stack([np.interp(u, s, W[:, j]) for j in range(W.shape[1])], axis=1)
+        c = dataclasses.replace(self.validity, world=world).model().obstacle_clearance(Q)
+        span = int(np.ceil((S.lookahead + S.extra) / 0.05))
+        ahead = np.array([c[i : i + span + 1].min() for i in range(len(c))])
+        lead = S.extra * np.clip((ahead - 0.015) / (0.05 - 0.015), 0.0, 1.0)
+        return path.with_lead(np.interp(np.asarray(path.s), u, lead))
 
     def _invalidated(self, path: JointPath, sigma: float, world: World) -> bool:
         """True when the rest of the path (from sigma) has a sample inside a constraint of

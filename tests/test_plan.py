@@ -55,6 +55,21 @@ def test_long_paths_are_resampled_to_the_capacity():
     assert float(path.length) == pytest.approx(1.0)
 
 
+def test_lead_is_interpolated_like_the_waypoints():
+    W = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    path = JointPath.of(W, 5)
+    assert float(jax.jit(lambda p: p.lead_at(1.0))(path)) == 0.0  # none unless set
+    path = path.with_lead([0.0, 0.2, 0.6, 0.6, 0.6])
+    lead = jax.jit(lambda p, s: p.lead_at(s))
+    assert float(lead(path, 0.5)) == pytest.approx(0.1)
+    assert float(lead(path, 2.0)) == pytest.approx(0.4)
+    assert float(lead(path, 9.0)) == pytest.approx(0.6)
+    with pytest.raises(pbds.ShapeError):
+        path.with_lead([0.0, 1.0])
+    with pytest.raises(pbds.DomainError):
+        path.with_lead([-1.0, 0, 0, 0, 0])
+
+
 def test_bad_paths_are_pbds_errors():
     with pytest.raises(pbds.NonFiniteError):
         JointPath.of([[0.0, np.nan]], 4)

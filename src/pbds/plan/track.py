@@ -328,7 +328,10 @@ class PlanGuided:
             invalid = moving and self._invalidated(path, sigma, world.at(k * dt))
             if stalled or invalid:
                 tp = time.perf_counter()
-                new = self.plan(q, world.at(k * dt), q_goal)
+                # the barriers let the arm overshoot a limit by at most their margin: plan
+                # from the nearest configuration within the limits
+                lo, hi = (np.asarray(x, np.float64) for x in self.policy.robot.joint_limits)
+                new = self.plan(np.clip(q, lo, hi), world.at(k * dt), q_goal)
                 planning += time.perf_counter() - tp
                 plans.append(new)
                 gave_up = not new.ok  # a plan that failed here fails again: stop replanning

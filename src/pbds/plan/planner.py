@@ -94,7 +94,8 @@ class Plan:
     """A plan: ``path`` (P, n) waypoints from the start to the goal (None when none was
     found), ``status`` (``"exact"``, ``"failed"``, ``"trivial"`` for a direct segment),
     ``seconds`` wall time (planning + simplification + the final check), ``checks`` states
-    checked, ``clearance`` the smallest validity clearance along the path (m)."""
+    checked, ``clearance`` the smallest validity clearance along the path (m; at most the host
+    model's cap, 5 cm)."""
 
     path: np.ndarray | None
     status: str

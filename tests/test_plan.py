@@ -190,6 +190,21 @@ def test_host_clearance_agrees_with_the_compiled_tree(controller, problems, judg
     np.testing.assert_array_equal(host.motion(near[0], near[1]), ref.motion(near[0], near[1]))
 
 
+def test_bad_settings_are_domain_errors(controller):
+    from pbds.plan.planner import PlannerSettings
+    from pbds.plan.track import PlanGuided, TrackSettings
+
+    with pytest.raises(pbds.DomainError, match="framework"):
+        PlanGuided(controller.policy, framework="apf")
+    with pytest.raises(pbds.DomainError, match="planners"):
+        PlannerSettings(planners=())
+    with pytest.raises(pbds.DomainError, match="planners"):
+        PlannerSettings(planners=("not a name",))
+    for bad in ({"extra": -0.1}, {"relief": np.nan}):
+        with pytest.raises(pbds.DomainError):
+            TrackSettings(**bad)
+
+
 def test_relief_shrinks_only_the_objects_a_required_configuration_contradicts(controller):
     """A box the configuration's spheres penetrate shrinks until every sphere keeps
     ``keep``; a box it stays clear of is untouched; bad arguments are DomainErrors."""

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from pbds.files import atomic_path
+from pbds.files import atomic_path, check_output_file
 
 __all__ = ["PROBLEM", "data_dir", "format_table", "run"]
 
@@ -152,6 +152,9 @@ def run(out: str | Path, duration: float = 10.0, dt: float = 0.01) -> dict[str, 
     from pbds.sim import mujoco_available, panda_model_available
 
     out = Path(out)
+    names = ("shelf.npz", "shelf_success.png", "shelf.html", "shelf_mujoco.json")
+    for name in names:  # before any work: a file that cannot be written is an OutputError
+        check_output_file(out / name)
     problem = ProblemSet(data_dir()).load(*PROBLEM)
     robot = open_hand_panda(0.04)
     judge = MeshJudge(0.04, 1e-3, 1)

@@ -137,8 +137,8 @@ def evaluate(problem: Problem, rollout: Any, verdict: Any, settings: Settings) -
 
 
 def _aggregate(records: list[dict]) -> dict:
-    def med(key: str, rows: list[dict]) -> float:
-        v = [r[key] for r in rows if np.isfinite(r[key])]
+    def med(key: str, rows: list[dict]) -> float:  # a refused start has no plan figures
+        v = [r[key] for r in rows if np.isfinite(r.get(key, np.nan))]
         return float(np.median(v)) if v else float("nan")
 
     out: dict[str, Any] = {"problems": len(records)}

@@ -79,6 +79,21 @@ def test_bad_paths_are_pbds_errors():
         JointPath.of(np.zeros((2, 2)), 1)
 
 
+def test_plan_figures_aggregate_over_a_refused_start():
+    """A refused start has no planning figures: the runner's aggregation skips it (it raised
+    KeyError on MBM problems 1-50)."""
+    from pbds.bench.mbm.run import _aggregate
+
+    base = {"outcome": "success", "collided": False, "time_to_goal": 4.0, "speed_use": 0.3}
+    base |= {"per_call_us": 300.0}
+    planned = base | {"planning_s": 1.0, "plan_status": "exact", "replans": 1}
+    planned |= {"path_length": 5.0}
+    refused = base | {"outcome": "refused", "time_to_goal": float("nan")}
+    a = _aggregate([planned, refused])
+    assert a["refused"] == 1 and a["success"] == 1
+    assert a["path_length_median"] == 5.0 and a["planning_s_median"] == 1.0
+
+
 # -- the missing extra ----------------------------------------------------------------------
 def test_planning_without_ompl_names_the_extra(monkeypatch):
     from pbds.plan import planner

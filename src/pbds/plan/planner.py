@@ -1,10 +1,16 @@
-"""Joint-space plans with the Open Motion Planning Library (OMPL): RRT-Connect between two
-configurations within the robot's joint limits, motions checked by
-:class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of edge samples
-per compiled call; a state is checked with the segment that reaches it, its end sample), the
+"""Joint-space plans with the Open Motion Planning Library (OMPL) between two configurations
+within the robot's joint limits, any OMPL planner by name per attempt
+(``PlannerSettings.planners``; by default RRT-Connect with the margin, then LBKPIECE1 without:
+lazy bi-directional KPIECE checks motions only on a candidate solution, which suits a
+validity check of ~2e4 states/s: on four MotionBenchMaker queries RRT-Connect failed within
+6 s, LBKPIECE1 solved each in 2-3 s, but its paths are longer; docs/plan.md), motions checked by
+:class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of segment
+samples per call; a state is checked with the segment that reaches it, its end sample), the
 path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
-checked again at the validity's resolution. Attempts relax the margin: the first keeps
-``margin``, the later ones none (the sphere model itself is conservative).
+checked again at the validity's resolution. Attempts relax the margin and get more time:
+attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
+conservative) for ``time_limit 8^k`` seconds, so an easy query gets a path with room for the
+policy's barriers at once and a goal deep in a pocket still gets one.
 
 OMPL is the optional extra ``pip install 'pbds[plan]'`` (the ``ompl`` wheel on PyPI); it is
 imported on the first plan, and :class:`pbds.MissingDependencyError` names that line when it
@@ -49,17 +55,19 @@ def require_ompl() -> tuple[Any, Any, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
-    """RRT-Connect settings: ``time_limit`` (s) of one attempt and ``attempts`` attempts (the
-    later ones without margin),
+    """Planner settings: ``time_limit`` (s) of the first attempt; ``planners`` the OMPL
+    geometric planner (a class with ``setRange``: ``"RRTConnect"``, ``"LBKPIECE1"``,
+    ``"BKPIECE1"``, ``"RRT"``, ...) of each attempt, one attempt each (module docstring:
+    margins relaxed, times x8);
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
 
-    time_limit: float = 3.0
-    attempts: int = 2
+    time_limit: float = 1.5
+    planners: tuple[str, ...] = ("RRTConnect", "LBKPIECE1")
     range: float = 1.0
-    simplify: float = 0.5
-    margin: float = 0.01
+    simplify: float = 1.0
+    margin: float = 0.015
     ramp: float = 0.3
     resolution: float = 0.03
 
@@ -72,8 +80,13 @@ class PlannerSettings:
             raise DomainError("PlannerSettings.simplify must be finite and >= 0")
         if not (np.isfinite(self.margin) and self.margin >= 0):
             raise DomainError("PlannerSettings.margin must be finite and >= 0")
-        if int(self.attempts) < 1:
-            raise DomainError("PlannerSettings.attempts must be >= 1")
+        names = self.planners
+        if (
+            not isinstance(names, tuple)
+            or not names
+            or not all(isinstance(p, str) and p.isidentifier() for p in names)
+        ):
+            raise DomainError(f"PlannerSettings.planners must name OMPL planners: {names!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,7 +94,8 @@ class Plan:
     """A plan: ``path`` (P, n) waypoints from the start to the goal (None when none was
     found), ``status`` (``"exact"``, ``"failed"``, ``"trivial"`` for a direct segment),
     ``seconds`` wall time (planning + simplification + the final check), ``checks`` states
-    checked, ``clearance`` the smallest validity clearance along the path (m)."""
+    checked, ``clearance`` the smallest validity clearance along the path (m; at most the host
+    model's cap, 5 cm)."""
 
     path: np.ndarray | None
     status: str
@@ -138,25 +152,30 @@ def plan(
     if v.motion(a, b):
         path = np.stack([a, b])
         return Plan(path, "trivial", time.perf_counter() - t0, v.states, float(v.path(path).min()))
-    path = None
-    for k in range(int(S.attempts)):
-        if k:  # relax: no margin (the conservative sphere model alone)
-            v = dataclasses.replace(v, margin=0.0).for_query(a, b)
-        path = _rrt_connect(v, a, b, S)
+    path, K, checked = None, len(S.planners), v.states
+    for k in range(K):
+        if k:  # relax the margin (the last attempt: the conservative sphere model alone)
+            m = S.margin * (1.0 - k / (K - 1))
+            checked += v.states
+            v = dataclasses.replace(v, margin=m).for_query(a, b)
+        path = _query(v, a, b, S, S.planners[k], S.time_limit * 8.0**k)
         if path is not None:
             break
     if path is None:
-        return Plan(None, "failed", time.perf_counter() - t0, v.states)
+        return Plan(None, "failed", time.perf_counter() - t0, checked + v.states)
     c = v.path(path)
     if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
         path = _repair(v, path)
         c = v.path(path) if path is not None else np.array([np.nan])
     status = "exact" if path is not None else "failed"
-    return Plan(path, status, time.perf_counter() - t0, v.states, float(np.min(c)))
+    return Plan(path, status, time.perf_counter() - t0, checked + v.states, float(np.min(c)))
 
 
-def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings):
-    """One RRT-Connect query a -> b (``S.time_limit``), simplified: waypoints (P, n) or None."""
+def _query(
+    v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings, name: str, seconds: float
+):
+    """One query a -> b of OMPL's planner ``name`` within ``seconds``, simplified: waypoints
+    (P, n) or None."""
     ob, og, _ = require_ompl()
     n = len(a)
     lo, hi = (np.asarray(x, np.float64) for x in v.policy.robot.joint_limits)
@@ -176,10 +195,13 @@ def _rrt_connect(v: Validity, a: np.ndarray, b: np.ndarray, S: PlannerSettings):
     for i in range(n):
         start[i], goal[i] = float(a[i]), float(b[i])
     ss.setStartAndGoalStates(start, goal)
-    planner = og.RRTConnect(si)
+    kind = getattr(og, name, None)
+    if kind is None:
+        raise DomainError(f"OMPL has no geometric planner {name!r}")
+    planner = kind(si)
     planner.setRange(float(S.range))
     ss.setPlanner(planner)
-    ss.solve(float(S.time_limit))
+    ss.solve(float(seconds))
     if not ss.haveExactSolutionPath():
         return None
     if S.simplify > 0:

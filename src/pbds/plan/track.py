@@ -9,7 +9,15 @@ plan or per step). Per control period k (dt), a discrete progress ``sigma_k`` al
 once (``pbds.integrate.fixed_step``'s ``update``)::
 
     sigma_k = max(sigma_{k-1}, proj_[sigma_{k-1}, sigma_{k-1} + window](q_k))
-    q_c     = q(min(sigma_k + lookahead, L))
+    q_c     = q(min(sigma_k + lookahead + lead(sigma_k), L))
+
+with the extra lead ``lead(sigma) = extra * clip((c(sigma) - c_0) / (c_1 - c_0), 0, 1)``
+where the path has room: ``c(sigma)`` the smallest robot-to-world distance of the sphere model
+along the path over ``[sigma, sigma + lookahead + extra]`` (the stretch the carrot's line may
+cut), ``c_0`` = 1.5 cm, ``c_1`` = 5 cm (computed on the host per path, sampled every
+0.05 rad). The attractor's pull grows with the carrot's distance (a soft quadratic, stiffness
+40 within 0.7 rad), so in free space the arm moves up to ~1.5x faster, and near the shelves
+the carrot stays close to the path.
 
 then the policy ``qdd = f(q, qd; world(t), JointGoal(q_c))`` is integrated (RK4) with the
 carrot held. Near the end the carrot is the goal itself, and the policy is the plain reaching
@@ -38,30 +46,38 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import integrate
+from pbds.baselines.rmpflow import RMPflow
 from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError, NonFiniteError
 from pbds.plan.path import JointPath
 from pbds.plan.planner import Plan, PlannerSettings, plan
+from pbds.plan.relief import relieved
 from pbds.plan.validity import Validity
 from pbds.scenes.reach import ReachPolicy, _accelerate, fill
 from pbds.scenes.reach_tasks import JointGoal
 from pbds.world import World
 
-__all__ = ["Execution", "PlanGuided", "TrackSettings"]
+__all__ = ["Execution", "PlanGuided", "TrackSettings", "advance", "carrot_acceleration"]
 
 Array = jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
 class TrackSettings:
-    """Carrot and supervision settings (module docstring): ``lookahead`` and ``window``
-    (rad of arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
+    """Carrot and supervision settings (module docstring): ``lookahead``, ``extra`` (the
+    largest extra lead where the path has room; 0: a fixed lookahead) and ``window`` (rad of
+    arc length), ``chunk`` and ``stall_time`` (s), ``stall_progress`` (rad); a stall
     also needs the arm at rest (``|qd|_inf < rest_speed``, rad/s) away from the goal
     (``|q - q_goal|_inf > goal_tolerance``, rad); ``max_replans``, ``capacity`` the
-    waypoints of a compiled path; ``substeps`` RK4 steps per period (a fast obstacle's
-    barrier is stiff: 4 keep a 0.5 m/s ball at dt = 0.01 s stable)."""
+    waypoints of a compiled path; ``substeps`` RK4 steps per period; ``adaptive``: instead,
+    per period, Dormand-Prince 5(4) steps with error control (``integrate.interval``, rtol
+    1e-6): a moving obstacle's barrier is stiff without bound (module docstring);
+    ``relief`` (m): the world objects the start or goal come closer to than this in the
+    sphere model are shrunk until they do not (:func:`pbds.plan.relief.relieved`; 0, the
+    default: off; docs/plan.md has what it gains and costs on MotionBenchMaker)."""
 
     lookahead: float = 0.4
+    extra: float = 0.4
     window: float = 1.0
     chunk: float = 0.5
     stall_time: float = 1.5
@@ -71,8 +87,12 @@ class TrackSettings:
     max_replans: int = 4
     capacity: int = 64
     substeps: int = 1
+    adaptive: bool = False
+    relief: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.extra) and self.extra >= 0):
+            raise DomainError(f"TrackSettings.extra must be finite and >= 0, got {self.extra}")
         for name in (
             "lookahead",
             "window",
@@ -85,6 +105,8 @@ class TrackSettings:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise DomainError(f"TrackSettings.{name} must be finite and > 0, got {v}")
+        if not (np.isfinite(self.relief) and self.relief >= 0):
+            raise DomainError(f"TrackSettings.relief must be finite and >= 0, got {self.relief}")
         if int(self.max_replans) < 0 or int(self.capacity) < 2:
             raise DomainError("TrackSettings needs max_replans >= 0 and capacity >= 2")
 
@@ -114,30 +136,73 @@ class Execution:
         return float(np.sum(np.linalg.norm(np.diff(self.q, axis=0), axis=1)))
 
 
-def _chunk_program(policy: ReachPolicy, n: int, lookahead: float, window: float, substeps: int):
+def advance(
+    path: JointPath, q: Array, sigma: Array, lookahead: float, window: float
+) -> tuple[Array, Array]:
+    """(sigma_k, q_c): the progress and the carrot of the module docstring for q (n,) and
+    the previous progress (trace-safe)."""
+    p, _ = path.project(q, sigma, sigma + window)
+    sigma = jnp.maximum(sigma, p)
+    ahead = sigma + lookahead + path.lead_at(sigma)
+    return sigma, path.point(jnp.minimum(ahead, path.length))
+
+
+def carrot_acceleration(
+    policy: ReachPolicy, world: World, q: Array, qd: Array, q_carrot: Array, framework: str
+) -> Array:
+    """The policy's qdd (n,) at (q, qd) with the carrot ``q_carrot`` as its joint goal, the
+    tree resolved by PBDS (with the policy's acceleration stage: its hardware limits) or
+    (``framework="rmpflow"``) RMPflow (trace-safe; no stage)."""
+    tree = fill(policy.template, world, JointGoal(q_carrot))
+    if framework == "rmpflow":
+        return RMPflow(tree.manifold, tree.children).chart_acceleration(0, q, qd)[0]
+    return _accelerate(tree, q, qd, policy.stage)[0]  # the hardware-limit stage, if on
+
+
+def _chunk_program(
+    policy: ReachPolicy,
+    n: int,
+    lookahead: float,
+    window: float,
+    substeps: int,
+    adaptive: bool,
+    framework: str = "pbds",
+):
     """The compiled ``(q, qd, sigma, t0, world, path, dt) -> ((q, qd, sigma), (q_k, qd_k,
-    sigma_k))`` of n periods (module docstring), kept on the policy."""
+    sigma_k))`` of n periods (module docstring), kept on the policy; ``framework``
+    ``"rmpflow"`` resolves the same tasks with ``pbds.baselines.RMPflow``."""
     calls = policy.__dict__.setdefault("_calls", {})
-    key = ("track", n, float(lookahead), float(window), int(substeps))
+    key = ("track", n, float(lookahead), float(window), int(substeps), bool(adaptive), framework)
     if key in calls:
         return calls[key]
 
     def run(q0, qd0, sigma0, t0, world, path, dt):
         def update(t, y, s):
-            sigma, _ = s
-            p, _ = path.project(y[0], sigma, sigma + window)
-            sigma = jnp.maximum(sigma, p)
-            return y, (sigma, path.point(jnp.minimum(sigma + lookahead, path.length)))
+            return y, advance(path, y[0], s[0], lookahead, window)
 
         def field(t, y, s):
-            tree = fill(policy.template, world.at(t0 + t), JointGoal(s[1]))
-            qdd, _ = _accelerate(tree, *y)
+            qdd = carrot_acceleration(policy, world.at(t0 + t), *y, s[1], framework)
             return (y[1], qdd), ()
 
         def observe(t, y, s, aux):
             return (y[0], y[1], s[0])
 
         s0 = (sigma0, path.point(sigma0))
+        if adaptive:
+
+            def period(carry, k):
+                y, s, h = carry
+                t = k * dt
+                y, s = update(t, y, s)
+                out = observe(t, y, s, ())
+                y, h, _ = integrate.interval(
+                    integrate.DP5, lambda ti, yi: field(ti, yi, s), t, y, dt, h
+                )
+                return (y, s, h), out
+
+            init = ((q0, qd0), s0, jnp.asarray(dt, jnp.float64))
+            (y, s, _), outs = jax.lax.scan(period, init, jnp.arange(n))
+            return (y[0], y[1], s[0]), outs
         (y, s), outs = integrate.fixed_step(
             integrate.RK4,
             field,
@@ -161,7 +226,8 @@ class PlanGuided:
 
     ``policy``: a :func:`pbds.scenes.reach` policy built for a :class:`JointGoal` (its world
     capacity fixes the worlds it runs in); ``planner``: :class:`PlannerSettings`;
-    ``settings``: :class:`TrackSettings`.
+    ``settings``: :class:`TrackSettings`; ``framework``: ``"pbds"``, or ``"rmpflow"`` for the
+    baseline (``pbds.baselines.RMPflow`` on the same tasks, the same carrot and supervision).
     """
 
     def __init__(
@@ -169,9 +235,13 @@ class PlanGuided:
         policy: ReachPolicy,
         planner: PlannerSettings | None = None,
         settings: TrackSettings | None = None,
+        framework: str = "pbds",
     ) -> None:
         if not isinstance(policy, ReachPolicy) or policy.goal.kind != "joint":
             raise DomainError("PlanGuided needs a pbds.scenes.reach policy with a joint goal")
+        if framework not in ("pbds", "rmpflow"):
+            raise DomainError(f"framework must be 'pbds' or 'rmpflow', got {framework!r}")
+        self.framework = framework
         self.policy = policy
         self.planner = planner or PlannerSettings()
         self.settings = settings or TrackSettings()
@@ -209,15 +279,19 @@ class PlanGuided:
         ):
             raise NonFiniteError(f"q0 and qd0 must be finite ({n},) vectors")
         self.policy.check_start(q, world)
+        if S.relief > 0:
+            world, _ = relieved(self.policy, world, np.stack([q, q_goal]), S.relief)
         t_plan = time.perf_counter()
         first = first_plan or self.plan(q, world, q_goal)
         planning = time.perf_counter() - t_plan
         plans = [first]
         waypoints = first.path if first.ok else np.stack([q, q_goal])
-        path = JointPath.of(waypoints, S.capacity)
+        path = self.joint_path(waypoints, world)
         m = max(round(S.chunk / dt), 1)
         total = max(round(duration / dt), 1)
-        program = _chunk_program(self.policy, m, S.lookahead, S.window, S.substeps)
+        program = _chunk_program(
+            self.policy, m, S.lookahead, S.window, S.substeps, S.adaptive, self.framework
+        )
         stall = max(round(S.stall_time / S.chunk), 1)
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []
@@ -255,12 +329,16 @@ class PlanGuided:
             invalid = moving and self._invalidated(path, sigma, world.at(k * dt))
             if stalled or invalid:
                 tp = time.perf_counter()
-                new = self.plan(q, world.at(k * dt), q_goal)
+                # the barriers let the arm overshoot a limit by at most their margin: plan
+                # from the nearest configuration within the limits
+                lo, hi = (np.asarray(x, np.float64) for x in self.policy.robot.joint_limits)
+                new = self.plan(np.clip(q, lo, hi), world.at(k * dt), q_goal)
                 planning += time.perf_counter() - tp
                 plans.append(new)
                 gave_up = not new.ok  # a plan that failed here fails again: stop replanning
                 if new.ok:
-                    path, sigma, replans = JointPath.of(new.path, S.capacity), 0.0, replans + 1
+                    path = self.joint_path(new.path, world.at(k * dt))
+                    sigma, replans = 0.0, replans + 1
                     history = []
         return Execution(
             np.concatenate(ts),
@@ -274,6 +352,22 @@ class PlanGuided:
             t_exec,
             planning,
         )
+
+    def joint_path(self, waypoints: Any, world: World) -> JointPath:
+        """The compiled path through ``waypoints`` with its extra lead (module docstring)."""
+        S = self.settings
+        path = JointPath.of(waypoints, S.capacity)
+        L = float(path.length)
+        if S.extra <= 0 or L <= 0:
+            return path
+        u = np.linspace(0.0, L, max(int(np.ceil(L / 0.05)), 1) + 1)
+        W, s = path.waypoints(), np.asarray(path.s)[np.r_[True, np.diff(np.asarray(path.s)) > 0]]
+        Q = np.stack([np.interp(u, s, W[:, j]) for j in range(W.shape[1])], axis=1)
+        c = dataclasses.replace(self.validity, world=world).model().obstacle_clearance(Q)
+        span = int(np.ceil((S.lookahead + S.extra) / 0.05))
+        ahead = np.array([c[i : i + span + 1].min() for i in range(len(c))])
+        lead = S.extra * np.clip((ahead - 0.015) / (0.05 - 0.015), 0.0, 1.0)
+        return path.with_lead(np.interp(np.asarray(path.s), u, lead))
 
     def _invalidated(self, path: JointPath, sigma: float, world: World) -> bool:
         """True when the rest of the path (from sigma) has a sample inside a constraint of

@@ -12,7 +12,7 @@ import numpy as np
 from pbds._pytree import pytree, static
 from pbds._validate import int_at_least
 from pbds.errors import DomainError
-from pbds.manifolds.base import Manifold, switch_chart
+from pbds.manifolds.base import Manifold
 
 __all__ = ["SO3", "Euclidean", "Product", "Sphere"]
 
@@ -71,6 +71,15 @@ class Euclidean(Manifold):
         return f"Euclidean({self.n})"
 
 
+def _pole_sign(chart: Any) -> Any:
+    """+1 for chart 0, -1 for chart 1: the two charts of a sphere are one formula with this
+    sign (no branch: with a traced chart index, ``lax.switch`` would put both charts, and
+    their derivatives in every jet, into the program; measured on a 4-task S^2 policy)."""
+    if isinstance(chart, (int, np.integer)):
+        return 1.0 - 2.0 * int(chart)
+    return jnp.where(jnp.asarray(chart) == 0, 1.0, -1.0)
+
+
 @pytree
 class Sphere(Manifold):
     """The unit sphere S^n in R^(n+1).
@@ -105,28 +114,16 @@ class Sphere(Manifold):
     def chart_to_embedding(self, chart: Any, p: Array) -> Array:
         if self.n == 1:
             return jnp.stack([jnp.cos(p[0]), jnp.sin(p[0])])
-
-        def from_pole(sign: float, p: Array) -> Array:
-            s = jnp.sum(p**2)
-            return jnp.concatenate([2.0 * p, sign * jnp.reshape(s - 1.0, (1,))]) / (1.0 + s)
-
-        return switch_chart(chart, [lambda p: from_pole(1.0, p), lambda p: from_pole(-1.0, p)], p)
+        s = jnp.sum(p**2)
+        last = _pole_sign(chart) * jnp.reshape(s - 1.0, (1,))
+        return jnp.concatenate([2.0 * p, last]) / (1.0 + s)
 
     def embedding_to_chart(self, chart: Any, x: Array) -> Array:
+        sign = _pole_sign(chart)
         if self.n == 1:
-            return switch_chart(
-                chart,
-                [
-                    lambda x: jnp.arctan2(x[1:2], x[0:1]),
-                    lambda x: jnp.arctan2(-x[1:2], -x[0:1]) + jnp.pi,
-                ],
-                x,
-            )
-        return switch_chart(
-            chart,
-            [lambda x: x[:-1] / (1.0 - x[-1]), lambda x: x[:-1] / (1.0 + x[-1])],
-            x,
-        )
+            # chart 1: atan2(-x1, -x0) + pi, the angle on (0, 2 pi)
+            return jnp.arctan2(sign * x[1:2], sign * x[0:1]) + 0.5 * (1.0 - sign) * jnp.pi
+        return x[:-1] / (1.0 - sign * x[-1])
 
     def choose_chart(self, x: Array) -> Array:
         if self.n == 1:
@@ -134,15 +131,11 @@ class Sphere(Manifold):
         return jnp.where(x[-1] < 0.0, 0, 1).astype(jnp.int32)
 
     def chart_margin(self, chart: Any, x: Array) -> Array:
-        """Geodesic angle from x to the chart's singular point."""
-        pole = [jnp.array([-1.0, 0.0]), jnp.array([1.0, 0.0])] if self.n == 1 else None
-        if pole is None:
-            e = jnp.zeros(self.n + 1).at[-1].set(1.0)
-            pole = [e, -e]
+        """Geodesic angle from x to the chart's singular point (n = 1: (-1, 0) for chart 0,
+        (1, 0) for chart 1; n >= 2: the chart's pole, +e_n for "north", -e_n for "south")."""
         xs = x / jnp.linalg.norm(x)
-        return switch_chart(
-            chart, [lambda y, pk=pk: jnp.arccos(jnp.clip(y @ pk, -1.0, 1.0)) for pk in pole], xs
-        )
+        cos = -_pole_sign(chart) * xs[0] if self.n == 1 else _pole_sign(chart) * xs[-1]
+        return jnp.arccos(jnp.clip(cos, -1.0, 1.0))
 
     # -- projections ----------------------------------------------------------------------
     def project(self, x: Array) -> Array:
@@ -196,6 +189,16 @@ _SO3_CENTRES = np.stack(
 )
 
 
+_SO3_SIGNS = np.stack([np.diag(C) for C in _SO3_CENTRES])
+
+
+def _centre_signs(chart: Any) -> Any:
+    """The diagonal (3,) of the chart's centre C_k (no branch; see ``_pole_sign``)."""
+    if isinstance(chart, (int, np.integer)):
+        return jnp.asarray(_SO3_SIGNS[int(chart)])
+    return jnp.asarray(_SO3_SIGNS)[jnp.asarray(chart, jnp.int32)]
+
+
 @pytree
 class SO3(Manifold):
     """Rotations, embedded as 3x3 matrices flattened row-major in R^9.
@@ -220,12 +223,11 @@ class SO3(Manifold):
         return ("identity", "x", "y", "z")
 
     def chart_to_embedding(self, chart: Any, p: Array) -> Array:
-        branches = [lambda p, C=C: (C @ so3_exp(p)).reshape(9) for C in _SO3_CENTRES]
-        return switch_chart(chart, branches, p)
+        # C_k is diagonal (+-1): C_k exp(hat(p)) scales the rows, one formula for every chart
+        return (_centre_signs(chart)[:, None] * so3_exp(p)).reshape(9)
 
     def embedding_to_chart(self, chart: Any, x: Array) -> Array:
-        branches = [lambda x, C=C: so3_log(C.T @ x.reshape(3, 3)) for C in _SO3_CENTRES]
-        return switch_chart(chart, branches, x)
+        return so3_log(_centre_signs(chart)[:, None] * x.reshape(3, 3))
 
     def choose_chart(self, x: Array) -> Array:
         R = x.reshape(3, 3)

@@ -4,6 +4,19 @@ from pathlib import Path
 import jax
 from hypothesis import settings
 
+# XLA's CPU loop emitters for every program the tests compile (in this process and in the
+# `pbds` commands the tests run, which inherit the environment). The suite is compile-bound
+# (about 70 % of its time in XLA), and the loop emitters compile the same programs about 30 %
+# faster (measured: tests/test_examples.py + tests/test_mug_scene.py, 172 -> 125 s CPU; a
+# 4-task S^2 program 1.4 -> 0.8 s). The library's own choice stays as it is (the arm and
+# batched calls already use them, pbds.compile.LOOP_EMITTERS; single calls default to the
+# fusion emitters, faster at run time for arms); what the tests check is the same program
+# either way, and tests/test_compile_emitters.py checks that both emitters give the same
+# accelerations. PBDS_TEST_XLA_FLAGS="" runs the suite with XLA's defaults.
+_flags = os.environ.setdefault("PBDS_TEST_XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+if _flags:
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flags).strip()
+
 jax.config.update("jax_enable_x64", True)
 
 # JAX's persistent compilation cache, shared by the xdist workers and by the `pbds` commands

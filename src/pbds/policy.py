@@ -331,8 +331,11 @@ class PolicyBase:
             )
             fixed = {c[0] for c in const}
             dyn = [jnp.asarray(leaf) for i, leaf in enumerate(leaves) if i not in fixed]
-            program = _checked_program(treedef, const, chart, task_charts, chunk)
-            cache[key] = functools.partial(program, dyn)
+            program = _checked_program(treedef, const, chart is not None, task_charts, chunk)
+            # a forced robot chart is an argument of the program, not a constant: one
+            # program serves every chart (the charts' formulas take a traced index)
+            index = jnp.asarray(0 if chart is None else chart, jnp.int32)
+            cache[key] = functools.partial(program, dyn, index)
         return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
@@ -528,25 +531,27 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
 
 @functools.lru_cache(maxsize=64)
 def _checked_program(
-    treedef: Any, const: tuple, chart: Any, task_charts: Any, chunk: int
+    treedef: Any, const: tuple, forced: bool, task_charts: Any, chunk: int
 ) -> Callable[..., Any]:
     """The compiled validated call of every policy with this tree structure and these
     constant (NumPy) leaves ``const`` ((index, dtype, shape, bytes) each):
-    ``(JAX leaves, x, v) -> packed result`` (see ``PolicyBase._checked_call``)."""
+    ``(JAX leaves, robot chart index, x, v) -> packed result`` (see
+    ``PolicyBase._checked_call``; the index is read only when ``forced``)."""
     fixed = {i: np.frombuffer(b, dtype=d).reshape(shape) for i, d, shape, b in const}
 
-    def one(leaves: list[Array], x: Array, v: Array) -> Array:
+    def one(leaves: list[Array], index: Array, x: Array, v: Array) -> Array:
         it = iter(leaves)
         full = [fixed[i] if i in fixed else next(it) for i in range(treedef.num_leaves)]
         policy = jax.tree.unflatten(treedef, full)
+        chart = index if forced else None
         return _checked_acceleration(policy, x, v, chart, task_charts)
 
     if chunk == 0:
         return jit(one)
     from pbds import batch
 
-    def many(leaves: list[Array], X: Array, V: Array) -> Array:
-        return batch.chunked(lambda x, v: one(leaves, x, v), chunk)(X, V)
+    def many(leaves: list[Array], index: Array, X: Array, V: Array) -> Array:
+        return batch.chunked(lambda x, v: one(leaves, index, x, v), chunk)(X, V)
 
     return jit(many, options=BATCHED_COMPILE_OPTIONS)
 

@@ -322,12 +322,36 @@ def _simulate(scenario: int, ideal: bool = False):
     return simulate_scene(scene, kinematic=ref, reference=ref, ideal=ideal)
 
 
-@pytest.mark.parametrize(
-    "scenario",
-    # scenario 5 (the demo's, the mug moving) in every run; 1-4 behind -m slow to keep
-    # `make test` within its 10-minute budget (25-35 s each)
-    [pytest.param(s, marks=() if s == 5 else pytest.mark.slow) for s in SCENARIOS],
-)
+def test_mug_scenario_5_first_seconds_in_simulation() -> None:
+    """The real Panda model (not the stand-in) in every `make test`: scenario 5 (the mug
+    moving) for its first 1.5 s at 1 kHz with friction and the observer, against the scene's
+    kinematic rollout at the same period. The whole grasps are
+    test_mug_scenario_in_simulation, behind -m slow (scenario 5 alone took 70 s of the
+    10-minute `make test` budget)."""
+    from pbds.demos.sim import simulate_scene
+
+    scene = _mug_grasp()(5, duration=1.5, dt=0.001)
+    ref = scene.rollout()
+    r = simulate_scene(scene, kinematic=ref, reference=ref)
+    assert r["duration"] == pytest.approx(1.5, abs=2e-3)
+    assert r["contacts"]["robot_obstacle"] == 0, r["contacts"]["first"]
+    assert r["joint_limits"]["margin"] > 0 and r["joint_limits"]["mujoco_limit_active"] == 0
+    tr = r["tracking"]["control_rate"]
+    print({k: v for k, v in tr.items() if k != "per_joint"}, r["tracking"]["acceleration"])
+    # measured: the simulated hand within 5.3 mm of the kinematic one (asserted at 1.5x; the
+    # full runs' bound, below, is 6 cm). The median joint acceleration error over
+    # these first 1.5 s was 0.27 rad/s^2 on joint 7 (the observer's friction estimate still
+    # settling while the wrist starts to turn) and at most 0.02 on joints 1-6; asserted at
+    # 1.5x (the full runs' median, mostly near rest, is below 0.2 on every joint)
+    assert tr["max_hand_before_switch"] < 0.008
+    med = r["tracking"]["acceleration"]["median"]
+    assert med[:6].max() < 0.03 and med[6] < 0.4
+    # the arm moved towards the mug (not a simulation that stands still)
+    assert np.max(np.abs(ref.x[-1] - ref.x[0])) > 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", SCENARIOS)
 def test_mug_scenario_in_simulation(scenario: int) -> None:
     """Issue 8 acceptance in MuJoCo, at the scene's own targets (issue 18): grasp within
     5 mm / 10 deg, no MuJoCo contact between the robot and the table, boxes or mug, joint

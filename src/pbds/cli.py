@@ -325,7 +325,10 @@ def _bench_mbm(args: argparse.Namespace, t0: float) -> int:
     if args.plan and importlib.util.find_spec("ompl") is None:
         raise CLIError("pbds bench mbm --plan needs OMPL (pip install 'pbds[plan]')")
     first_name = "pbds-plan" if args.plan else "pbds"
-    duration = args.duration if args.duration is not None else (2.0 if args.quick else 10.0)
+    # plan mode: a long path (up to ~12 rad) or a replan needs more than 10 s; a run ends
+    # early once it rests at its goal (pbds.plan.track.TrackSettings.settle)
+    default = 20.0 if args.plan else 10.0
+    duration = args.duration if args.duration is not None else (2.0 if args.quick else default)
     if not (np.isfinite(duration) and 0.0 < duration <= 120.0):
         raise CLIError(f"--duration must be in (0, 120] seconds, got {duration}")
     out = _out_dir(args.out)
@@ -460,7 +463,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"mbm: also run these baselines ({','.join(MBM_BASELINES)}; default none)",
     )
     b.add_argument(
-        "--duration", type=float, default=None, help="mbm: rollout duration in s (default 10)"
+        "--duration",
+        type=float,
+        default=None,
+        help="mbm: rollout duration in s (default 10; with --plan 20, a run "
+        "ending early at rest at its goal)",
     )
     b.add_argument(
         "--plan",

@@ -192,9 +192,13 @@ class HostClearance:
         self._pidx, self._pok = _padded(grouped)
 
     @classmethod
-    def of(cls, policy: Any, world: World, cap: float = 0.05) -> HostClearance:
+    def of(
+        cls, policy: Any, world: World, cap: float = 0.05, radius_sum: Any = None
+    ) -> HostClearance:
         """The host model of a :func:`pbds.scenes.reach` policy's barrier tasks in ``world``
-        (DomainError for a barrier task it does not know: use the compiled reference)."""
+        (DomainError for a barrier task it does not know: use the compiled reference);
+        ``radius_sum`` (P,) replaces the self-collision pairs' radius sums (None: the
+        policy's)."""
         lo = hi = None
         families, pairs = {}, (np.zeros(0), np.zeros(0), np.zeros(0))
         for t in policy.template.tasks:
@@ -206,7 +210,8 @@ class HostClearance:
             elif t.name.startswith("arm_vs_"):
                 families[m.kind] = (m.sphere.array, m.groups.array, np.asarray(m.radius))
             elif t.name == "self_collision":
-                pairs = (m.a.array, m.b.array, np.asarray(m.radius_sum))
+                rsum = m.radius_sum if radius_sum is None else radius_sum
+                pairs = (m.a.array, m.b.array, np.asarray(rsum, np.float64))
             else:
                 raise DomainError(
                     f"the host clearance does not know the barrier task {t.name!r}: "

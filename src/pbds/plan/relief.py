@@ -22,6 +22,21 @@ mesh on the way). Only what the configurations themselves contradict is relieved
 objects they stay clear of are untouched, and the meshes (the judge) still decide what a
 collision is. Self-collision pairs are part of the robot, not of the world: an endpoint
 inside them is the validity's slack (:mod:`pbds.plan.validity`).
+
+Goal-local relief (:func:`goal_relief`, what :class:`pbds.plan.track.PlanGuided` applies by
+default) relieves robot *spheres*, not world objects, and only near the goal: once the arm is
+within ``radius`` of the goal (``|q - q_goal|_inf``; latched: once on it stays on, since
+leaving the ball inside the unrelieved model would put a barrier at a negative distance),
+each robot sphere that the goal brings closer than ``keep`` to a static object of a kind
+shrinks against that kind (the family's radius leaf) by the goal's deficit. The other
+spheres keep the full model (measured: shrinking a shelf leg for the goal's hand sphere let
+a tight finger sphere into the leg's mesh), and on the way to the goal the conservative
+model holds. The self-collision pairs that the goal (or start) contradicts get smaller
+radius sums for the whole run: a pair of the robot's own spheres is no obstacle of the world
+(measured: the wrist pair ``link5/1 - link7/*`` overlaps 2-9 mm at 22 MotionBenchMaker goals
+of problems 1-50, and its barrier stopped joint 7 0.3-0.46 rad short of the goal, outside
+any goal ball). The radii are runtime data of the compiled programs (:func:`with_radii`),
+never a recompile.
 """
 
 from __future__ import annotations
@@ -29,12 +44,15 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
+from pbds._pytree import pytree
 from pbds.errors import DomainError
 from pbds.world import KINDS, World
 
-__all__ = ["relieved"]
+__all__ = ["GoalRelief", "goal_relief", "radii", "relieved", "with_radii"]
 
 
 def _field(kind: str) -> str:
@@ -81,3 +99,81 @@ def relieved(
             new = dataclasses.replace(sl, size=np.maximum(shrunk, least * size))
         world = dataclasses.replace(world, **{_field(kind): new})
     return world, deltas
+
+
+def radii(policy: Any) -> dict[str, np.ndarray]:
+    """The radius leaves of the policy's collision tasks by task name: ``arm_vs_<kind>``
+    its robot spheres' radii (S,), ``self_collision`` its pairs' radius sums (P,)."""
+    out = {}
+    for t in policy.template.tasks:
+        if t.name.startswith("arm_vs_"):
+            out[t.name] = np.asarray(t.map.radius, np.float64)
+        elif t.name == "self_collision":
+            out[t.name] = np.asarray(t.map.radius_sum, np.float64)
+    return out
+
+
+def with_radii(policy: Any, new: dict[str, Any]) -> Any:
+    """The policy's template with the radius leaves of :func:`radii` named in ``new``
+    replaced (runtime arrays of the same shapes, trace-safe): every occurrence of a leaf (an
+    obstacle family's map is shared with its hardware-limit braking tasks)."""
+    leaves, treedef = jax.tree.flatten(policy.template)
+    for t in policy.template.tasks:
+        if t.name not in new:
+            continue
+        target = t.map.radius_sum if t.name == "self_collision" else t.map.radius
+        value = jnp.reshape(jnp.asarray(new[t.name], jnp.float64), jnp.shape(target))
+        leaves = [value if leaf is target else leaf for leaf in leaves]
+    return jax.tree.unflatten(treedef, leaves)
+
+
+@pytree
+class GoalRelief:
+    """The radius leaves (:func:`radii`) a run uses (module docstring): ``near`` within
+    ``radius`` (rad, max norm) of the goal (latched), ``far`` before; a negative radius:
+    never ``near``."""
+
+    near: dict
+    far: dict
+    radius: Any
+
+
+def goal_relief(
+    policy: Any,
+    world: World,
+    q_start: Any,
+    q_goal: Any,
+    keep: float = 0.005,
+    radius: float = 0.3,
+    most: float = 0.02,
+    most_self: float = 0.01,
+) -> GoalRelief:
+    """The goal-local relief of a run from q_start to q_goal (n,) in ``world`` (module
+    docstring): ``near`` every robot sphere s that the goal brings closer than ``keep`` to a
+    static object of kind k shrinks against that kind by ``min(max_slots (keep - d_s),
+    most)`` (at least half its radius kept); ``far`` and ``near``: every self-collision pair
+    that the start or goal brings closer than ``keep`` by ``min(keep - d_p, most_self)``.
+    ``keep`` 0: none (the policy's own radii)."""
+    if not (np.isfinite(radius) and radius > 0):
+        raise DomainError(f"radius must be finite and > 0, got {radius}")
+    own = radii(policy)
+    if keep <= 0:
+        far = {k: jnp.asarray(v) for k, v in own.items()}
+        return GoalRelief(far, far, jnp.asarray(-1.0))
+    ends = np.stack([np.asarray(q_start, np.float64), np.asarray(q_goal, np.float64)])
+    at = [policy.clearances(q, world) for q in ends]
+    far = dict(own)
+    if "self_collision" in own:
+        d = np.minimum(at[0]["self_collision"], at[1]["self_collision"])
+        far["self_collision"] = own["self_collision"] - np.clip(keep - d, 0.0, most_self)
+    near = dict(far)
+    for name, r in own.items():
+        if not name.startswith("arm_vs_"):
+            continue
+        sl = world.slots(name[len("arm_vs_") :])
+        static = (np.asarray(sl.mask) > 0) & ~np.any(np.asarray(sl.v_world_obj) != 0, axis=-1)
+        d = np.where(static[None], at[1][name], np.inf)  # (S, K): the goal's distances
+        cut = np.clip(keep - np.min(d, axis=1, initial=np.inf), 0.0, most)
+        near[name] = np.maximum(r - cut, 0.5 * r)
+    as_jax = lambda x: {k: jnp.asarray(v) for k, v in x.items()}  # noqa: E731
+    return GoalRelief(as_jax(near), as_jax(far), jnp.asarray(float(radius)))

@@ -51,7 +51,7 @@ from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError, NonFiniteError
 from pbds.plan.path import JointPath
 from pbds.plan.planner import Plan, PlannerSettings, plan
-from pbds.plan.relief import relieved
+from pbds.plan.relief import goal_relief, with_radii
 from pbds.plan.validity import Validity
 from pbds.scenes.reach import ReachPolicy, _accelerate, fill
 from pbds.scenes.reach_tasks import JointGoal
@@ -72,9 +72,13 @@ class TrackSettings:
     waypoints of a compiled path; ``substeps`` RK4 steps per period; ``adaptive``: instead,
     per period, Dormand-Prince 5(4) steps with error control (``integrate.interval``, rtol
     1e-6): a moving obstacle's barrier is stiff without bound (module docstring);
-    ``relief`` (m): the world objects the start or goal come closer to than this in the
-    sphere model are shrunk until they do not (:func:`pbds.plan.relief.relieved`; 0, the
-    default: off; docs/plan.md has what it gains and costs on MotionBenchMaker)."""
+    ``relief`` (m): the goal-local relief's ``keep`` (:func:`pbds.plan.relief.goal_relief`:
+    the robot spheres that the goal brings closer than this to a static object shrink
+    against its kind, by at most ``relief_most``, once the arm is within ``relief_radius``
+    rad of the goal; the self-collision pairs the start or goal bring closer, by at most
+    1 cm, for the whole run; 0: off; docs/plan.md has what it gains and costs);
+    ``settle``: the run ends early once the path is done and the arm rests at the goal
+    (``|q - q_goal|_inf`` and ``|qd|_inf`` both below it, rad and rad/s; 0: never)."""
 
     lookahead: float = 0.4
     extra: float = 0.4
@@ -88,7 +92,10 @@ class TrackSettings:
     capacity: int = 64
     substeps: int = 1
     adaptive: bool = False
-    relief: float = 0.0
+    relief: float = 0.005
+    relief_radius: float = 0.3
+    relief_most: float = 0.02
+    settle: float = 0.005
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.extra) and self.extra >= 0):
@@ -105,8 +112,12 @@ class TrackSettings:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise DomainError(f"TrackSettings.{name} must be finite and > 0, got {v}")
-        if not (np.isfinite(self.relief) and self.relief >= 0):
-            raise DomainError(f"TrackSettings.relief must be finite and >= 0, got {self.relief}")
+        for name in ("relief", "relief_most", "settle"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise DomainError(f"TrackSettings.{name} must be finite and >= 0, got {v}")
+        if not (np.isfinite(self.relief_radius) and self.relief_radius > 0):
+            raise DomainError("TrackSettings.relief_radius must be finite and > 0")
         if int(self.max_replans) < 0 or int(self.capacity) < 2:
             raise DomainError("TrackSettings needs max_replans >= 0 and capacity >= 2")
 
@@ -148,12 +159,21 @@ def advance(
 
 
 def carrot_acceleration(
-    policy: ReachPolicy, world: World, q: Array, qd: Array, q_carrot: Array, framework: str
+    policy: ReachPolicy,
+    world: World,
+    q: Array,
+    qd: Array,
+    q_carrot: Array,
+    framework: str,
+    radii: dict | None = None,
 ) -> Array:
     """The policy's qdd (n,) at (q, qd) with the carrot ``q_carrot`` as its joint goal, the
     tree resolved by PBDS (with the policy's acceleration stage: its hardware limits) or
-    (``framework="rmpflow"``) RMPflow (trace-safe; no stage)."""
-    tree = fill(policy.template, world, JointGoal(q_carrot))
+    (``framework="rmpflow"``) RMPflow (trace-safe; no stage); ``radii``: the collision tasks'
+    radius leaves by task name (:func:`pbds.plan.relief.with_radii`; None: the policy's
+    own)."""
+    template = policy.template if radii is None else with_radii(policy, radii)
+    tree = fill(template, world, JointGoal(q_carrot))
     if framework == "rmpflow":
         return RMPflow(tree.manifold, tree.children).chart_acceleration(0, q, qd)[0]
     return _accelerate(tree, q, qd, policy.stage)[0]  # the hardware-limit stage, if on
@@ -168,26 +188,32 @@ def _chunk_program(
     adaptive: bool,
     framework: str = "pbds",
 ):
-    """The compiled ``(q, qd, sigma, t0, world, path, dt) -> ((q, qd, sigma), (q_k, qd_k,
-    sigma_k))`` of n periods (module docstring), kept on the policy; ``framework``
-    ``"rmpflow"`` resolves the same tasks with ``pbds.baselines.RMPflow``."""
+    """The compiled ``(q, qd, sigma, on, t0, world, relief, path, dt) -> ((q, qd, sigma, on),
+    (q_k, qd_k, sigma_k))`` of n periods (module docstring), kept on the policy; ``on`` the
+    goal relief's latch (:class:`pbds.plan.relief.GoalRelief`: its ``near`` radii once the
+    arm came within its radius of the path's end); ``framework`` ``"rmpflow"`` resolves the same
+    tasks with ``pbds.baselines.RMPflow``."""
     calls = policy.__dict__.setdefault("_calls", {})
     key = ("track", n, float(lookahead), float(window), int(substeps), bool(adaptive), framework)
     if key in calls:
         return calls[key]
 
-    def run(q0, qd0, sigma0, t0, world, path, dt):
+    def run(q0, qd0, sigma0, on0, t0, world, relief, path, dt):
+        goal = path.point(path.length)
+
         def update(t, y, s):
-            return y, advance(path, y[0], s[0], lookahead, window)
+            on = s[2] | (jnp.max(jnp.abs(y[0] - goal)) < relief.radius)
+            return y, (*advance(path, y[0], s[0], lookahead, window), on)
 
         def field(t, y, s):
-            qdd = carrot_acceleration(policy, world.at(t0 + t), *y, s[1], framework)
+            r = jax.tree.map(lambda a, b: jnp.where(s[2], a, b), relief.near, relief.far)
+            qdd = carrot_acceleration(policy, world.at(t0 + t), *y, s[1], framework, r)
             return (y[1], qdd), ()
 
         def observe(t, y, s, aux):
             return (y[0], y[1], s[0])
 
-        s0 = (sigma0, path.point(sigma0))
+        s0 = (sigma0, path.point(sigma0), jnp.asarray(on0))
         if adaptive:
 
             def period(carry, k):
@@ -202,7 +228,7 @@ def _chunk_program(
 
             init = ((q0, qd0), s0, jnp.asarray(dt, jnp.float64))
             (y, s, _), outs = jax.lax.scan(period, init, jnp.arange(n))
-            return (y[0], y[1], s[0]), outs
+            return (y[0], y[1], s[0], s[2]), outs
         (y, s), outs = integrate.fixed_step(
             integrate.RK4,
             field,
@@ -215,7 +241,7 @@ def _chunk_program(
             substeps=substeps,
             scan_stages=True,
         )
-        return (y[0], y[1], s[0]), outs
+        return (y[0], y[1], s[0], s[2]), outs
 
     calls[key] = jit(run, options=BATCHED_COMPILE_OPTIONS)
     return calls[key]
@@ -247,9 +273,10 @@ class PlanGuided:
         self.settings = settings or TrackSettings()
         self.validity = Validity(policy, policy.world)
 
-    def plan(self, q_start: Any, world: World, q_goal: Any) -> Plan:
-        """A plan in ``world`` (its objects where they are now) from q_start to q_goal."""
-        v = dataclasses.replace(self.validity, world=world)
+    def plan(self, q_start: Any, world: World, q_goal: Any, radius_sum: Any = None) -> Plan:
+        """A plan in ``world`` (its objects where they are now) from q_start to q_goal;
+        ``radius_sum`` (P,) the self-collision pairs' radius sums (None: the policy's)."""
+        v = dataclasses.replace(self.validity, world=world, radius_sum=radius_sum)
         return plan(v, q_start, q_goal, self.planner)
 
     def execute(
@@ -279,10 +306,13 @@ class PlanGuided:
         ):
             raise NonFiniteError(f"q0 and qd0 must be finite ({n},) vectors")
         self.policy.check_start(q, world)
-        if S.relief > 0:
-            world, _ = relieved(self.policy, world, np.stack([q, q_goal]), S.relief)
+        relief = goal_relief(
+            self.policy, world, q, q_goal, S.relief, S.relief_radius, S.relief_most
+        )
+        pairs = relief.far.get("self_collision")
+        pairs = None if pairs is None else np.asarray(pairs)  # one host model per run
         t_plan = time.perf_counter()
-        first = first_plan or self.plan(q, world, q_goal)
+        first = first_plan or self.plan(q, world, q_goal, pairs)
         planning = time.perf_counter() - t_plan
         plans = [first]
         waypoints = first.path if first.ok else np.stack([q, q_goal])
@@ -295,11 +325,13 @@ class PlanGuided:
         stall = max(round(S.stall_time / S.chunk), 1)
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []
-        sigma, k, replans, status, message = 0.0, 0, 0, "ran", ""
+        sigma, on, k, replans, status, message = 0.0, False, 0, 0, "ran", ""
         t_exec, moving, gave_up = 0.0, bool(world.moving), not first.ok
         while k < total:
             t0 = time.perf_counter()
-            (q1, qd1, s1), (Q, QD, P) = program(q, qd, sigma, k * dt, world, path, dt)
+            (q1, qd1, s1, on), (Q, QD, P) = program(
+                q, qd, sigma, on, k * dt, world, relief, path, dt
+            )
             Q, QD, P = np.asarray(Q), np.asarray(QD), np.asarray(P)
             t_exec += time.perf_counter() - t0
             take = min(m, total - k)
@@ -316,6 +348,8 @@ class PlanGuided:
             q, qd, sigma = np.asarray(q1), np.asarray(qd1), float(s1)
             if k >= total or not np.isfinite(q).all():
                 break
+            if max(np.max(np.abs(q - q_goal)), np.max(np.abs(qd))) < S.settle:
+                break  # at the goal and at rest: done
             history.append(sigma)
             length = float(path.length)
             if sigma >= length - 1e-9 or replans >= S.max_replans or gave_up:
@@ -326,13 +360,13 @@ class PlanGuided:
                 and np.max(np.abs(qd)) < S.rest_speed
                 and np.max(np.abs(q - q_goal)) > S.goal_tolerance
             )
-            invalid = moving and self._invalidated(path, sigma, world.at(k * dt))
+            invalid = moving and self._invalidated(path, sigma, world.at(k * dt), pairs)
             if stalled or invalid:
                 tp = time.perf_counter()
                 # the barriers let the arm overshoot a limit by at most their margin: plan
                 # from the nearest configuration within the limits
                 lo, hi = (np.asarray(x, np.float64) for x in self.policy.robot.joint_limits)
-                new = self.plan(np.clip(q, lo, hi), world.at(k * dt), q_goal)
+                new = self.plan(np.clip(q, lo, hi), world.at(k * dt), q_goal, pairs)
                 planning += time.perf_counter() - tp
                 plans.append(new)
                 gave_up = not new.ok  # a plan that failed here fails again: stop replanning
@@ -369,7 +403,7 @@ class PlanGuided:
         lead = S.extra * np.clip((ahead - 0.015) / (0.05 - 0.015), 0.0, 1.0)
         return path.with_lead(np.interp(np.asarray(path.s), u, lead))
 
-    def _invalidated(self, path: JointPath, sigma: float, world: World) -> bool:
+    def _invalidated(self, path: JointPath, sigma: float, world: World, radius_sum: Any) -> bool:
         """True when the rest of the path (from sigma) has a sample inside a constraint of
         ``world`` (zero margin)."""
         W = path.waypoints()
@@ -377,5 +411,7 @@ class PlanGuided:
         rest = np.concatenate([np.asarray(path.point(sigma))[None], W[s > sigma]])
         if len(rest) < 2:
             return False
-        v = dataclasses.replace(self.validity, world=world, margin=0.0, self_margin=0.0)
+        v = dataclasses.replace(
+            self.validity, world=world, margin=0.0, self_margin=0.0, radius_sum=radius_sum
+        )
         return bool(np.min(v.for_query(rest[0], rest[-1]).path(rest)) <= 0)

@@ -49,6 +49,7 @@ from pbds import fold
 from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError
 from pbds.plan.host import HostClearance
+from pbds.plan.relief import radii, with_radii
 from pbds.scenes.reach import ReachPolicy, fill
 from pbds.world import World
 
@@ -71,11 +72,15 @@ def clearances(
     margin: Array,
     ramp: Array,
     self_margin: Array,
+    radius_sum: Array,
 ) -> Array:
     """c(q) (B,) of the module docstring for the configurations ``Q`` (B, n) (trace-safe);
     ``ends`` (2, n) the query's endpoints of the margin ramp, ``floor`` and ``slack`` (2,)
-    theirs."""
-    tree = fill(policy.template, world, policy.goal)
+    theirs; ``radius_sum`` (P,) the self-collision pairs' radius sums."""
+    template = policy.template
+    if radius_sum.size:
+        template = with_radii(policy, {"self_collision": radius_sum})
+    tree = fill(template, world, policy.goal)
     names = _barrier_names(policy)
 
     def one(q):
@@ -104,7 +109,8 @@ def ramped(xp: Any, Q: Any, ends: Any, floor: Any, slack: Any, margin: Any, ramp
 
 
 def _program(policy: ReachPolicy):
-    """The compiled ``(Q, world, ends, floor, slack, margin, ramp, self_margin) -> c`` with this
+    """The compiled ``(Q, world, ends, floor, slack, margin, ramp, self_margin, radius_sum) ->
+    c`` with this
     policy's template bound (its arrays constants: no pytree to flatten per call), kept on
     the policy (one compile per policy and batch size)."""
     calls = policy.__dict__.setdefault("_calls", {})
@@ -123,8 +129,10 @@ class Validity:
     query with :meth:`for_query`); ``self_margin`` (m) on the self-collision pairs;
     ``resolution`` (rad): the largest joint step between checked samples of a segment;
     ``batch``: samples per call, ``first`` those of a segment's first call; ``host``:
-    evaluate on the host (module docstring), else with the compiled tree program. ``calls``
-    counts calls, ``states`` the states checked.
+    evaluate on the host (module docstring), else with the compiled tree program;
+    ``radius_sum`` (P,): the self-collision pairs' radius sums (None: the policy's own;
+    :func:`pbds.plan.relief.goal_relief`). ``calls`` counts calls, ``states`` the states
+    checked.
     """
 
     policy: ReachPolicy
@@ -139,9 +147,10 @@ class Validity:
     floor: np.ndarray | None = None
     slack: np.ndarray | None = None
     host: bool = True
+    radius_sum: np.ndarray | None = None
     calls: int = 0
     states: int = 0
-    _model: tuple[World, HostClearance] | None = dataclasses.field(default=None, repr=False)
+    _model: tuple[World, Any, HostClearance] | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, ReachPolicy):
@@ -160,6 +169,12 @@ class Validity:
             self.slack = np.zeros(2)
         if self.floor is None:
             self.floor = np.zeros(2)
+        own = radii(self.policy).get("self_collision", np.zeros(0))
+        if self.radius_sum is None:
+            self.radius_sum = own
+        self.radius_sum = np.asarray(self.radius_sum, np.float64)
+        if self.radius_sum.shape != own.shape or not np.isfinite(self.radius_sum).all():
+            raise DomainError(f"Validity.radius_sum must be finite with shape {own.shape}")
 
     @property
     def dim(self) -> int:
@@ -180,9 +195,14 @@ class Validity:
 
     def model(self) -> HostClearance:
         """The host model of this checker's world (built once per world)."""
-        if self._model is None or self._model[0] is not self.world:
-            self._model = (self.world, HostClearance.of(self.policy, self.world))
-        return self._model[1]
+        if (
+            self._model is None
+            or self._model[0] is not self.world
+            or self._model[1] is not self.radius_sum
+        ):
+            model = HostClearance.of(self.policy, self.world, radius_sum=self.radius_sum)
+            self._model = (self.world, self.radius_sum, model)
+        return self._model[2]
 
     def clearance(self, Q: Any) -> np.ndarray:
         """c(q) (B,) for configurations Q (B, n) or (n,) -> (1,); on the host, or in padded
@@ -207,6 +227,7 @@ class Validity:
                 float(self.margin),
                 float(self.ramp),
                 float(self.self_margin),
+                self.radius_sum,
             )
             out.append(np.asarray(c)[: len(chunk)])
             self.calls += 1

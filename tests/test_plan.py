@@ -215,7 +215,7 @@ def test_bad_settings_are_domain_errors(controller):
         PlannerSettings(planners=())
     with pytest.raises(pbds.DomainError, match="planners"):
         PlannerSettings(planners=("not a name",))
-    for bad in ({"extra": -0.1}, {"relief": np.nan}):
+    for bad in ({"extra": -0.1}, {"relief": np.nan}, {"relief_radius": 0.0}, {"settle": -1.0}):
         with pytest.raises(pbds.DomainError):
             TrackSettings(**bad)
 
@@ -248,6 +248,91 @@ def test_relief_shrinks_only_the_objects_a_required_configuration_contradicts(co
         relieved(policy, world, q[None], keep=-1.0)
     with pytest.raises(pbds.DomainError):
         relieved(policy, world, q[None], least=0.0)
+
+
+WRIST_GOAL = np.array([2.183145, -0.898144, -1.243865, -2.271888, 0.212482, 3.568959, 2.8973])
+"""MBM bookshelf_small 24's goal: the sphere model's wrist pair link5/1 - link7/3 overlaps
+3.2 mm there (the meshes do not collide)."""
+
+
+def test_goal_relief_removes_the_goals_contradictions(controller):
+    """The self-collision pair the goal contradicts keeps ``keep`` with its relieved radius
+    sum (for the whole run); a sphere the goal puts inside a static box shrinks against
+    boxes only (``near``: within the radius of the goal), a moving box is not relieved;
+    with the near radii the goal clears every obstacle and pair by ``keep``; keep 0: none."""
+    from pbds import fold
+    from pbds.bench.mbm.reach_controller import CAPACITY
+    from pbds.plan.relief import goal_relief, radii, with_radii
+    from pbds.plan.validity import Validity
+    from pbds.scenes.reach import fill
+    from pbds.world import World
+
+    policy, q, keep = controller.policy, WRIST_GOAL, 0.005
+    c, r = (np.asarray(x) for x in controller.robot.collision_spheres(q))
+    i = np.argmax(c[:, 0] + r)  # a box 4 mm into the outermost sphere (along x)
+    x = c[i] + [0.2 + r[i] - 0.004, 0, 0]
+    world = World.empty(CAPACITY).with_box(0, (0.2, 0.2, 0.2), x, np.eye(3))
+    world = world.with_box(
+        1, (0.2, 0.2, 0.2), np.add(c[i], [-0.21, 0, 0]), np.eye(3), v_world_obj=(0, 0, 1)
+    )
+    d = policy.clearances(q, world)
+    own, R = radii(policy), goal_relief(policy, world, controller._mid, q, keep, radius=0.3)
+    assert float(R.radius) == 0.3
+    pair = d["self_collision"]
+    assert pair.min() < -0.003
+    cut = own["self_collision"] - np.asarray(R.far["self_collision"])
+    np.testing.assert_allclose(cut, np.clip(keep - pair, 0.0, 0.01), atol=1e-12)
+    np.testing.assert_array_equal(R.near["self_collision"], R.far["self_collision"])
+    box = d["arm_vs_box"]  # (S, K)
+    assert box[:, 0].min() < 0 and box[:, 1].min() < 0  # the moving box is left alone
+    cut = own["arm_vs_box"] - np.asarray(R.near["arm_vs_box"])
+    want = np.minimum(np.clip(keep - box[:, 0], 0.0, 0.02), 0.5 * own["arm_vs_box"])
+    assert want.max() > 0.005
+    np.testing.assert_allclose(cut, want, atol=1e-12)  # at least half of each radius kept
+    np.testing.assert_array_equal(R.far["arm_vs_box"], own["arm_vs_box"])
+    np.testing.assert_array_equal(R.near["arm_vs_cylinder"], own["arm_vs_cylinder"])
+    static = world.with_box(1, (0.01,) * 3, (0.0, 2.0, 0.5), np.eye(3))
+    R = goal_relief(policy, static, controller._mid, q, keep)
+    tree = fill(with_radii(policy, R.near), static, policy.goal)
+    names = [t.name for t in policy.template.tasks if t.metric.is_barrier]
+    for name, v in zip(names, fold.barrier_values(tree.children, q), strict=True):
+        if name != "joint_limits":  # the goal lies on joint 7's limit
+            assert float(np.min(v)) >= keep - 1e-9, name
+    # the planner's checker with the relieved pairs, host and compiled reference alike
+    empty = World.empty(CAPACITY)
+    for host in (True, False):
+        v = Validity(policy, empty, margin=0.0, host=host, radius_sum=R.far["self_collision"])
+        assert (
+            v.clearance(q)[0] > 0 > Validity(policy, empty, margin=0.0, host=host).clearance(q)[0]
+        )
+    none = goal_relief(policy, static, controller._mid, q, keep=0.0)
+    assert float(none.radius) < 0
+    np.testing.assert_array_equal(none.near["arm_vs_box"], own["arm_vs_box"])
+    with pytest.raises(pbds.DomainError):
+        Validity(policy, static, radius_sum=np.zeros(3))
+
+
+def test_the_tracker_relieves_only_near_the_goal(controller):
+    """The chunk program's latch: off while the arm stays farther than the radius from the
+    path's end, on (and kept) once it comes within it."""
+    from pbds.bench.mbm.reach_controller import CAPACITY
+    from pbds.plan.relief import goal_relief
+    from pbds.plan.track import _chunk_program
+    from pbds.world import World
+
+    guided, S = controller.guided, controller.guided.settings
+    program = _chunk_program(
+        controller.policy, 50, S.lookahead, S.window, S.substeps, S.adaptive, "pbds"
+    )
+    world = World.empty(CAPACITY)
+    q0 = controller._mid
+    for step, want in ((1.5, False), (0.1, True)):
+        goal = q0 + np.r_[step, np.zeros(6)]
+        R = goal_relief(controller.policy, world, q0, goal, 0.005, radius=0.3)
+        path = guided.joint_path(np.stack([q0, goal]), world)
+        (_, _, _, on), (Q, _, _) = program(q0, np.zeros(7), 0.0, False, 0.0, world, R, path, 0.01)
+        near = np.max(np.abs(np.asarray(Q) - goal), axis=1) < 0.3
+        assert bool(on) == bool(near.any()) == want
 
 
 @pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])

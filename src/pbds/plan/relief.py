@@ -25,8 +25,9 @@ inside them is the validity's slack (:mod:`pbds.plan.validity`).
 
 Goal-local relief (:func:`goal_relief`, what :class:`pbds.plan.track.PlanGuided` applies by
 default) relieves robot *spheres*, not world objects, and only near the goal: once the arm is
-within ``radius`` of the goal (``|q - q_goal|_inf``; latched: once on it stays on, since
-leaving the ball inside the unrelieved model would put a barrier at a negative distance),
+within ``radius`` of the goal (``|q - q_goal|_inf``; latched: it ends only once the arm
+is out of the ball *and* clear of the unrelieved model, checked by the tracker between
+control chunks, since leaving it inside would put a barrier at a negative distance),
 each robot sphere that the goal brings closer than ``keep`` to a static object of a kind
 shrinks against that kind (the family's radius leaf) by the goal's deficit. The other
 spheres keep the full model (measured: shrinking a shelf leg for the goal's hand sphere let

@@ -350,6 +350,7 @@ class PlanGuided:
                 break
             if max(np.max(np.abs(q - q_goal)), np.max(np.abs(qd))) < S.settle:
                 break  # at the goal and at rest: done
+            on = bool(on) and not self._unrelieved(q, q_goal, world.at(k * dt))
             history.append(sigma)
             length = float(path.length)
             if sigma >= length - 1e-9 or replans >= S.max_replans or gave_up:
@@ -402,6 +403,14 @@ class PlanGuided:
         ahead = np.array([c[i : i + span + 1].min() for i in range(len(c))])
         lead = S.extra * np.clip((ahead - 0.015) / (0.05 - 0.015), 0.0, 1.0)
         return path.with_lead(np.interp(np.asarray(path.s), u, lead))
+
+    def _unrelieved(self, q: np.ndarray, q_goal: np.ndarray, world: World) -> bool:
+        """True when the goal relief may end (:mod:`pbds.plan.relief`): the arm is out of
+        its ball and clear of every obstacle in the unrelieved sphere model."""
+        if np.max(np.abs(q - q_goal)) <= self.settings.relief_radius:
+            return False
+        model = dataclasses.replace(self.validity, world=world).model()
+        return bool(model.obstacle_clearance(q[None])[0] > 0)
 
     def _invalidated(self, path: JointPath, sigma: float, world: World, radius_sum: Any) -> bool:
         """True when the rest of the path (from sigma) has a sample inside a constraint of

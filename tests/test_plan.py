@@ -276,7 +276,8 @@ def test_goal_relief_removes_the_goals_contradictions(controller):
         1, (0.2, 0.2, 0.2), np.add(c[i], [-0.21, 0, 0]), np.eye(3), v_world_obj=(0, 0, 1)
     )
     d = policy.clearances(q, world)
-    own, R = radii(policy), goal_relief(policy, world, controller._mid, q, keep, radius=0.3)
+    own = radii(policy)
+    R = goal_relief(policy, world, controller._mid, q, keep, radius=0.3, keep_world=keep)
     assert float(R.radius) == 0.3
     pair = d["self_collision"]
     assert pair.min() < -0.003
@@ -292,7 +293,7 @@ def test_goal_relief_removes_the_goals_contradictions(controller):
     np.testing.assert_array_equal(R.far["arm_vs_box"], own["arm_vs_box"])
     np.testing.assert_array_equal(R.near["arm_vs_cylinder"], own["arm_vs_cylinder"])
     static = world.with_box(1, (0.01,) * 3, (0.0, 2.0, 0.5), np.eye(3))
-    R = goal_relief(policy, static, controller._mid, q, keep)
+    R = goal_relief(policy, static, controller._mid, q, keep, keep_world=keep)
     tree = fill(with_radii(policy, R.near), static, policy.goal)
     names = [t.name for t in policy.template.tasks if t.metric.is_barrier]
     for name, v in zip(names, fold.barrier_values(tree.children, q), strict=True):

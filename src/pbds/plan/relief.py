@@ -148,13 +148,15 @@ def goal_relief(
     radius: float = 0.3,
     most: float = 0.02,
     most_self: float = 0.01,
+    keep_world: float = 0.001,
 ) -> GoalRelief:
     """The goal-local relief of a run from q_start to q_goal (n,) in ``world`` (module
-    docstring): ``near`` every robot sphere s that the goal brings closer than ``keep`` to a
-    static object of kind k shrinks against that kind by ``min(max_slots (keep - d_s),
-    most)`` (at least half its radius kept); ``far`` and ``near``: every self-collision pair
-    that the start or goal brings closer than ``keep`` by ``min(keep - d_p, most_self)``.
-    ``keep`` 0: none (the policy's own radii)."""
+    docstring): ``near`` every robot sphere s that the goal brings closer than
+    ``keep_world`` to a static object of kind k shrinks against that kind by
+    ``min(max_slots (keep_world - d_s), most)`` (at least half its radius kept; 0: none);
+    ``far`` and ``near``: every self-collision pair that the start or goal brings closer
+    than ``keep`` by ``min(keep - d_p, most_self)``. ``keep`` 0: none at all (the policy's
+    own radii)."""
     if not (np.isfinite(radius) and radius > 0):
         raise DomainError(f"radius must be finite and > 0, got {radius}")
     own = radii(policy)
@@ -174,7 +176,7 @@ def goal_relief(
         sl = world.slots(name[len("arm_vs_") :])
         static = (np.asarray(sl.mask) > 0) & ~np.any(np.asarray(sl.v_world_obj) != 0, axis=-1)
         d = np.where(static[None], at[1][name], np.inf)  # (S, K): the goal's distances
-        cut = np.clip(keep - np.min(d, axis=1, initial=np.inf), 0.0, most)
+        cut = np.clip(keep_world - np.min(d, axis=1, initial=np.inf), 0.0, most)
         near[name] = np.maximum(r - cut, 0.5 * r)
     as_jax = lambda x: {k: jnp.asarray(v) for k, v in x.items()}  # noqa: E731
     return GoalRelief(as_jax(near), as_jax(far), jnp.asarray(float(radius)))

@@ -28,11 +28,13 @@ plan), and the progress simply waits while the arm is pushed off the path.
 
 Supervision (:meth:`PlanGuided.execute`, every ``chunk`` seconds of simulated time, on the
 host): the run *stalls* when the progress grew by less than ``stall_progress`` over the last
-``stall_time`` seconds before the end of the path while the arm rests away from the goal, and
+``stall_time`` seconds while the arm rests away from the goal (farther than half the goal
+relief's radius, :class:`TrackSettings`: nearer, the arm creeps on to the goal), and
 the path is *invalidated* when a moving world puts the rest of the path inside a constraint
 at the current time (validity with zero margin); either replans from the current state in the
 world at that time (up to ``max_replans`` times). A plan that fails leaves the current path
-(or, with none, the straight segment to the goal: the reactive policy alone).
+(or, with none, the straight segment to the goal: the reactive policy alone, which replans
+at its first stall); a failed replan ends the replanning.
 """
 
 from __future__ import annotations
@@ -73,10 +75,11 @@ class TrackSettings:
     per period, Dormand-Prince 5(4) steps with error control (``integrate.interval``, rtol
     1e-6): a moving obstacle's barrier is stiff without bound (module docstring);
     ``relief`` (m): the goal-local relief's ``keep`` (:func:`pbds.plan.relief.goal_relief`:
-    the robot spheres that the goal brings closer than this to a static object shrink
-    against its kind, by at most ``relief_most``, once the arm is within ``relief_radius``
-    rad of the goal; the self-collision pairs the start or goal bring closer, by at most
-    1 cm, for the whole run; 0: off; docs/plan.md has what it gains and costs);
+    the self-collision pairs the start or goal bring closer than this, by at most 1 cm, for
+    the whole run; 0: no relief at all) and ``relief_world`` its ``keep_world`` (the robot
+    spheres that the goal brings closer than this to a static object shrink against its
+    kind, by at most ``relief_most``, once the arm is within ``relief_radius`` rad of the
+    goal; no stall replans within half of it; docs/plan.md has what it gains and costs);
     ``settle``: the run ends early once the path is done and the arm rests at the goal
     (``|q - q_goal|_inf`` and ``|qd|_inf`` both below it, rad and rad/s; 0: never)."""
 
@@ -95,6 +98,7 @@ class TrackSettings:
     relief: float = 0.005
     relief_radius: float = 0.3
     relief_most: float = 0.02
+    relief_world: float = 0.001
     settle: float = 0.005
 
     def __post_init__(self) -> None:
@@ -112,7 +116,7 @@ class TrackSettings:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise DomainError(f"TrackSettings.{name} must be finite and > 0, got {v}")
-        for name in ("relief", "relief_most", "settle"):
+        for name in ("relief", "relief_most", "relief_world", "settle"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise DomainError(f"TrackSettings.{name} must be finite and >= 0, got {v}")
@@ -307,7 +311,14 @@ class PlanGuided:
             raise NonFiniteError(f"q0 and qd0 must be finite ({n},) vectors")
         self.policy.check_start(q, world)
         relief = goal_relief(
-            self.policy, world, q, q_goal, S.relief, S.relief_radius, S.relief_most
+            self.policy,
+            world,
+            q,
+            q_goal,
+            S.relief,
+            S.relief_radius,
+            S.relief_most,
+            keep_world=S.relief_world,
         )
         pairs = relief.far.get("self_collision")
         pairs = None if pairs is None else np.asarray(pairs)  # one host model per run
@@ -326,7 +337,8 @@ class PlanGuided:
         ts, qs, qds, ps = [], [], [], []
         history: list[float] = []
         sigma, on, k, replans, status, message = 0.0, False, 0, 0, "ran", ""
-        t_exec, moving, gave_up = 0.0, bool(world.moving), not first.ok
+        # a first plan that failed leaves the straight segment; a stall on it replans once
+        t_exec, moving, gave_up = 0.0, bool(world.moving), False
         while k < total:
             t0 = time.perf_counter()
             (q1, qd1, s1, on), (Q, QD, P) = program(
@@ -352,8 +364,9 @@ class PlanGuided:
                 break  # at the goal and at rest: done
             on = bool(on) and not self._unrelieved(q, q_goal, world.at(k * dt))
             history.append(sigma)
-            length = float(path.length)
-            if sigma >= length - 1e-9 or replans >= S.max_replans or gave_up:
+            # near the goal (half the relief's radius) the arm creeps on to it: no replans
+            creeping = np.max(np.abs(q - q_goal)) < 0.5 * S.relief_radius
+            if replans >= S.max_replans or gave_up or creeping:
                 continue
             stalled = (
                 len(history) > stall

@@ -28,7 +28,8 @@ plan), and the progress simply waits while the arm is pushed off the path.
 
 Supervision (:meth:`PlanGuided.execute`, every ``chunk`` seconds of simulated time, on the
 host): the run *stalls* when the progress grew by less than ``stall_progress`` over the last
-``stall_time`` seconds while the arm rests away from the goal (farther than half the goal
+``stall_time`` seconds before the end of the path while the arm rests away from the goal
+(farther than half the goal
 relief's radius, :class:`TrackSettings`: nearer, the arm creeps on to the goal), and
 the path is *invalidated* when a moving world puts the rest of the path inside a constraint
 at the current time (validity with zero margin); either replans from the current state in the
@@ -366,7 +367,8 @@ class PlanGuided:
             history.append(sigma)
             # near the goal (half the relief's radius) the arm creeps on to it: no replans
             creeping = np.max(np.abs(q - q_goal)) < 0.5 * S.relief_radius
-            if replans >= S.max_replans or gave_up or creeping:
+            done = sigma >= float(path.length) - 1e-9
+            if done or creeping or replans >= S.max_replans or gave_up:
                 continue
             stalled = (
                 len(history) > stall

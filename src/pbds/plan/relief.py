@@ -28,16 +28,19 @@ default) relieves robot *spheres*, not world objects, and only near the goal: on
 within ``radius`` of the goal (``|q - q_goal|_inf``; latched: it ends only once the arm
 is out of the ball *and* clear of the unrelieved model, checked by the tracker between
 control chunks, since leaving it inside would put a barrier at a negative distance),
-each robot sphere that the goal brings closer than ``keep`` to a static object of a kind
-shrinks against that kind (the family's radius leaf) by the goal's deficit. The other
-spheres keep the full model (measured: shrinking a shelf leg for the goal's hand sphere let
-a tight finger sphere into the leg's mesh), and on the way to the goal the conservative
-model holds. The self-collision pairs that the goal (or start) contradicts get smaller
-radius sums for the whole run: a pair of the robot's own spheres is no obstacle of the world
-(measured: the wrist pair ``link5/1 - link7/*`` overlaps 2-9 mm at 22 MotionBenchMaker goals
-of problems 1-50, and its barrier stopped joint 7 0.3-0.46 rad short of the goal, outside
-any goal ball). The radii are runtime data of the compiled programs (:func:`with_radii`),
-never a recompile.
+each robot sphere that the goal brings closer than ``keep_world`` (1 mm) to a static object
+of a kind shrinks against that kind (the family's radius leaf) by the goal's deficit. The
+other spheres keep the full model (measured: shrinking a shelf leg for the goal's hand
+sphere let a tight finger sphere into the leg's mesh), and on the way to the goal the
+conservative model holds. Measured on MotionBenchMaker: keeping 5 mm at the goal let the
+hand into a shelf leg's mesh (1.6-1.8 mm) at 0.05-0.12 rad from two goals; 1 mm reached 22
+of the 25 such goals of problems 1-50 without a mesh collision. The self-collision pairs
+that the goal (or start) contradicts get smaller radius sums for the whole run: a pair of
+the robot's own spheres is no obstacle of the world (measured: 24 MotionBenchMaker goals of
+problems 1-50 put a pair 0.4-9 mm inside each other, the wrist pair ``link5/1 - link7/*``
+in every one looked at, and its barrier stopped joint 7 0.3-0.46 rad short of the goal,
+outside any goal ball). The radii are runtime data of the compiled programs
+(:func:`with_radii`), never a recompile.
 """
 
 from __future__ import annotations

@@ -59,6 +59,7 @@ from pbds.errors import (
 )
 from pbds.fold import Node, check_children, fold, leaves
 from pbds.manifolds import Manifold
+from pbds.maps import lanes
 from pbds.maps.base import Map, push_jet
 from pbds.maps.jacobian import Dense, Identity
 from pbds.tasks.task import Task
@@ -207,6 +208,9 @@ def sum_shares(shares: Sequence[Share], m: int) -> tuple[Array, Array, Array, Ar
         JT = jnp.concatenate([x[0].T for x in rows], axis=1)
         w = jnp.concatenate([x[1] for x in rows])
         b = jnp.concatenate([x[2] for x in rows])
+        # stored once (pbds.maps.lanes.materialise): fused into the (m, R) product below, the
+        # weights' and targets' arithmetic was recomputed for each of the m rows of JT
+        w, b = lanes.materialise((w, b))
         wJT = JT * w
         P, r = P + wJT @ JT.T, r + wJT @ b
     for s in shares:

@@ -86,8 +86,7 @@ class ArmJacobian(Jacobian):
     def twists(self, rates: Array) -> tuple[Array, Array]:
         """(w, v), each (J + 1, 3): every link's angular velocity and the linear velocity of
         its point at the world origin, ``sum_{j<k} rates_j (z_j, m_j)``, at joint rates (J,)."""
-        tri = np.tril(np.ones((self.num_joints + 1, self.num_joints)), -1)  # j < k
-        return tri @ (self.Z * rates[:, None]), tri @ (self.M * rates[:, None])
+        return _prefix_sums(self.Z * rates[:, None]), _prefix_sums(self.M * rates[:, None])
 
     def velocities(self, w: Array, v: Array) -> tuple[Array, Array]:
         """(Pdot (S + 1, 3), adot (2, 3)) of the points and the frame axes for link twists
@@ -113,6 +112,15 @@ class ArmJacobian(Jacobian):
                 jnp.swapaxes(Ja, 1, 2).reshape(-1, self.num_joints),
             ]
         )
+
+
+def _prefix_sums(a: Array) -> Array:
+    """(J + 1, 3) ``sum_{j<k} a_j`` for k = 0..J from a (J, 3), as one elementwise loop
+    (unrolled; a triangular-matrix product is a separate dot kernel per call)."""
+    sums = [jnp.zeros_like(a[0])]
+    for j in range(a.shape[0]):
+        sums.append(sums[-1] + a[j])
+    return jnp.stack(sums)
 
 
 def screw_jet(J: ArmJacobian, O: Array, qd: Array) -> tuple[Array, Array]:

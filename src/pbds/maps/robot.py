@@ -36,6 +36,7 @@ from pbds import geometry
 from pbds._pytree import FrozenIndex, pytree, static
 from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold
+from pbds.maps import lanes
 from pbds.maps.arm_jacobian import ArmJacobian, screw_jet
 from pbds.maps.base import Map, as_array
 from pbds.maps.jacobian import Dense
@@ -160,12 +161,13 @@ class ArmKinematics(Map):
     def _points(self, T: Array) -> tuple[Array, Array, Array, Array]:
         link, c_local, T_lf, f_link = self._constants()
         Ts = T[link]
-        centres = jnp.einsum("sij,sj->si", Ts[:, :3, :3], c_local) + Ts[:, :3, 3]
+        centres = lanes.matvec(Ts[:, :3, :3], jnp.asarray(c_local)) + Ts[:, :3, 3]
         Tf = T[f_link]
         R = Tf[:3, :3]
-        p = R @ T_lf[:3, 3] + Tf[:3, 3]
-        Rf = R @ T_lf[:3, :3]
-        return centres, p, Rf[:, 2], Rf[:, 1]
+        p = lanes.matvec(R, jnp.asarray(T_lf[:3, 3])) + Tf[:3, 3]
+        # the frame's z and y axes: R times the columns 2 and 1 of T_lf
+        z, y = (lanes.matvec(R, jnp.asarray(T_lf[:3, i])) for i in (2, 1))
+        return centres, p, z, y
 
     def _fk(self, q: Array) -> Array:
         centres, p, z, y = self._points(self._links(q))
@@ -198,7 +200,7 @@ class ArmKinematics(Map):
         # Joint j rotates link j + 1 about its axis; the joint frame of a revolute joint is the
         # child link frame up to the rotation about the axis itself (which leaves it fixed).
         Tc = T[1:]
-        zj = jnp.einsum("jab,jb->ja", Tc[:, :3, :3], axes_local)  # (J, 3) world axes
+        zj = lanes.matvec(Tc[:, :3, :3], jnp.asarray(axes_local))  # (J, 3) world axes
         oj = Tc[:, :3, 3]  # (J, 3) world origins
         J = ArmJacobian(
             zj,
@@ -310,29 +312,29 @@ class SphereBoxDistances(LayoutFamily):
         inside, the nearest face's normal and no curvature."""
         idx = self.sphere.array
         c, u, k = _centre_jets(self.layout, jet, idx)
-        Rt = jnp.swapaxes(self.rotation, 1, 2)  # world -> box
-        p = jnp.einsum("kij,kj->ki", Rt, c - self.centre)
-        pu = jnp.einsum("kij,kj->ki", Rt, u)
-        pk = jnp.einsum("kij,kj->ki", Rt, k)
-        q = jnp.abs(p) - self.half_extents
-        qmax = jnp.max(q, axis=-1)
+        R, h = self.rotation, self.half_extents  # box-to-world; R^T maps world to box
+        p, pu, pk = (lanes.rmatvec(R, v) for v in (c - self.centre, u, k))
+        q = jnp.abs(p) - h
+        qmax = lanes.max_last(q)
         sgn = jnp.where(p >= 0.0, 1.0, -1.0)
         m = jnp.maximum(q, 0.0)
-        dout = geometry.safe_norm(m)
-        out_pos = dout > 0
-        ds = jnp.where(out_pos, dout, 1.0)
-        g_out = jnp.where(out_pos[:, None], sgn * m / ds[:, None], 0.0)
-        face = jax.nn.one_hot(jnp.argmax(q, axis=-1), 3, dtype=p.dtype)
-        g_in = sgn * face
-        outside = qmax > 0.0
-        g = jnp.where(outside[:, None], g_out, g_in)
-        d = jnp.where(outside, dout, qmax)
-        yd = jnp.sum(g * pu, -1)
-        active = (q > 0.0).astype(p.dtype)
-        curv = jnp.where(outside & out_pos, (jnp.sum(active * pu * pu, -1) - yd**2) / ds, 0.0)
-        kk = jnp.sum(g * pk, -1) + curv
-        JJ = jet[3].block_rows(idx, jnp.einsum("kij,kj->ki", self.rotation, g), c)
-        return (d - self.radius)[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
+        outside = qmax > 0.0  # then max m = qmax > 0, so |m| > 0
+        mmax = jnp.where(outside, qmax, 1.0)
+        s = m / mmax[:, None]
+        ds = jnp.where(outside, mmax * jnp.sqrt(lanes.dot(s, s)), 1.0)  # |m| (safe_norm)
+        # the nearest face inside: the first largest q (argmax)
+        f0 = (q[:, 0] >= q[:, 1]) & (q[:, 0] >= q[:, 2])
+        f1 = ~f0 & (q[:, 1] >= q[:, 2])
+        face = jnp.stack([f0, f1, ~(f0 | f1)], -1)
+        g = sgn * jnp.where(outside[:, None], m / ds[:, None], jnp.where(face, 1.0, 0.0))
+        d = jnp.where(outside, ds, qmax)
+        yd = lanes.dot(g, pu)
+        active = jnp.where(q > 0.0, 1.0, 0.0)
+        curv = jnp.where(outside, (lanes.dot(active * pu, pu) - yd**2) / ds, 0.0)
+        kk = lanes.dot(g, pk) + curv
+        y, yd, kk, gw = lanes.materialise((d - self.radius, yd, kk, lanes.matvec(R, g)))
+        JJ = jet[3].block_rows(idx, gw, c)
+        return y[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
 
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):

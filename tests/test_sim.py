@@ -36,7 +36,7 @@ def _mug_grasp():
 
 @pytest.fixture(scope="module")
 def standin():
-    from pbds.sim._standin import PDScene
+    from standin import PDScene
 
     return PDScene(duration=2.0)
 
@@ -90,7 +90,7 @@ def test_model_structure_and_frames(standin) -> None:
 
 def test_scene_obstacles_match_the_scene_file() -> None:
     """The scene's table and boxes equal an independent transcription of the scene file."""
-    from pbds.sim._standin import mug_scene_boxes
+    from standin import mug_scene_boxes
 
     scene = _mug_grasp()(1)
     ours = mug_scene_boxes()

@@ -1,4 +1,4 @@
-"""A small stand-in for a mug scene: same interface, a joint-space PD attractor as the policy.
+"""A stand-in for a mug scene in the tests: same interface, a joint-space PD attractor.
 
 Used by the unit tests of the control loop (tracking, friction, recording) without the cost
 of the full PBDS mug policy, and to build the obstacle layout of ``scenes/mug_grasp.md``

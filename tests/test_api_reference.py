@@ -149,7 +149,7 @@ def test_make_docs_builds_every_page(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "warn" not in res.stderr.lower(), res.stderr
     left_out = re.findall(r"left out (\S+): needs", res.stdout)
-    assert set(left_out) <= {"pbds.bench.fabrics_panda", "pbds.bench.fabrics_point"}, left_out
+    assert set(left_out) <= {"pbds.bench.fabrics_reference"}, left_out
     for m in MODULES:
         if m not in left_out:
             assert (tmp_path / (m.replace(".", "/") + ".html")).is_file(), m

@@ -4,6 +4,7 @@ pbds model nor on the meshes)."""
 
 from __future__ import annotations
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -92,6 +93,62 @@ def test_plan_figures_aggregate_over_a_refused_start():
     a = _aggregate([planned, refused])
     assert a["refused"] == 1 and a["success"] == 1
     assert a["path_length_median"] == 5.0 and a["planning_s_median"] == 1.0
+
+
+# -- the greedy shortcut (a disc obstacle in the plane, no compile) --------------------------
+class _Disc:
+    """A Validity stand-in: q (2,) is valid outside the unit disc; segments sampled at 0.02."""
+
+    resolution = 0.02
+
+    def segment(self, a, b):
+        m = max(int(np.ceil(np.max(np.abs(b - a)) / self.resolution)), 1)
+        return a + np.linspace(0.0, 1.0, m + 1)[:, None] * (b - a)
+
+    def motion(self, a, b):
+        return bool(np.all(np.linalg.norm(self.segment(a, b), axis=1) > 1.0))
+
+    def path(self, P):
+        return np.array(
+            [
+                np.linalg.norm(self.segment(a, b), axis=1).min() - 1.0
+                for a, b in itertools.pairwise(P)
+            ]
+        )
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(1.05, 3.0), st.integers(5, 30), st.floats(-0.3, 0.3))
+def test_shortcut_keeps_the_ends_and_validity_and_shortens(r, k, tilt):
+    """Around the disc along an arc of radius r (k waypoints, chords outside the disc): the
+    shortcut is valid, has the same endpoints, is no longer, and shorter when a chord that
+    skips a waypoint clears the disc."""
+    from pbds.plan.shortcut import length, shortcut
+
+    th = np.linspace(np.pi + tilt, tilt, k)
+    path = r * np.stack([np.cos(th), np.sin(th)], 1)
+    v = _Disc()
+    if not np.all(v.path(path) > 0):
+        return  # a chord through the disc: not a valid input
+    out = shortcut(v, path, step=0.2)
+    np.testing.assert_array_equal(out[0], path[0])
+    np.testing.assert_array_equal(out[-1], path[-1])
+    assert np.all(v.path(out) > 0)
+    assert length(out) <= length(path)
+    if r * np.cos(np.pi / (k - 1)) > 1.05:  # room to skip a waypoint: strictly shorter
+        assert length(out) < length(path) - 1e-9
+    # a detour in the open is cut to the direct segment
+    zig = np.array([[-2.0, 2.0], [-1.0, 3.0], [0.0, 2.0], [1.0, 3.0], [2.0, 2.0]])
+    np.testing.assert_array_equal(shortcut(v, zig), zig[[0, -1]])
+
+
+def test_bad_shortcut_input_is_a_pbds_error():
+    from pbds.plan.shortcut import shortcut
+
+    with pytest.raises(pbds.DomainError):
+        shortcut(_Disc(), np.zeros((3, 2)), step=0.0)
+    with pytest.raises(pbds.ShapeError):
+        shortcut(_Disc(), np.zeros((1, 2)))
 
 
 # -- the missing extra ----------------------------------------------------------------------

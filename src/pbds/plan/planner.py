@@ -6,8 +6,9 @@ validity check of ~2e4 states/s: on four MotionBenchMaker queries RRT-Connect fa
 6 s, LBKPIECE1 solved each in 2-3 s, but its paths are longer; docs/plan.md), motions checked by
 :class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of segment
 samples per call; a state is checked with the segment that reaches it, its end sample), the
-path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction), and
-checked again at the validity's resolution. Attempts relax the margin and get more time:
+path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction) and
+then by a greedy shortcut (:mod:`pbds.plan.shortcut`), and checked again at the validity's
+resolution. Attempts relax the margin and get more time:
 attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
 conservative) for ``time_limit 8^k`` seconds, so an easy query gets a path with room for the
 policy's barriers at once and a goal deep in a pocket still gets one.
@@ -29,6 +30,7 @@ import numpy as np
 
 from pbds._validate import float_array
 from pbds.errors import DomainError, MissingDependencyError, NonFiniteError, ShapeError
+from pbds.plan.shortcut import shortcut
 from pbds.plan.validity import Validity
 
 __all__ = ["SEED", "Plan", "PlannerSettings", "plan", "require_ompl"]
@@ -61,7 +63,9 @@ class PlannerSettings:
     margins relaxed, times x8);
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
-    validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad)."""
+    validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad); ``shortcut`` (rad)
+    the waypoint spacing of the greedy shortcut after OMPL's simplifier
+    (:func:`pbds.plan.shortcut.shortcut`, with the attempt's checker; 0: none)."""
 
     time_limit: float = 1.5
     planners: tuple[str, ...] = ("RRTConnect", "LBKPIECE1")
@@ -70,6 +74,7 @@ class PlannerSettings:
     margin: float = 0.015
     ramp: float = 0.3
     resolution: float = 0.03
+    shortcut: float = 0.25
 
     def __post_init__(self) -> None:
         for name in ("time_limit", "range", "resolution", "ramp"):
@@ -80,6 +85,8 @@ class PlannerSettings:
             raise DomainError("PlannerSettings.simplify must be finite and >= 0")
         if not (np.isfinite(self.margin) and self.margin >= 0):
             raise DomainError("PlannerSettings.margin must be finite and >= 0")
+        if not (np.isfinite(self.shortcut) and self.shortcut >= 0):
+            raise DomainError("PlannerSettings.shortcut must be finite and >= 0")
         names = self.planners
         if (
             not isinstance(names, tuple)
@@ -167,6 +174,9 @@ def plan(
     if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
         path = _repair(v, path)
         c = v.path(path) if path is not None else np.array([np.nan])
+    if path is not None and S.shortcut > 0:  # OMPL's simplifier leaves long paths long
+        path = shortcut(v, path, S.shortcut)
+        c = v.path(path)
     status = "exact" if path is not None else "failed"
     return Plan(path, status, time.perf_counter() - t0, checked + v.states, float(np.min(c)))
 

@@ -149,6 +149,12 @@ def test_bad_shortcut_input_is_a_pbds_error():
         shortcut(_Disc(), np.zeros((3, 2)), step=0.0)
     with pytest.raises(pbds.ShapeError):
         shortcut(_Disc(), np.zeros((1, 2)))
+    from pbds.plan.planner import PlannerSettings
+
+    with pytest.raises(pbds.DomainError, match="shortcut"):
+        PlannerSettings(shortcut=-0.1)
+    with pytest.raises(pbds.DomainError, match="tries"):
+        PlannerSettings(tries=0)
 
 
 # -- the missing extra ----------------------------------------------------------------------
@@ -391,6 +397,28 @@ def test_the_tracker_relieves_only_near_the_goal(controller):
         (_, _, _, on), (Q, _, _) = program(q0, np.zeros(7), 0.0, False, 0.0, world, R, path, 0.01)
         near = np.max(np.abs(np.asarray(Q) - goal), axis=1) < 0.3
         assert bool(on) == bool(near.any()) == want
+
+
+def test_shortcut_of_a_plan_in_a_scene(controller, problems, judge):
+    """On an OMPL plan in a MotionBenchMaker scene: the greedy shortcut keeps the endpoints,
+    is no longer and valid at the planner's resolution (the scene's own checker)."""
+
+    from pbds.plan.planner import PlannerSettings, plan
+    from pbds.plan.shortcut import length, shortcut
+    from pbds.plan.validity import Validity
+
+    p, _, world = _scene(problems, judge, "bookshelf_small", 1)
+    lo, hi = controller.robot.joint_limits
+    goal = np.clip(p.q_goal, lo, hi)
+    S = PlannerSettings(planners=("LBKPIECE1",), margin=0.0)
+    pl = plan(Validity(controller.policy, world), p.q_start, goal, S)
+    assert pl.ok and len(pl.path) > 2
+    v = Validity(controller.policy, world, margin=0.0, ramp=S.ramp, resolution=S.resolution)
+    v = v.for_query(p.q_start, goal)
+    out = shortcut(v, pl.path)
+    np.testing.assert_array_equal(out[[0, -1]], pl.path[[0, -1]])
+    assert length(out) <= pl.length + 1e-12
+    assert np.all(v.path(out) > 0)
 
 
 @pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])

@@ -7,8 +7,8 @@ validity check of ~2e4 states/s: on four MotionBenchMaker queries RRT-Connect fa
 :class:`pbds.plan.validity.Validity` (the scene's own collision model, a batch of segment
 samples per call; a state is checked with the segment that reaches it, its end sample), the
 path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex reduction) and
-then by a greedy shortcut (:mod:`pbds.plan.shortcut`), and checked again at the validity's
-resolution. Attempts relax the margin and get more time:
+optionally by a greedy shortcut (:mod:`pbds.plan.shortcut`, ``PlannerSettings.shortcut``),
+and checked again at the validity's resolution. Attempts relax the margin and get more time:
 attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
 conservative) for ``time_limit 8^k`` seconds, so an easy query gets a path with room for the
 policy's barriers at once and a goal deep in a pocket still gets one.
@@ -63,9 +63,14 @@ class PlannerSettings:
     margins relaxed, times x8);
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
-    validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad); ``shortcut`` (rad)
+    validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad);
+    ``tries`` queries of the attempt that finds a path, the later ones within the first
+    one's time (at least 1 s), the shortest simplified path kept (a cage plan's length is
+    its route round the cage, which differs from query to query); ``shortcut`` (rad)
     the waypoint spacing of the greedy shortcut after OMPL's simplifier
-    (:func:`pbds.plan.shortcut.shortcut`, with the attempt's checker; 0: none)."""
+    (:func:`pbds.plan.shortcut.shortcut`, with the attempt's checker; 0, the default: none;
+    0.25 shortened MotionBenchMaker cage plans by ~1.5 % and did not change the success
+    rate: their length is the route around the cage, not local detours; docs/plan.md)."""
 
     time_limit: float = 1.5
     planners: tuple[str, ...] = ("RRTConnect", "LBKPIECE1")
@@ -74,7 +79,8 @@ class PlannerSettings:
     margin: float = 0.015
     ramp: float = 0.3
     resolution: float = 0.03
-    shortcut: float = 0.25
+    shortcut: float = 0.0
+    tries: int = 2
 
     def __post_init__(self) -> None:
         for name in ("time_limit", "range", "resolution", "ramp"):
@@ -85,6 +91,8 @@ class PlannerSettings:
             raise DomainError("PlannerSettings.simplify must be finite and >= 0")
         if not (np.isfinite(self.margin) and self.margin >= 0):
             raise DomainError("PlannerSettings.margin must be finite and >= 0")
+        if not (isinstance(self.tries, int) and self.tries >= 1):
+            raise DomainError(f"PlannerSettings.tries must be an int >= 1, got {self.tries!r}")
         if not (np.isfinite(self.shortcut) and self.shortcut >= 0):
             raise DomainError("PlannerSettings.shortcut must be finite and >= 0")
         names = self.planners
@@ -165,8 +173,14 @@ def plan(
             m = S.margin * (1.0 - k / (K - 1))
             checked += v.states
             v = dataclasses.replace(v, margin=m).for_query(a, b)
+        t = time.perf_counter()
         path = _query(v, a, b, S, S.planners[k], S.time_limit * 8.0**k)
-        if path is not None:
+        if path is not None:  # more queries of the same time, the shortest path kept
+            dt = max(time.perf_counter() - t, 1.0)
+            for _ in range(S.tries - 1):
+                other = _query(v, a, b, S, S.planners[k], dt)
+                if other is not None and _length(other) < _length(path):
+                    path = other
             break
     if path is None:
         return Plan(None, "failed", time.perf_counter() - t0, checked + v.states)
@@ -174,7 +188,7 @@ def plan(
     if np.any(c <= 0):  # the simplifier's result at the final resolution: keep it honest
         path = _repair(v, path)
         c = v.path(path) if path is not None else np.array([np.nan])
-    if path is not None and S.shortcut > 0:  # OMPL's simplifier leaves long paths long
+    if path is not None and S.shortcut > 0:  # optional: a deterministic greedy shortcut
         path = shortcut(v, path, S.shortcut)
         c = v.path(path)
     status = "exact" if path is not None else "failed"
@@ -220,6 +234,10 @@ def _query(
     path = np.stack([_vector(p.getState(i), n) for i in range(p.getStateCount())])
     path[0], path[-1] = a, b
     return path
+
+
+def _length(path: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
 
 
 def _repair(v: Validity, path: np.ndarray) -> np.ndarray | None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from pbds._validate import float_array
 from pbds.errors import DomainError, MissingDependencyError, NonFiniteError, ShapeError
-from pbds.plan.shortcut import shortcut
+from pbds.plan.shortcut import length, shortcut
 from pbds.plan.validity import Validity
 
 __all__ = ["SEED", "Plan", "PlannerSettings", "plan", "require_ompl"]
@@ -125,9 +125,7 @@ class Plan:
     @property
     def length(self) -> float:
         """Joint-space length (rad, Euclidean) of the path (NaN without one)."""
-        if self.path is None:
-            return float("nan")
-        return float(np.sum(np.linalg.norm(np.diff(self.path, axis=0), axis=1)))
+        return float("nan") if self.path is None else length(self.path)
 
 
 def _config(q: Any, what: str, n: int) -> np.ndarray:
@@ -179,7 +177,7 @@ def plan(
             dt = max(time.perf_counter() - t, 1.0)
             for _ in range(S.tries - 1):
                 other = _query(v, a, b, S, S.planners[k], dt)
-                if other is not None and _length(other) < _length(path):
+                if other is not None and length(other) < length(path):
                     path = other
             break
     if path is None:
@@ -234,10 +232,6 @@ def _query(
     path = np.stack([_vector(p.getState(i), n) for i in range(p.getStateCount())])
     path[0], path[-1] = a, b
     return path
-
-
-def _length(path: np.ndarray) -> float:
-    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
 
 
 def _repair(v: Validity, path: np.ndarray) -> np.ndarray | None:

@@ -4,6 +4,7 @@ pbds model nor on the meshes)."""
 
 from __future__ import annotations
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -92,6 +93,68 @@ def test_plan_figures_aggregate_over_a_refused_start():
     a = _aggregate([planned, refused])
     assert a["refused"] == 1 and a["success"] == 1
     assert a["path_length_median"] == 5.0 and a["planning_s_median"] == 1.0
+
+
+# -- the greedy shortcut (a disc obstacle in the plane, no compile) --------------------------
+class _Disc:
+    """A Validity stand-in: q (2,) is valid outside the unit disc; segments sampled at 0.02."""
+
+    resolution = 0.02
+
+    def segment(self, a, b):
+        m = max(int(np.ceil(np.max(np.abs(b - a)) / self.resolution)), 1)
+        return a + np.linspace(0.0, 1.0, m + 1)[:, None] * (b - a)
+
+    def motion(self, a, b):
+        return bool(np.all(np.linalg.norm(self.segment(a, b), axis=1) > 1.0))
+
+    def path(self, P):
+        return np.array(
+            [
+                np.linalg.norm(self.segment(a, b), axis=1).min() - 1.0
+                for a, b in itertools.pairwise(P)
+            ]
+        )
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(1.05, 3.0), st.integers(5, 30), st.floats(-0.3, 0.3))
+def test_shortcut_keeps_the_ends_and_validity_and_shortens(r, k, tilt):
+    """Around the disc along an arc of radius r (k waypoints, chords outside the disc): the
+    shortcut is valid, has the same endpoints, is no longer, and shorter when a chord that
+    skips a waypoint clears the disc."""
+    from pbds.plan.shortcut import length, shortcut
+
+    th = np.linspace(np.pi + tilt, tilt, k)
+    path = r * np.stack([np.cos(th), np.sin(th)], 1)
+    v = _Disc()
+    if not np.all(v.path(path) > 0):
+        return  # a chord through the disc: not a valid input
+    out = shortcut(v, path, step=0.2)
+    np.testing.assert_array_equal(out[0], path[0])
+    np.testing.assert_array_equal(out[-1], path[-1])
+    assert np.all(v.path(out) > 0)
+    assert length(out) <= length(path)
+    if r * np.cos(np.pi / (k - 1)) > 1.05:  # room to skip a waypoint: strictly shorter
+        assert length(out) < length(path) - 1e-9
+    # a detour in the open is cut to the direct segment
+    zig = np.array([[-2.0, 2.0], [-1.0, 3.0], [0.0, 2.0], [1.0, 3.0], [2.0, 2.0]])
+    np.testing.assert_array_equal(shortcut(v, zig), zig[[0, -1]])
+
+
+def test_bad_shortcut_input_is_a_pbds_error():
+    from pbds.plan.shortcut import shortcut
+
+    with pytest.raises(pbds.DomainError):
+        shortcut(_Disc(), np.zeros((3, 2)), step=0.0)
+    with pytest.raises(pbds.ShapeError):
+        shortcut(_Disc(), np.zeros((1, 2)))
+    from pbds.plan.planner import PlannerSettings
+
+    with pytest.raises(pbds.DomainError, match="shortcut"):
+        PlannerSettings(shortcut=-0.1)
+    with pytest.raises(pbds.DomainError, match="tries"):
+        PlannerSettings(tries=0)
 
 
 # -- the missing extra ----------------------------------------------------------------------
@@ -334,6 +397,28 @@ def test_the_tracker_relieves_only_near_the_goal(controller):
         (_, _, _, on), (Q, _, _) = program(q0, np.zeros(7), 0.0, False, 0.0, world, R, path, 0.01)
         near = np.max(np.abs(np.asarray(Q) - goal), axis=1) < 0.3
         assert bool(on) == bool(near.any()) == want
+
+
+def test_shortcut_of_a_plan_in_a_scene(controller, problems, judge):
+    """On an OMPL plan in a MotionBenchMaker scene: the greedy shortcut keeps the endpoints,
+    is no longer and valid at the planner's resolution (the scene's own checker)."""
+
+    from pbds.plan.planner import PlannerSettings, plan
+    from pbds.plan.shortcut import length, shortcut
+    from pbds.plan.validity import Validity
+
+    p, _, world = _scene(problems, judge, "bookshelf_small", 1)
+    lo, hi = controller.robot.joint_limits
+    goal = np.clip(p.q_goal, lo, hi)
+    S = PlannerSettings(planners=("LBKPIECE1",), margin=0.0)
+    pl = plan(Validity(controller.policy, world), p.q_start, goal, S)
+    assert pl.ok and len(pl.path) > 2
+    v = Validity(controller.policy, world, margin=0.0, ramp=S.ramp, resolution=S.resolution)
+    v = v.for_query(p.q_start, goal)
+    out = shortcut(v, pl.path)
+    np.testing.assert_array_equal(out[[0, -1]], pl.path[[0, -1]])
+    assert length(out) <= pl.length + 1e-12
+    assert np.all(v.path(out) > 0)
 
 
 @pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])

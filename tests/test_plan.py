@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -16,6 +17,7 @@ from hypothesis import strategies as st
 
 import pbds
 from pbds.plan.path import JointPath
+from pbds.plan.track import advance
 
 DATA = Path(__file__).parent / "data" / "mbm"
 
@@ -67,8 +69,13 @@ def test_lead_is_interpolated_like_the_waypoints():
     assert float(lead(path, 9.0)) == pytest.approx(0.6)
     with pytest.raises(pbds.ShapeError):
         path.with_lead([0.0, 1.0])
-    with pytest.raises(pbds.DomainError):
-        path.with_lead([-1.0, 0, 0, 0, 0])
+    with pytest.raises(pbds.NonFiniteError):
+        path.with_lead([np.nan, 0, 0, 0, 0])
+    # a negative lead shortens the lookahead; the carrot never falls behind the progress
+    back = path.with_lead([-1.0, -1.0, -1.0, -1.0, -1.0])
+    sigma, carrot = jax.jit(lambda p: advance(p, jnp.array([0.5, 0.0]), 0.0, 0.4, 1.0))(back)
+    assert float(sigma) == pytest.approx(0.5)
+    np.testing.assert_allclose(carrot, [0.5, 0.0], atol=1e-12)
 
 
 def test_bad_paths_are_pbds_errors():
@@ -475,3 +482,38 @@ def test_crossing_balls_are_avoided(tmp_path):
     page = plan_dynamic.page(result, tmp_path / "ball.html")
     assert (tmp_path / "balls.png").stat().st_size > 1000
     assert "__VISER_EMBED_DATA__" in page.read_text()
+
+
+class _Disc:
+    """A stand-in host model in a 2-D joint space: one 'sphere' at the configuration, one
+    disc obstacle (centre c, radius r); the clearance capped at 5 cm like the host model."""
+
+    def __init__(self, c, r):
+        self.c, self.r = np.asarray(c, float), float(r)
+
+    def sphere_clearance(self, Q):
+        d = np.linalg.norm(np.atleast_2d(Q) - self.c, axis=1) - self.r
+        return np.minimum(d, 0.05)[:, None]
+
+
+def test_carrot_reach_shortens_where_the_chord_cuts_a_corner_near_the_world():
+    """The carrot's reach (pbds.plan.carrot): the room rule's full lookahead + extra on a
+    straight stretch in free space; before a bend whose chord would pass through an
+    obstacle that the path clears, the reach drops so that the chord clears it too."""
+    from pbds.plan.carrot import reach_path
+
+    W = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    disc = _Disc([0.85, 0.15], 0.05)  # the path keeps 0.1 from it; the chord 0.6 -> 1.4 not
+    path = reach_path(disc, W, 16, lookahead=0.4, extra=0.4, shortest=0.1)
+    np.testing.assert_allclose(path.waypoints()[[0, -1]], W[[0, -1]])
+    reach = lambda s: 0.4 + float(path.lead_at(s))  # noqa: E731
+    assert reach(0.0) == pytest.approx(0.8)  # straight and roomy: the longest reach
+    for s in (0.6, 0.7, 0.8):  # a chord across the corner would pass through the disc
+        assert 0.1 - 1e-9 <= reach(s) < 0.4
+        a, b = np.asarray(path.point(s)), np.asarray(path.point(s + reach(s)))
+        chord = a + np.linspace(0, 1, 21)[:, None] * (b - a)
+        assert disc.sphere_clearance(chord).min() > 0.0
+    assert reach(1.6) == pytest.approx(0.8, abs=0.1)  # past the corner: straight again
+    # without the chord rule (shortest = lookahead) nothing is shortened below lookahead
+    plain = reach_path(disc, W, 16, lookahead=0.4, extra=0.4, shortest=0.4)
+    assert min(float(plain.lead_at(s)) for s in np.linspace(0, 2, 41)) >= -1e-12

@@ -251,8 +251,21 @@ class HostClearance:
         Q = np.atleast_2d(np.asarray(Q, np.float64))
         return self._clearance(Q, np.zeros(len(Q)), 0.0, False)
 
+    def sphere_clearance(self, Q: Any) -> np.ndarray:
+        """min(each robot sphere's distance to the world, cap) (B, S) for Q (B, n): the
+        obstacle rows alone, per sphere (a sphere in no family: cap)."""
+        Q = np.atleast_2d(np.asarray(Q, np.float64))
+        out = np.full((len(Q), len(self._link)), self.cap)
+        self._clearance(Q, np.zeros(len(Q)), 0.0, False, out)
+        return out
+
     def _clearance(
-        self, Q: Any, margin: np.ndarray, self_margin: float, everything: bool
+        self,
+        Q: Any,
+        margin: np.ndarray,
+        self_margin: float,
+        everything: bool,
+        per_sphere: np.ndarray | None = None,
     ) -> np.ndarray:
         Q = np.atleast_2d(np.asarray(Q, np.float64))
         nb = len(Q)
@@ -277,8 +290,10 @@ class HostClearance:
             x = C[b[:, None], idx] - k.p[s][:, None]  # (H, m, 3)
             p = np.matmul(x, k.R[s])  # R^T x per row
             d = _local_distance(k.kind, p, k.size[s][:, None]) - k.radius[idx]
-            d = np.where(ok, d - margin[b][:, None], INACTIVE_DISTANCE).min(1)
-            np.minimum.at(out, b, d)
+            d = np.where(ok, d - margin[b][:, None], INACTIVE_DISTANCE)
+            if per_sphere is not None:
+                np.minimum.at(per_sphere, (b[:, None], idx), d)
+            np.minimum.at(out, b, d.min(1))
         if everything and len(self._pc):
             ga = B_cl[:, self._pc[:, 0]] - B_cl[:, self._pc[:, 1]]
             gap = np.linalg.norm(ga, axis=-1) - self._cl_radius[self._pc].sum(1)

@@ -61,12 +61,11 @@ class JointPath:
         return cls(jnp.asarray(W), jnp.asarray(s), jnp.zeros(len(s)))
 
     def with_lead(self, lead: Any) -> JointPath:
-        """This path with ``lead`` (P,) at its waypoints (finite, >= 0; DomainError)."""
+        """This path with ``lead`` (P,) at its waypoints (finite; negative shortens a
+        tracker's lookahead, which keeps the carrot at or ahead of the progress)."""
         x = float_array(lead, "lead", nonfinite=NonFiniteError)
         if x.shape != self.s.shape:
             raise ShapeError(f"lead must have shape {self.s.shape}, got {x.shape}")
-        if np.any(x < 0):
-            raise DomainError("lead must be >= 0")
         return JointPath(self.q, self.s, jnp.asarray(x))
 
     @property

@@ -57,7 +57,8 @@ def require_ompl() -> tuple[Any, Any, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerSettings:
-    """Planner settings: ``time_limit`` (s) of the first attempt; ``planners`` the OMPL
+    """Planner settings: ``time_limit`` (s of the planning thread's CPU time, not wall
+    time: the same plans on a loaded machine) of the first attempt; ``planners`` the OMPL
     geometric planner (a class with ``setRange``: ``"RRTConnect"``, ``"LBKPIECE1"``,
     ``"BKPIECE1"``, ``"RRT"``, ...) of each attempt, one attempt each (module docstring:
     margins relaxed, times x8);
@@ -171,10 +172,10 @@ def plan(
             m = S.margin * (1.0 - k / (K - 1))
             checked += v.states
             v = dataclasses.replace(v, margin=m).for_query(a, b)
-        t = time.perf_counter()
+        t = time.thread_time()
         path = _query(v, a, b, S, S.planners[k], S.time_limit * 8.0**k)
         if path is not None:  # more queries of the same time, the shortest path kept
-            dt = max(time.perf_counter() - t, 1.0)
+            dt = max(time.thread_time() - t, 1.0)
             for _ in range(S.tries - 1):
                 other = _query(v, a, b, S, S.planners[k], dt)
                 if other is not None and length(other) < length(path):
@@ -223,15 +224,23 @@ def _query(
     planner = kind(si)
     planner.setRange(float(S.range))
     ss.setPlanner(planner)
-    ss.solve(float(seconds))
+    ss.solve(_cpu_budget(ob, seconds))
     if not ss.haveExactSolutionPath():
         return None
     if S.simplify > 0:
-        ss.simplifySolution(float(S.simplify))
+        ss.simplifySolution(_cpu_budget(ob, S.simplify))
     p = ss.getSolutionPath()
     path = np.stack([_vector(p.getState(i), n) for i in range(p.getStateCount())])
     path[0], path[-1] = a, b
     return path
+
+
+def _cpu_budget(ob: Any, seconds: float) -> Any:
+    """An OMPL termination condition after ``seconds`` of this thread's CPU time
+    (``time.thread_time``; the planner and the validity checks run in it), so that a plan
+    does not depend on how loaded the machine is, as a wall-clock limit would."""
+    deadline = time.thread_time() + float(seconds)
+    return ob.PlannerTerminationCondition(lambda: time.thread_time() > deadline)
 
 
 def _repair(v: Validity, path: np.ndarray) -> np.ndarray | None:

@@ -52,6 +52,7 @@ from pbds import integrate
 from pbds.baselines.rmpflow import RMPflow
 from pbds.compile import BATCHED_COMPILE_OPTIONS, jit
 from pbds.errors import DomainError, NonFiniteError
+from pbds.plan.carrot import reach_path
 from pbds.plan.path import JointPath
 from pbds.plan.planner import Plan, PlannerSettings, plan
 from pbds.plan.relief import goal_relief, with_radii
@@ -86,6 +87,7 @@ class TrackSettings:
 
     lookahead: float = 0.4
     extra: float = 0.4
+    shortest: float = 0.1
     window: float = 1.0
     chunk: float = 0.5
     stall_time: float = 1.5
@@ -123,6 +125,8 @@ class TrackSettings:
                 raise DomainError(f"TrackSettings.{name} must be finite and >= 0, got {v}")
         if not (np.isfinite(self.relief_radius) and self.relief_radius > 0):
             raise DomainError("TrackSettings.relief_radius must be finite and > 0")
+        if not (np.isfinite(self.shortest) and 0 < self.shortest <= self.lookahead):
+            raise DomainError("TrackSettings.shortest must be in (0, lookahead]")
         if int(self.max_replans) < 0 or int(self.capacity) < 2:
             raise DomainError("TrackSettings needs max_replans >= 0 and capacity >= 2")
 
@@ -159,7 +163,7 @@ def advance(
     the previous progress (trace-safe)."""
     p, _ = path.project(q, sigma, sigma + window)
     sigma = jnp.maximum(sigma, p)
-    ahead = sigma + lookahead + path.lead_at(sigma)
+    ahead = sigma + jnp.maximum(lookahead + path.lead_at(sigma), 0.0)
     return sigma, path.point(jnp.minimum(ahead, path.length))
 
 
@@ -404,20 +408,12 @@ class PlanGuided:
         )
 
     def joint_path(self, waypoints: Any, world: World) -> JointPath:
-        """The compiled path through ``waypoints`` with its extra lead (module docstring)."""
+        """The compiled path through ``waypoints`` with the carrot's reach as its lead
+        (:func:`pbds.plan.carrot.reach_path`: longer where the path has room, shorter where
+        the carrot's chord would cut a corner near the world)."""
         S = self.settings
-        path = JointPath.of(waypoints, S.capacity)
-        L = float(path.length)
-        if S.extra <= 0 or L <= 0:
-            return path
-        u = np.linspace(0.0, L, max(int(np.ceil(L / 0.05)), 1) + 1)
-        W, s = path.waypoints(), np.asarray(path.s)[np.r_[True, np.diff(np.asarray(path.s)) > 0]]
-        Q = np.stack([np.interp(u, s, W[:, j]) for j in range(W.shape[1])], axis=1)
-        c = dataclasses.replace(self.validity, world=world).model().obstacle_clearance(Q)
-        span = int(np.ceil((S.lookahead + S.extra) / 0.05))
-        ahead = np.array([c[i : i + span + 1].min() for i in range(len(c))])
-        lead = S.extra * np.clip((ahead - 0.015) / (0.05 - 0.015), 0.0, 1.0)
-        return path.with_lead(np.interp(np.asarray(path.s), u, lead))
+        model = dataclasses.replace(self.validity, world=world).model()
+        return reach_path(model, waypoints, S.capacity, S.lookahead, S.extra, S.shortest)
 
     def _unrelieved(self, q: np.ndarray, q_goal: np.ndarray, world: World) -> bool:
         """True when the goal relief may end (:mod:`pbds.plan.relief`): the arm is out of

@@ -9,22 +9,8 @@ _jax.config.update("jax_enable_x64", True)
 # dispatch roughly triples its latency on these machines (measured in docs/BENCHMARKS.md).
 _jax.config.update("jax_cpu_enable_async_dispatch", False)
 
-from pbds import baselines, manifolds, maps, robots, tasks  # noqa: E402
-from pbds.errors import (  # noqa: E402
-    CommandBoundError,
-    ConfigurationError,
-    ConstraintViolationError,
-    DivergenceError,
-    DomainError,
-    IllPosedPolicyError,
-    MissingDependencyError,
-    NonFiniteError,
-    OffManifoldError,
-    OutputError,
-    PBDSError,
-    PBDSWarning,
-    ShapeError,
-)
+from pbds import baselines, errors, manifolds, maps, robots, tasks  # noqa: E402
+from pbds.errors import *  # noqa: E402, F403
 from pbds.policy import Node, Policy, TaskTree  # noqa: E402
 from pbds.rollout import Trajectory, barrier_distances, rollout, rollout_batch, rollout_policies  # noqa: E402
 
@@ -61,21 +47,9 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "CommandBoundError",
-    "ConfigurationError",
-    "ConstraintViolationError",
-    "DivergenceError",
-    "DomainError",
-    "IllPosedPolicyError",
-    "MissingDependencyError",
+    *errors.__all__,
     "Node",
-    "NonFiniteError",
-    "OffManifoldError",
-    "OutputError",
-    "PBDSError",
-    "PBDSWarning",
     "Policy",
-    "ShapeError",
     "TaskTree",
     "Trajectory",
     "__version__",

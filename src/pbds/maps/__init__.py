@@ -1,21 +1,9 @@
 """Task maps between embedding coordinates (single maps and batched families)."""
 
-from pbds.maps import jacobian, primitives, robot
+from pbds.maps import jacobian, library, primitives, robot
 from pbds.maps.base import Compose, FunctionMap, Map, ProductMap, compose, push_jet
 from pbds.maps.jacobian import Jacobian
-from pbds.maps.library import (
-    DEFAULT_POINT_SMOOTHING,
-    AngularPositionAroundPoint,
-    Coordinate,
-    DistanceToBox,
-    DistanceToCylinder,
-    DistanceToPoint,
-    DistanceToSegment,
-    DistanceToSphere,
-    Identity,
-    JointLimitDistances,
-    SphereDistances,
-)
+from pbds.maps.library import *  # noqa: F403
 from pbds.maps.primitives import (
     SphereBoxSlots,
     SphereCapsuleSlots,
@@ -33,20 +21,11 @@ from pbds.maps.robot import (
 )
 
 __all__ = [
-    "DEFAULT_POINT_SMOOTHING",
-    "AngularPositionAroundPoint",
+    *library.__all__,
     "ArmKinematics",
     "Compose",
-    "Coordinate",
-    "DistanceToBox",
-    "DistanceToCylinder",
-    "DistanceToPoint",
-    "DistanceToSegment",
-    "DistanceToSphere",
     "FunctionMap",
-    "Identity",
     "Jacobian",
-    "JointLimitDistances",
     "KinematicsLayout",
     "Map",
     "ProductMap",
@@ -55,7 +34,6 @@ __all__ = [
     "SphereCapsuleSlots",
     "SphereCupDistances",
     "SphereCylinderSlots",
-    "SphereDistances",
     "SphereHalfSpaceSlots",
     "SpherePairDistances",
     "SphereSlotDistances",

@@ -55,47 +55,12 @@ products with a parallelizable factor, e.g. S^2 x R). The arithmetic above only 
 embedding R^{2d}; the restriction is the paper's, for the construction to be intrinsic.
 """
 
-from pbds.tangent.base_form import TangentFormForce, TangentFormWeight, base_form
-from pbds.tangent.limits import (
-    ScaledCoordinates,
-    SpeedActivationWeight,
-    joint_velocity_limit,
-    speed_limit,
-)
-from pbds.tangent.metrics import (
-    ConformalTangentMetric,
-    FunctionTangentMetric,
-    IdentityTangentMetric,
-    LiftedMetric,
-    PositionBarrierMetric,
-    TangentMetric,
-    VelocityBarrierMetric,
-    christoffel,
-    lift_metric,
-)
-from pbds.tangent.policy import TangentPolicy
-from pbds.tangent.task import TangentMetricWeight, TangentTask, is_parallelizable, lift
+from pbds.tangent import base_form as _base_form
+from pbds.tangent import limits, metrics, policy, task
+from pbds.tangent.base_form import *  # noqa: F403 (binds base_form, the function)
+from pbds.tangent.limits import *  # noqa: F403
+from pbds.tangent.metrics import *  # noqa: F403
+from pbds.tangent.policy import *  # noqa: F403
+from pbds.tangent.task import *  # noqa: F403
 
-__all__ = [
-    "ConformalTangentMetric",
-    "FunctionTangentMetric",
-    "IdentityTangentMetric",
-    "LiftedMetric",
-    "PositionBarrierMetric",
-    "ScaledCoordinates",
-    "SpeedActivationWeight",
-    "TangentFormForce",
-    "TangentFormWeight",
-    "TangentMetric",
-    "TangentMetricWeight",
-    "TangentPolicy",
-    "TangentTask",
-    "VelocityBarrierMetric",
-    "base_form",
-    "christoffel",
-    "is_parallelizable",
-    "joint_velocity_limit",
-    "lift",
-    "lift_metric",
-    "speed_limit",
-]
+__all__ = [*metrics.__all__, *task.__all__, *policy.__all__, *limits.__all__, *_base_form.__all__]

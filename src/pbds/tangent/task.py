@@ -33,16 +33,13 @@ from pbds.tangent.metrics import (
     lift_metric,
 )
 from pbds.tasks.components import (
-    ConstantWeight,
-    Dissipation,
     Force,
-    FunctionWeight,
     Metric,
     MetricWeight,
     Potential,
     Weight,
 )
-from pbds.tasks.task import Task
+from pbds.tasks.task import Task, TaskFields, as_dissipation, as_potential, as_weight
 
 __all__ = ["TangentMetricWeight", "TangentTask", "is_parallelizable", "lift"]
 
@@ -122,15 +119,9 @@ def _as_tangent_metric(metric: Any) -> TangentMetric:
 
 
 def _as_weight(weight: Any) -> Weight:
-    if weight is None or (isinstance(weight, str) and weight == "metric"):
-        return TangentMetricWeight()
-    if isinstance(weight, MetricWeight):
-        return TangentMetricWeight()
-    if isinstance(weight, Weight):
-        return weight
-    if callable(weight):
-        return FunctionWeight(weight)
-    return ConstantWeight(weight)
+    """``pbds.tasks``' weight field, with the metric weight read from the tangent metric."""
+    w = as_weight(weight)
+    return TangentMetricWeight() if isinstance(w, MetricWeight) else w
 
 
 def _check_embedding(component: Any, name: str, N: Manifold, where: str) -> None:
@@ -144,7 +135,7 @@ def _check_embedding(component: Any, name: str, N: Manifold, where: str) -> None
 
 
 @pytree
-class TangentTask:
+class TangentTask(TaskFields):
     """A PBDS task on a tangent bundle (Definition D.1), in embedding coordinates of N.
 
     ``map``: f: M -> N (or a family of K maps); N must be parallelizable (``DomainError``
@@ -177,14 +168,8 @@ class TangentTask:
         _refuse(N, f"TangentTask {name!r}")
         metric = _as_tangent_metric(metric)
         weight = _as_weight(weight)
-        if potential is not None and not isinstance(potential, Potential):
-            if not callable(potential):
-                raise DomainError("potential must be a callable x -> scalar")
-            potential = Potential(potential)
-        if dissipation is not None and not isinstance(dissipation, Force):
-            if not callable(dissipation):
-                raise DomainError("dissipation must be a callable (x, xdot) -> force")
-            dissipation = Dissipation(dissipation)
+        potential = as_potential(potential, f"TangentTask {name!r}", "x -> scalar")
+        dissipation = as_dissipation(dissipation, f"TangentTask {name!r}", "(x, xdot) -> force")
         if isinstance(weight, TangentMetricWeight) and metric.overflows:
             raise DomainError(
                 "a barrier metric cannot be its own weight (it overflows); pass weight=1.0 "
@@ -196,23 +181,7 @@ class TangentTask:
             (weight, "weight"),
         ):
             _check_embedding(comp, label, N, f"TangentTask {name!r}")
-        for k, v in (
-            ("map", map),
-            ("metric", metric),
-            ("potential", potential),
-            ("dissipation", dissipation),
-            ("weight", weight),
-            ("name", str(name)),
-        ):
-            object.__setattr__(self, k, v)
-
-    @property
-    def manifold(self) -> Manifold:
-        return self.map.codomain
-
-    @property
-    def batch(self) -> int | None:
-        return self.map.batch
+        self._set_fields(map, metric, potential, dissipation, weight, name)
 
     def weight_matrix(self, x: Array, xdot: Array) -> Array:
         """w^a(x, xdot) (d, d)."""

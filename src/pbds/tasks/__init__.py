@@ -1,55 +1,8 @@
-"""Tasks and their components."""
+"""Tasks and their components (the names of ``pbds.tasks.components`` and
+``pbds.tasks.task``, re-exported from their modules' ``__all__``)."""
 
-from pbds.tasks.components import (
-    MAX_WEIGHT,
-    STIFFNESS_REF,
-    BarrierMetric,
-    BarrierWeight,
-    ConstantMetric,
-    ConstantWeight,
-    Dissipation,
-    Force,
-    FunctionMetric,
-    FunctionWeight,
-    IdentityMetric,
-    LinearDamping,
-    Metric,
-    MetricWeight,
-    Potential,
-    SmoothToggleWeight,
-    ToggleWeight,
-    Weight,
-    christoffel,
-    geodesic_term,
-    stiffness_reference,
-)
-from pbds.tasks.task import Attractor, Damping, JointLimit, Obstacle, Task
+from pbds.tasks import components, task
+from pbds.tasks.components import *  # noqa: F403
+from pbds.tasks.task import *  # noqa: F403
 
-__all__ = [
-    "MAX_WEIGHT",
-    "STIFFNESS_REF",
-    "Attractor",
-    "BarrierMetric",
-    "BarrierWeight",
-    "ConstantMetric",
-    "ConstantWeight",
-    "Damping",
-    "Dissipation",
-    "Force",
-    "FunctionMetric",
-    "FunctionWeight",
-    "IdentityMetric",
-    "JointLimit",
-    "LinearDamping",
-    "Metric",
-    "MetricWeight",
-    "Obstacle",
-    "Potential",
-    "SmoothToggleWeight",
-    "Task",
-    "ToggleWeight",
-    "Weight",
-    "christoffel",
-    "geodesic_term",
-    "stiffness_reference",
-]
+__all__ = [*components.__all__, *task.__all__]

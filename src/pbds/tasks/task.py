@@ -50,28 +50,76 @@ __all__ = ["Attractor", "Damping", "JointLimit", "Obstacle", "Task"]
 Array = jax.Array
 
 
+def _coerce(value: Any, kind: type, default: Callable, function: type, constant: type) -> Any:
+    """A component field from what a user passes: None -> ``default()``, a ``kind`` as is,
+    a callable -> ``function(value)``, anything else (an array) -> ``constant(value)``."""
+    if value is None:
+        return default()
+    if isinstance(value, kind):
+        return value
+    return function(value) if callable(value) else constant(value)
+
+
 def _as_metric(metric: Any) -> Metric:
-    if metric is None:
-        return IdentityMetric()
-    if isinstance(metric, Metric):
-        return metric
-    if callable(metric):
-        return FunctionMetric(metric)
-    return ConstantMetric(metric)
+    return _coerce(metric, Metric, IdentityMetric, FunctionMetric, ConstantMetric)
 
 
-def _as_weight(weight: Any) -> Weight:
-    if weight is None or (isinstance(weight, str) and weight == "metric"):
-        return MetricWeight()
-    if isinstance(weight, Weight):
-        return weight
-    if callable(weight):
-        return FunctionWeight(weight)
-    return ConstantWeight(weight)
+def as_weight(weight: Any) -> Weight:
+    """A task's weight field: None or "metric" -> MetricWeight, a Weight as is, a callable
+    -> FunctionWeight, a number or matrix -> ConstantWeight."""
+    if isinstance(weight, str) and weight == "metric":
+        weight = None
+    return _coerce(weight, Weight, MetricWeight, FunctionWeight, ConstantWeight)
+
+
+def _as_component(value: Any, kind: type, wrap: type, what: str, where: str, call: str) -> Any:
+    """``value`` as a ``kind`` (None stays None; a plain callable is wrapped in ``wrap``)."""
+    if value is None or isinstance(value, kind):
+        return value
+    if not callable(value):
+        raise DomainError(f"{where}: {what} must be a callable {call}, got {type(value).__name__}")
+    return wrap(value)
+
+
+def as_potential(potential: Any, where: str, call: str) -> Potential | None:
+    """A task's potential field: a Potential, a callable (wrapped) or None; ``where`` and
+    ``call`` (the expected signature) name it in the DomainError for anything else."""
+    return _as_component(potential, Potential, Potential, "potential", where, call)
+
+
+def as_dissipation(dissipation: Any, where: str, call: str) -> Force | None:
+    """A task's dissipation field: a Force, a callable (wrapped in Dissipation) or None."""
+    return _as_component(dissipation, Force, Dissipation, "dissipation", where, call)
+
+
+_TASK_FIELDS = ("map", "metric", "potential", "dissipation", "weight", "name")
+
+
+class TaskFields:
+    """What every task class shares (``Task``, ``pbds.tangent.TangentTask``): the fields
+    map, metric, potential, dissipation, weight, name, set once by the validating
+    constructor, and the task manifold and family size read from the map."""
+
+    def _set_fields(
+        self, map: Map, metric: Any, potential: Any, dissipation: Any, weight: Any, name: str
+    ) -> None:
+        fields = (map, metric, potential, dissipation, weight, str(name))
+        for k, v in zip(_TASK_FIELDS, fields, strict=True):
+            object.__setattr__(self, k, v)
+
+    @property
+    def manifold(self) -> Manifold:
+        """N, the codomain of the task map."""
+        return self.map.codomain
+
+    @property
+    def batch(self) -> int | None:
+        """K of a family of task maps (None for a single map)."""
+        return self.map.batch
 
 
 @pytree
-class Task:
+class Task(TaskFields):
     """A PBDS task on the task manifold ``map.codomain`` (Sec. III, Table I).
 
     Fields: ``map`` (f: parent -> N, or a family of K such maps), ``metric`` (behaviour
@@ -110,21 +158,9 @@ class Task:
                 f"got {weight!r}"
             )
         metric = _as_metric(metric)
-        weight = _as_weight(weight)
-        if potential is not None and not isinstance(potential, Potential):
-            if not callable(potential):
-                raise DomainError(
-                    f"task {name!r}: potential must be a callable y -> scalar, got "
-                    f"{type(potential).__name__}"
-                )
-            potential = Potential(potential)
-        if dissipation is not None and not isinstance(dissipation, Force):
-            if not callable(dissipation):
-                raise DomainError(
-                    f"task {name!r}: dissipation must be a callable (y, ydot) -> force, got "
-                    f"{type(dissipation).__name__}"
-                )
-            dissipation = Dissipation(dissipation)
+        weight = as_weight(weight)
+        potential = as_potential(potential, f"task {name!r}", "y -> scalar")
+        dissipation = as_dissipation(dissipation, f"task {name!r}", "(y, ydot) -> force")
         if isinstance(weight, MetricWeight) and metric.is_barrier:
             raise DomainError(
                 "a barrier metric cannot be its own weight (it overflows); use a toggle weight"
@@ -132,23 +168,7 @@ class Task:
         if metric.is_barrier and map.codomain.dim != 1:
             raise DomainError("barrier metrics are defined on 1-D task manifolds (distances)")
         _check_components(map.codomain, metric, potential, dissipation, weight, name)
-        for k, v in (
-            ("map", map),
-            ("metric", metric),
-            ("potential", potential),
-            ("dissipation", dissipation),
-            ("weight", weight),
-            ("name", str(name)),
-        ):
-            object.__setattr__(self, k, v)
-
-    @property
-    def manifold(self) -> Manifold:
-        return self.map.codomain
-
-    @property
-    def batch(self) -> int | None:
-        return self.map.batch
+        self._set_fields(map, metric, potential, dissipation, weight, name)
 
     # -- chart representations (eq. 15) ----------------------------------------------------
     def _pulled(self, coords: str) -> bool:
@@ -528,6 +548,15 @@ def _check_abstract(
         raise ShapeError(f"{what} must return shape {' or '.join(map(str, want))}, got {shape}")
 
 
+def _check_shape(where: str, what: str, shape: tuple, allowed: tuple, N: Manifold, coords: str):
+    """ShapeError naming the task unless ``shape`` is one of ``allowed`` (() = a scalar)."""
+    if shape not in allowed:
+        text = " or ".join("a scalar" if s == () else str(s) for s in allowed)
+        raise ShapeError(
+            f"{where}: {what} must be {text} on {N!r} ({coords} coordinates), got shape {shape}"
+        )
+
+
 def _check_components(
     N: Manifold,
     metric: Metric,
@@ -537,37 +566,28 @@ def _check_components(
     name: str,
 ) -> None:
     """Shapes of the components against the task manifold N (ShapeError naming the task)."""
-    if isinstance(metric, ConstantMetric):
+    where = f"task {name!r}"
+    if isinstance(metric, (ConstantMetric, FunctionMetric)):
         n = _dim_in(N, metric.coords)
-        if metric.G.shape != (n, n):
-            raise ShapeError(
-                f"task {name!r}: metric must be ({n}, {n}) on {N!r} ({metric.coords} "
-                f"coordinates), got shape {metric.G.shape}"
-            )
-    elif isinstance(metric, FunctionMetric):
-        n = _dim_in(N, metric.coords)
-        _check_abstract(metric.fn, (n,), ((n, n),), f"task {name!r}: the metric function")
-    if isinstance(weight, ConstantWeight) and weight.W.ndim == 2:
+        if isinstance(metric, ConstantMetric):
+            _check_shape(where, "metric", metric.G.shape, ((n, n),), N, metric.coords)
+        else:
+            _check_abstract(metric.fn, (n,), ((n, n),), f"{where}: the metric function")
+    if isinstance(weight, (ConstantWeight, FunctionWeight)):
         n = _dim_in(N, weight.coords)
-        if weight.W.shape != (n, n):
-            raise ShapeError(
-                f"task {name!r}: weight must be a scalar or ({n}, {n}) on {N!r}, got shape "
-                f"{weight.W.shape}"
-            )
-    elif isinstance(weight, FunctionWeight):
-        n = _dim_in(N, weight.coords)
-        _check_abstract(weight.fn, (n, n), ((n, n),), f"task {name!r}: the weight function")
-    if isinstance(dissipation, LinearDamping):
+        if isinstance(weight, FunctionWeight):
+            _check_abstract(weight.fn, (n, n), ((n, n),), f"{where}: the weight function")
+        elif weight.W.ndim == 2:
+            _check_shape(where, "weight", weight.W.shape, ((), (n, n)), N, weight.coords)
+    if isinstance(dissipation, (LinearDamping, Dissipation)):
         n = _dim_in(N, dissipation.coords)
-        K = dissipation.gain
-        if K.ndim and K.shape not in ((n,), (n, n)):
-            raise ShapeError(
-                f"task {name!r}: damping gain must be a scalar, ({n},) or ({n}, {n}) on {N!r} "
-                f"({dissipation.coords} coordinates), got shape {K.shape}"
+        if isinstance(dissipation, LinearDamping):
+            allowed = ((), (n,), (n, n))
+            _check_shape(
+                where, "damping gain", dissipation.gain.shape, allowed, N, dissipation.coords
             )
-    elif isinstance(dissipation, Dissipation):
-        n = _dim_in(N, dissipation.coords)
-        want = ((n,), (), (1,)) if n == 1 else ((n,),)
-        _check_abstract(dissipation.fn, (n, n), want, f"task {name!r}: the dissipation")
+        else:
+            want = ((n,), (), (1,)) if n == 1 else ((n,),)
+            _check_abstract(dissipation.fn, (n, n), want, f"{where}: the dissipation")
     if potential is not None:
         _check_potential(N, potential, name)

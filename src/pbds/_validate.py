@@ -39,6 +39,17 @@ def describe(value: Any) -> str:
     return r if len(r) <= 80 else r[:77] + "..."
 
 
+def _real_numbers(value: Any, must: str) -> np.ndarray:
+    """``np.asarray(value)``; ShapeError "``must``, got ..." for None, a string or what NumPy
+    cannot make an array of (the dtype is the caller's to check)."""
+    if value is None or isinstance(value, (str, bytes)):
+        raise ShapeError(f"{must}, got {describe(value)}")
+    try:
+        return np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{must}, got {describe(value)}") from exc
+
+
 def float_array(
     value: Any,
     name: str,
@@ -55,12 +66,7 @@ def float_array(
     ``nonfinite`` (DomainError by default) when it holds NaN or inf; DomainError when an
     entry exceeds ``max_abs`` in magnitude.
     """
-    if value is None or isinstance(value, (str, bytes)):
-        raise ShapeError(f"{name} must be an array of real numbers, got {describe(value)}")
-    try:
-        raw = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name} must be an array of real numbers, got {describe(value)}") from exc
+    raw = _real_numbers(value, f"{name} must be an array of real numbers")
     if raw.dtype.kind not in "iuf":
         raise ShapeError(
             f"{name} must be an array of real numbers, got dtype {raw.dtype} ({describe(value)})"
@@ -95,12 +101,7 @@ def real_scalar(
     ``positive``: > 0 (>= 0 with ``allow_zero``); ``allow_inf``: +inf accepted; ``low`` /
     ``high``: inclusive bounds. ShapeError for non-numbers, DomainError for bad values.
     """
-    if value is None or isinstance(value, (str, bytes)):
-        raise ShapeError(f"{name} must be a real number, got {describe(value)}")
-    try:
-        raw = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name} must be a real number, got {describe(value)}") from exc
+    raw = _real_numbers(value, f"{name} must be a real number")
     if raw.dtype.kind not in "iuf" or raw.size != 1 or raw.ndim > 1:
         raise ShapeError(f"{name} must be a real number, got {describe(value)}")
     v = float(raw.reshape(()))

@@ -19,13 +19,13 @@ The rule of :func:`kinematic_pairs` (used by :func:`pbds.robots.from_urdf` and
 from __future__ import annotations
 
 import os
-import xml.etree.ElementTree as ET
 from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 
 from pbds.errors import DomainError, PBDSWarning
+from pbds.robots._xml import read_xml
 
 __all__ = [
     "NoCollisionGeometryWarning",
@@ -46,13 +46,7 @@ def read_srdf_disabled_pairs(path: str | os.PathLike[str]) -> frozenset[frozense
 
     DomainError when the file is missing, is not XML, or an element lacks a link name.
     """
-    fspath = os.fspath(path)
-    if not os.path.isfile(fspath):
-        raise DomainError(f"the SRDF file {fspath!r} does not exist")
-    try:
-        root = ET.parse(fspath).getroot()
-    except ET.ParseError as exc:
-        raise DomainError(f"cannot read the SRDF {fspath!r}: {exc}") from exc
+    fspath, root = read_xml(path, "the SRDF file")
     pairs = set()
     for el in root.iter("disable_collisions"):
         a, b = el.get("link1"), el.get("link2")

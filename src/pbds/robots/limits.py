@@ -30,6 +30,7 @@ import numpy as np
 
 from pbds._pytree import pytree
 from pbds.errors import DomainError, NonFiniteError, ShapeError
+from pbds.robots._xml import read_xml
 
 __all__ = [
     "PANDA_LIMITS",
@@ -236,13 +237,7 @@ def limits_from_urdf(
     prismatic joint in file order). Raises DomainError for a missing file, an unknown joint
     or a joint that is not movable.
     """
-    fspath = os.fspath(path)
-    if not os.path.isfile(fspath):
-        raise DomainError(f"limits_from_urdf: no URDF file at {fspath!r}")
-    try:
-        root = ET.parse(fspath).getroot()
-    except ET.ParseError as exc:
-        raise DomainError(f"limits_from_urdf: cannot parse {fspath!r}: {exc}") from exc
+    fspath, root = read_xml(path, "limits_from_urdf: the URDF file")
     movable = ("revolute", "continuous", "prismatic")
     by_name = {j.get("name"): j for j in root.iter("joint") if j.get("type") is not None}
     if joints is None:

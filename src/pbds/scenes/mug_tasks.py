@@ -452,35 +452,33 @@ def build_policy(
             weight=gated_weight(4, 2, D.along_beta, D.along_width, "always", power=2, scaled=3),
             name="along_rim_damping",
         ),
-        tasks.Attractor(
-            mug_map("above", D.above_height, D.reach),
-            potential=soft_quadratic_norm(D.above_gain, D.above_delta, D.smoothing),
-            weight=gated_weight(4, 3, np.inf, 1.0, "above", scale=D.above_weight),
-            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.above_damping),
-            name="above_mug",
-        ),
-        tasks.Attractor(
-            mug_map("axis"),
-            potential=axis_potential(D.axis_gain),
-            weight=gated_weight(4, 3, np.inf, 1.0, "always", scale=D.axis_weight),
-            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.axis_damping),
-            name="axis_alignment",
-        ),
-        tasks.Attractor(
-            mug_map("angle"),
-            potential=closing_potential(D.angle_gain),
-            weight=gated_weight(4, 3, *g, "always", scale=D.angle_weight),
-            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.angle_damping),
-            name="grasp_angle_alignment",
-        ),
-        tasks.Attractor(
-            mug_map("rim"),
-            potential=soft_quadratic_norm(D.rim_gain, D.rim_delta, D.smoothing),
-            weight=gated_weight(4, 3, *g, "grasp", scale=D.rim_weight),
-            dissipation=LinearDamping(np.array([1.0, 1.0, 1.0, 0.0]) * D.rim_damping),
-            name="grasp_completion",
-        ),
     ]
+    # The four alignment stages: an attractor on a mug map, gated by the grasp state, damped
+    # in the three position coordinates; weight and damping are the design's <stage>_weight
+    # and <stage>_damping.
+    potentials = {
+        "above": soft_quadratic_norm(D.above_gain, D.above_delta, D.smoothing),
+        "axis": axis_potential(D.axis_gain),
+        "angle": closing_potential(D.angle_gain),
+        "rim": soft_quadratic_norm(D.rim_gain, D.rim_delta, D.smoothing),
+    }
+    stages = (  # (task map, stage, task name, gate (beta, width, when))
+        (mug_map("above", D.above_height, D.reach), "above", "above_mug", (np.inf, 1.0, "above")),
+        (mug_map("axis"), "axis", "axis_alignment", (np.inf, 1.0, "always")),
+        (mug_map("angle"), "angle", "grasp_angle_alignment", (*g, "always")),
+        (mug_map("rim"), "rim", "grasp_completion", (*g, "grasp")),
+    )
+    xyz = np.array([1.0, 1.0, 1.0, 0.0])
+    for target, stage, name, gate in stages:
+        children.append(
+            tasks.Attractor(
+                target,
+                potential=potentials[stage],
+                weight=gated_weight(4, 3, *gate, scale=getattr(D, f"{stage}_weight")),
+                dissipation=LinearDamping(xyz * getattr(D, f"{stage}_damping")),
+                name=name,
+            )
+        )
     limit_root: list = []
     if D.hardware_limits:
         limit_root, limit_node = arm_limit_tasks(

@@ -42,6 +42,7 @@ __all__ = [
     "PositionGoalPotential",
     "PosturePotential",
     "ReachDesign",
+    "SoftGoalPotential",
     "acceleration_stage",
     "as_goal",
     "barrier_for_length",
@@ -228,27 +229,35 @@ def _soft_quadratic(d2: Array, gain: Array, delta: Array) -> Array:
 
 
 @pytree
-class JointGoalPotential(Potential):
-    """Soft quadratic of |q - q_goal| (bounded pull ``gain * delta``)."""
+class SoftGoalPotential(Potential):
+    """Soft quadratic of |y - goal| (bounded pull ``gain * delta``), the goal value read
+    from the ``goal`` input by :meth:`target`."""
 
     goal: Any = None
     gain: Any = 1.0
     delta: Any = 1.0
 
+    def target(self) -> Array:
+        raise NotImplementedError
+
     def __call__(self, y: Array) -> Array:
-        return _soft_quadratic(jnp.sum((y - self.goal.q_goal) ** 2), self.gain, self.delta)
+        return _soft_quadratic(jnp.sum((y - self.target()) ** 2), self.gain, self.delta)
 
 
 @pytree
-class PositionGoalPotential(Potential):
+class JointGoalPotential(SoftGoalPotential):
+    """Soft quadratic of |q - q_goal| (bounded pull ``gain * delta``)."""
+
+    def target(self) -> Array:
+        return self.goal.q_goal
+
+
+@pytree
+class PositionGoalPotential(SoftGoalPotential):
     """Soft quadratic of |p - p_goal| for the frame position p (3,)."""
 
-    goal: Any = None
-    gain: Any = 1.0
-    delta: Any = 1.0
-
-    def __call__(self, y: Array) -> Array:
-        return _soft_quadratic(jnp.sum((y - self.goal.p_world_goal) ** 2), self.gain, self.delta)
+    def target(self) -> Array:
+        return self.goal.p_world_goal
 
 
 @pytree

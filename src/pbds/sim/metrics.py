@@ -11,25 +11,16 @@ import numpy as np
 
 from pbds.robots.limits import PANDA_LIMITS as _PANDA
 from pbds.robots.limits import PANDA_TORQUE_RATE
+from pbds.scenes.mug_grasp import MugTrajectory
 from pbds.sim.record import SimRecord
 
 
-@dataclasses.dataclass
-class SimTrajectory:
+@dataclasses.dataclass(frozen=True)
+class SimTrajectory(MugTrajectory):
     """A recorded run in the shape of the scene's rollout (what ``scene.evaluate`` reads):
     ``t`` (N,), joints ``x`` and ``v`` (N, 7), commanded acceleration ``a`` (N, 7) (the last
     sample repeats the last command), state-machine ``mode`` (N,), mug bottom centre ``mug``
-    (N, 3)."""
-
-    t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    mode: np.ndarray
-    mug: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.t.shape[0])
+    (N, 3); ``azimuth`` (N, 2) is NaN (the simulator does not record the grasp azimuth)."""
 
 
 def as_trajectory(record: SimRecord, dt: float | None = None) -> SimTrajectory:
@@ -51,6 +42,7 @@ def as_trajectory(record: SimRecord, dt: float | None = None) -> SimTrajectory:
         a=record.qdd_cmd[k],
         mode=record.mode[k],
         mug=record.mug[idx],
+        azimuth=np.full((len(idx), 2), np.nan),
     )
 
 

@@ -252,25 +252,22 @@ def build_model(
     vis.global_.offheight = max(int(vis.global_.offheight), 960)
     vis.quality.shadowsize = 2048
     wb = spec.worldbody
-    spec.add_texture(
-        name="grid",
-        type=mujoco.mjtTexture.mjTEXTURE_2D,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.32, 0.34, 0.38],
-        rgb2=[0.26, 0.28, 0.31],
-        width=256,
-        height=256,
+    T, B = mujoco.mjtTexture, mujoco.mjtBuiltin
+    textures = (  # name, type, builtin pattern, two colours
+        ("grid", T.mjTEXTURE_2D, B.mjBUILTIN_CHECKER, [0.32, 0.34, 0.38], [0.26, 0.28, 0.31]),
+        ("sky", T.mjTEXTURE_SKYBOX, B.mjBUILTIN_GRADIENT, [0.55, 0.65, 0.78], [0.12, 0.14, 0.18]),
     )
+    for name, kind, builtin, rgb1, rgb2 in textures:
+        spec.add_texture(
+            name=name,
+            type=kind,
+            builtin=builtin,
+            rgb1=rgb1,
+            rgb2=rgb2,
+            width=256,
+            height=256,
+        )
     spec.add_material(name="floor", textures=["", "grid"], texrepeat=[6, 6])
-    spec.add_texture(
-        name="sky",
-        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-        rgb1=[0.55, 0.65, 0.78],
-        rgb2=[0.12, 0.14, 0.18],
-        width=256,
-        height=256,
-    )
     wb.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,

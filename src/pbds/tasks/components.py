@@ -42,6 +42,7 @@ __all__ = [
     "MetricWeight",
     "Potential",
     "SmoothToggleWeight",
+    "StateFunction",
     "ToggleWeight",
     "Weight",
     "christoffel",
@@ -278,14 +279,20 @@ class Force:
 
 
 @pytree
-class Dissipation(Force):
-    """Dissipative forces F_D(y, ydot) (a covector), any jax function, in ``coords``."""
+class StateFunction:
+    """A component given as any jax function ``fn(y, ydot)`` of the task state, in
+    ``coords`` coordinates (the base of ``Dissipation`` and ``FunctionWeight``)."""
 
     fn: Callable[[Array, Array], Array] = static()
     coords: Coords = static(default="embedding")
 
     def __call__(self, y: Array, ydot: Array) -> Array:
         return self.fn(y, ydot)
+
+
+@pytree
+class Dissipation(StateFunction, Force):
+    """Dissipative forces F_D(y, ydot) (a covector), any jax function, in ``coords``."""
 
 
 @pytree
@@ -350,14 +357,8 @@ class ConstantWeight(Weight):
 
 
 @pytree
-class FunctionWeight(Weight):
+class FunctionWeight(StateFunction, Weight):
     """w^a = fn(y, ydot), any jax function returning an (n, n) PSD matrix."""
-
-    fn: Callable[[Array, Array], Array] = static()
-    coords: Coords = static(default="embedding")
-
-    def __call__(self, y: Array, ydot: Array) -> Array:
-        return self.fn(y, ydot)
 
 
 @pytree

@@ -45,6 +45,18 @@ def panda_assets_dir() -> Path | None:
     return None
 
 
+def _assets_and_mujoco() -> tuple[Path, Any] | None:
+    """(``panda_assets_dir()``, the ``mujoco`` module), or None when either is missing."""
+    d = panda_assets_dir()
+    if d is None:
+        return None
+    try:
+        import mujoco
+    except ImportError:
+        return None
+    return d, mujoco
+
+
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q / np.linalg.norm(q)
     return np.array(
@@ -91,13 +103,10 @@ def panda_link_meshes(
     geom pose) and maps their vertices back into the body frame with ``geom_pos``/``geom_quat``.
     Returns MuJoCo body name -> (vertices (V, 3) [m], faces (F, 3), face colours (F, 3) 0-255).
     """
-    d = panda_assets_dir()
-    if d is None:
+    found = _assets_and_mujoco()
+    if found is None:
         return None
-    try:
-        import mujoco
-    except ImportError:
-        return None
+    d, mujoco = found
     out: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     for xml in ("panda.xml", "panda_hand.xml"):
         if not (d / xml).is_file():
@@ -153,13 +162,10 @@ def mujoco_panda_link_poses(
     ``panda_link0..7, panda_hand, panda_leftfinger, panda_rightfinger`` (the keys of
     :data:`PANDA_BODIES` in order). None when MuJoCo or the model is missing.
     """
-    d = panda_assets_dir()
-    if d is None:
+    found = _assets_and_mujoco()
+    if found is None:
         return None
-    try:
-        import mujoco
-    except ImportError:
-        return None
+    d, mujoco = found
     qs = np.asarray(q, dtype=float)
     qs = qs[None] if qs.ndim == 1 else qs
     if qs.ndim != 2 or qs.shape[1] != 7:

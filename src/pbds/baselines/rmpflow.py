@@ -72,6 +72,7 @@ from pbds._pytree import pytree, static
 from pbds._validate import rcond_value
 from pbds.errors import DomainError
 from pbds.manifolds import Manifold
+from pbds.manifolds.base import check_manifold
 from pbds.policy import Node, PolicyBase, push_jet
 from pbds.tasks.components import ConstantWeight, Metric, MetricWeight
 from pbds.tasks.task import Task
@@ -309,8 +310,7 @@ class RMPflow(PolicyBase):
         resolve_rcond: float = 1e-13,
         heavy_rows: int = 32,
     ) -> None:
-        if not isinstance(manifold, Manifold):
-            raise DomainError(f"RMPflow needs a Manifold, got {type(manifold).__name__}")
+        check_manifold(manifold, "RMPflow")
         if isinstance(tasks, (Task, Node)):
             tasks = [tasks]
         children = tuple(tasks)

@@ -28,6 +28,9 @@ from pbds.files import atomic_path
 
 __all__ = ["THRESHOLDS", "format_table", "run"]
 
+_SAVED = dict(t="t", q="x", qd="v", qdd="a", mode="mode", azimuth="azimuth", mug="mug")
+"""The trajectory's arrays in the .npz file: file key -> ``MugTrajectory`` field."""
+
 THRESHOLDS = {
     "rim_distance": (0.005, "<= 5 mm"),
     "approach_angle_deg": (10.0, "<= 10 deg"),
@@ -67,17 +70,8 @@ def run(scenario: int, out_dir: str | Path, *, page: bool = True) -> dict[str, A
     stem = f"mug_scenario{scenario}"
     npz = out / f"{stem}.npz"
     with atomic_path(npz) as tmp:
-        np.savez(
-            tmp,
-            t=traj.t,
-            q=traj.x,
-            qd=traj.v,
-            qdd=traj.a,
-            mode=traj.mode,
-            azimuth=traj.azimuth,
-            mug=traj.mug,
-            **{k: v for k, v in series.items() if k not in ("t", "mode")},
-        )
+        saved = {k: getattr(traj, a) for k, a in _SAVED.items()}
+        np.savez(tmp, **saved, **{k: v for k, v in series.items() if k not in saved})
     bar.stage("plot")
     files = [str(npz), str(_plot(series, out / f"{stem}.png", scenario, figures))]
     if page:

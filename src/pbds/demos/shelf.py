@@ -181,15 +181,9 @@ def run(out: str | Path, duration: float = 10.0, dt: float = 0.01) -> dict[str, 
     first = ex.plans[0]
     files = {"npz": out / "shelf.npz", "png": out / "shelf_success.png", "html": out / "shelf.html"}
     with atomic_path(files["npz"]) as tmp:
-        np.savez(
-            tmp,
-            t=ex.t,
-            q=ex.q,
-            qd=ex.qd,
-            progress=ex.progress,
-            plan=first.path if first.ok else np.zeros((0, 7)),
-            q_goal=problem.q_goal,
-        )
+        plan = first.path if first.ok else np.zeros((0, 7))
+        arrays = {k: getattr(ex, k) for k in ("t", "q", "qd", "progress")}
+        np.savez(tmp, **arrays, plan=plan, q_goal=problem.q_goal)
     err = np.max(np.abs(ex.q - problem.q_goal), axis=1)
     with atomic_path(files["png"]) as tmp:
         _figure(ex, err, clearance, stride, tmp)

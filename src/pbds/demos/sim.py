@@ -276,26 +276,7 @@ def run(
     if out_dir:
         npz = os.path.join(out_dir, f"sim_scenario{int(scenario)}.npz")
         with atomic_path(npz) as tmp:
-            np.savez_compressed(
-                tmp,
-                t=rec.t_all,
-                q=rec.q,
-                qd=rec.qd,
-                qdd_cmd=rec.qdd_cmd,
-                qdd_real=rec.qdd_real,
-                tau=rec.tau,
-                tau_compensation=rec.tau_compensation,
-                tau_motor=rec.tau_motor,
-                policy_time=rec.policy_time,
-                step_time=rec.step_time,
-                policy_cpu=rec.policy_cpu,
-                step_cpu=rec.step_cpu,
-                mug=rec.mug,
-                contacts_obstacle=rec.contacts_obstacle,
-                contacts_self=rec.contacts_self,
-                clearance=rec.clearance,
-                limit_active=rec.limit_active,
-            )
+            np.savez_compressed(tmp, **{**rec.arrays(), "t": rec.t_all})
         files["record"] = npz
     if video:
         from pbds.sim.render import render_video

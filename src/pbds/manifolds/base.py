@@ -26,7 +26,7 @@ import numpy as np
 
 from pbds.errors import DomainError
 
-__all__ = ["Manifold", "switch_chart"]
+__all__ = ["Manifold", "check_manifold", "switch_chart"]
 
 Array = jax.Array
 
@@ -119,3 +119,11 @@ class Manifold:
 
         (x, v), (_, a) = jax.jvp(emb_dot, (p, pdot), (pdot, pddot))
         return x, v, a
+
+
+def check_manifold(manifold: Any, who: str) -> Manifold:
+    """``manifold``, when it is a :class:`Manifold`; DomainError "``who`` needs a Manifold"
+    otherwise (the first check of every policy constructor)."""
+    if not isinstance(manifold, Manifold):
+        raise DomainError(f"{who} needs a Manifold, got {type(manifold).__name__}")
+    return manifold

@@ -25,17 +25,22 @@ def _dimension(n: Any, what: str) -> int:
 
 
 @pytree
-class Euclidean(Manifold):
-    """R^n with its single global chart, the identity (name ``"identity"``)."""
+class _OfDimension(Manifold):
+    """A manifold of dimension ``n`` (an int >= 1, checked), its one field."""
 
     n: int = static()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "n", _dimension(self.n, "Euclidean(n)"))
+        object.__setattr__(self, "n", _dimension(self.n, f"{type(self).__name__}(n)"))
 
     @property
     def dim(self) -> int:
         return self.n
+
+
+@pytree
+class Euclidean(_OfDimension):
+    """R^n with its single global chart, the identity (name ``"identity"``)."""
 
     @property
     def embed_dim(self) -> int:
@@ -81,7 +86,7 @@ def _pole_sign(chart: Any) -> Any:
 
 
 @pytree
-class Sphere(Manifold):
+class Sphere(_OfDimension):
     """The unit sphere S^n in R^(n+1).
 
     n = 1: angle charts ``"angle"`` on (-pi, pi) (singular at (-1, 0)) and ``"angle_shifted"``
@@ -92,15 +97,6 @@ class Sphere(Manifold):
     transition is p -> p / |p|^2 both ways. Chosen: the chart whose pole lies in the other
     hemisphere from x (``"north"`` when x_n < 0, else ``"south"``).
     """
-
-    n: int = static()
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "n", _dimension(self.n, "Sphere(n)"))
-
-    @property
-    def dim(self) -> int:
-        return self.n
 
     @property
     def embed_dim(self) -> int:

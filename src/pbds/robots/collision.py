@@ -46,7 +46,7 @@ def read_srdf_disabled_pairs(path: str | os.PathLike[str]) -> frozenset[frozense
 
     DomainError when the file is missing, is not XML, or an element lacks a link name.
     """
-    fspath, root = read_xml(path, "the SRDF file")
+    fspath, root = read_xml(path, "SRDF", "read_srdf_disabled_pairs")
     pairs = set()
     for el in root.iter("disable_collisions"):
         a, b = el.get("link1"), el.get("link2")

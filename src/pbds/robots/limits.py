@@ -237,7 +237,7 @@ def limits_from_urdf(
     prismatic joint in file order). Raises DomainError for a missing file, an unknown joint
     or a joint that is not movable.
     """
-    fspath, root = read_xml(path, "limits_from_urdf: the URDF file")
+    fspath, root = read_xml(path, "URDF", "limits_from_urdf")
     movable = ("revolute", "continuous", "prismatic")
     by_name = {j.get("name"): j for j in root.iter("joint") if j.get("type") is not None}
     if joints is None:

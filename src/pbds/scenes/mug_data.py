@@ -49,41 +49,28 @@ def scene_boxes() -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
     ]
 
 
+# Scenarios 3-5: the mug moves along ``SplineMug.warped`` paths (p1, p1dot / 0.1, p2) with
+# the timing (s12, t_range, s_range) and the duration of the run.
+_PATHS = {
+    3: ((0.1, 0.2, 0.0), (1.0, -0.5, 0.0), (0.5, 0.55, 0.0)),
+    4: ((0.9, 0.35, 10 * INCH), (-1.3, 0.5, 0.7), (0.45, 0.5, 0.0)),
+    5: ((0.9, 0.9, 0.0), (-1.0, -1.0, 3.0), (0.1, 0.2, 0.0)),
+}
+_TIMING = {
+    3: ((0.5, 5.0), (0.5, 5.0), (0.5, 5.0), 10.0),
+    4: ((0.05, 5.0), (0.5, 5.0), (0.05, 5.0), 10.0),
+    5: ((0.1, 5.0), (0.3, 7.0), (0.1, 5.0), 15.0),
+}
+
+
 def _scenario_motion(k: int) -> tuple[Any, float]:
     if k == 1:
         return SplineMug.fixed((0.5, 0.5, 0.0)), 4.0
     if k == 2:
         return SplineMug.fixed((0.1, 0.2, 0.0)), 7.0
-    if k == 3:
-        m = SplineMug.warped(
-            (0.5, 5.0),
-            (0.1, 0.2, 0.0),
-            0.1 * np.array([1.0, -0.5, 0.0]),
-            (0.5, 0.55, 0.0),
-            (0.5, 5.0),
-            (0.5, 5.0),
-        )
-        return m, 10.0
-    if k == 4:
-        m = SplineMug.warped(
-            (0.05, 5.0),
-            (0.9, 0.35, 10 * INCH),
-            0.1 * np.array([-1.3, 0.5, 0.7]),
-            (0.45, 0.5, 0.0),
-            (0.5, 5.0),
-            (0.05, 5.0),
-        )
-        return m, 10.0
-    if k == 5:
-        m = SplineMug.warped(
-            (0.1, 5.0),
-            (0.9, 0.9, 0.0),
-            0.1 * np.array([-1.0, -1.0, 3.0]),
-            (0.1, 0.2, 0.0),
-            (0.3, 7.0),
-            (0.1, 5.0),
-        )
-        return m, 15.0
+    if k in _PATHS:
+        (p1, p1dot, p2), (s12, t_range, s_range, duration) = _PATHS[k], _TIMING[k]
+        return SplineMug.warped(s12, p1, 0.1 * np.array(p1dot), p2, t_range, s_range), duration
     raise DomainError(f"mug_grasp scenario must be 1..5, got {k!r}")
 
 

@@ -82,6 +82,11 @@ class SimRecord:
     def n_steps(self) -> int:
         return int(self.qdd_cmd.shape[0])
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every array field by name (``t`` (n,): the times of the calls; see ``t_all``)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return {k: v for k, v in values.items() if isinstance(v, np.ndarray)}
+
     @property
     def t_all(self) -> np.ndarray:
         """(n+1,) times of ``q``/``qd`` samples."""

@@ -20,6 +20,7 @@ from pbds._pytree import pytree, static
 from pbds._validate import rcond_value
 from pbds.errors import DomainError
 from pbds.manifolds import Manifold
+from pbds.manifolds.base import check_manifold
 from pbds.policy import Jet, Node, PolicyBase, pinv_solve, push_jet, validate_state
 from pbds.tangent.task import TangentTask, lift
 from pbds.tasks.task import Task
@@ -59,8 +60,7 @@ class TangentPolicy(PolicyBase):
     rcond: float = static(default=1e-10)
 
     def __init__(self, manifold: Manifold, tasks: Sequence[Any], rcond: float = 1e-10) -> None:
-        if not isinstance(manifold, Manifold):
-            raise DomainError(f"TangentPolicy needs a Manifold, got {type(manifold).__name__}")
+        check_manifold(manifold, "TangentPolicy")
         if isinstance(tasks, (TangentTask, Task)):
             tasks = [tasks]
         children = []

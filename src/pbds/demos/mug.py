@@ -39,6 +39,15 @@ THRESHOLDS = {
     "min_self_clearance": (0.0, "> 0"),
     "min_joint_margin": (0.0, "> 0"),
 }
+_CLEARANCES = ["arm vs obstacles", "arm vs mug", "self-collision"]
+_HARDWARE = ["joint speed", "joint acceleration", "jerk"]
+_PANELS = (  # the figure's panels: (name, series, y label, threshold line (value, label))
+    ("rim", ["rim distance"], "distance [m]", (0.005, "5 mm")),
+    ("angles", ["approach angle", "closing angle"], "angle [deg]", (10.0, "10 deg")),
+    ("clearance", _CLEARANCES, "clearance [m]", (0.0, "contact")),
+    ("limits", ["joint-limit margin"], "margin [rad]", (0.0, "limit")),
+    ("hardware", _HARDWARE, "use of Panda limit", (1.0, "limit")),
+)
 _UNITS = {
     "rim_distance": "m",
     "approach_angle_deg": "deg",
@@ -145,27 +154,9 @@ def _plot(series: dict[str, np.ndarray], path: Path, scenario: int, figures: dic
         t,
         data,
         path,
-        groups={
-            "rim": ["rim distance"],
-            "angles": ["approach angle", "closing angle"],
-            "clearance": ["arm vs obstacles", "arm vs mug", "self-collision"],
-            "limits": ["joint-limit margin"],
-            "hardware": ["joint speed", "joint acceleration", "jerk"],
-        },
-        ylabels={
-            "rim": "distance [m]",
-            "angles": "angle [deg]",
-            "clearance": "clearance [m]",
-            "limits": "margin [rad]",
-            "hardware": "use of Panda limit",
-        },
-        thresholds={
-            "rim": (0.005, "5 mm"),
-            "angles": (10.0, "10 deg"),
-            "clearance": (0.0, "contact"),
-            "limits": (0.0, "limit"),
-            "hardware": (1.0, "limit"),
-        },
+        groups={k: series for k, series, _, _ in _PANELS},
+        ylabels={k: label for k, _, label, _ in _PANELS},
+        thresholds={k: line for k, _, _, line in _PANELS},
         events=events,
         logy=("rim",),
         title=f"Panda mug grasp, scenario {scenario}: success figures over time",

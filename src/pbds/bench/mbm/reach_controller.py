@@ -79,15 +79,23 @@ class ReachSceneController:
         dt: float,
         allowed: str | None = None,
     ) -> Rollout:
+        """The run of one problem from rest at ``q0``: the scene as a World, the goal clipped
+        to the joint limits, then :meth:`run_from_rest` (the part a subclass replaces)."""
         w = World.empty(CAPACITY) if world is None else to_world(world, allowed)
         # A goal outside the joint limits (the runner warns: 1 of problems 1-50) is aimed at
         # its nearest legal configuration; the judge still measures the distance to the file's.
-        goal = JointGoal(np.clip(np.asarray(q_goal, dtype=np.float64), self._lo, self._hi))
-        q0 = np.asarray(q0, dtype=np.float64)
-        z = np.zeros_like(q0)
+        goal = np.clip(np.asarray(q_goal, dtype=np.float64), self._lo, self._hi)
+        return self.run_from_rest(np.asarray(q0, dtype=np.float64), w, goal, duration, dt)
+
+    def run_from_rest(
+        self, q0: np.ndarray, world: World, q_goal: np.ndarray, duration: float, dt: float
+    ) -> Rollout:
+        """The rollout from rest at ``q0`` (n,) in ``world`` to ``q_goal`` (n,), within the
+        joint limits, as a classified :class:`Rollout`."""
+        z, goal = np.zeros_like(q0), JointGoal(q_goal)
         return classified(
             lambda on_error: self.policy.rollout(
-                q0, z, duration, dt, world=w, goal=goal, on_error=on_error
+                q0, z, duration, dt, world=world, goal=goal, on_error=on_error
             ),
             q0,
             dt,

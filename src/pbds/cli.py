@@ -325,9 +325,9 @@ def _bench_mbm(args: argparse.Namespace, t0: float) -> int:
     if args.plan and importlib.util.find_spec("ompl") is None:
         raise CLIError("pbds bench mbm --plan needs OMPL (pip install 'pbds[plan]')")
     first_name = "pbds-plan" if args.plan else "pbds"
-    # plan mode: a long path (up to ~12 rad) or a replan needs more than 10 s; a run ends
-    # early once it rests at its goal (pbds.plan.track.TrackSettings.settle)
-    default = 20.0 if args.plan else 10.0
+    # plan mode: a long path (cage plans of 10-16 rad) or a replan needs more than 10 s; a
+    # run ends early once it rests at its goal (pbds.plan.track.TrackSettings.settle)
+    default = 30.0 if args.plan else 10.0
     duration = args.duration if args.duration is not None else (2.0 if args.quick else default)
     if not (np.isfinite(duration) and 0.0 < duration <= 120.0):
         raise CLIError(f"--duration must be in (0, 120] seconds, got {duration}")
@@ -466,7 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration",
         type=float,
         default=None,
-        help="mbm: rollout duration in s (default 10; with --plan 20, a run "
+        help="mbm: rollout duration in s (default 10; with --plan 30, a run "
         "ending early at rest at its goal)",
     )
     b.add_argument(

@@ -1,6 +1,7 @@
 """Joint-space plans with the Open Motion Planning Library (OMPL) between two configurations
 within the robot's joint limits, any OMPL planner by name per attempt
-(``PlannerSettings.planners``; by default RRT-Connect with the margin, then LBKPIECE1 without:
+(``PlannerSettings.planners``; by default RRT-Connect with the margin, then LBKPIECE1 with
+half of it, then LBKPIECE1 without:
 lazy bi-directional KPIECE checks motions only on a candidate solution, which suits a
 validity check of ~2e4 states/s: on four MotionBenchMaker queries RRT-Connect failed within
 6 s, LBKPIECE1 solved each in 2-3 s, but its paths are longer; docs/plan.md), motions checked by
@@ -10,8 +11,11 @@ path shortened by OMPL's simplifier (shortcutting, B-spline smoothing, vertex re
 optionally by a greedy shortcut (:mod:`pbds.plan.shortcut`, ``PlannerSettings.shortcut``),
 and checked again at the validity's resolution. Attempts relax the margin and get more time:
 attempt k of K keeps ``margin (1 - k / (K - 1))`` (the last none: the sphere model itself is
-conservative) for ``time_limit 8^k`` seconds, so an easy query gets a path with room for the
-policy's barriers at once and a goal deep in a pocket still gets one.
+conservative) for ``time_limit growth^k`` seconds of CPU time (1.5, 6, 24 s by default), so
+an easy query gets a path with room for the policy's barriers at once, a goal deep in a
+pocket still gets one, and a path with some room is preferred to one without (measured on
+MotionBenchMaker's cage: a path that keeps 2.5 mm where the arm must pass stalls the policy,
+whose barriers hold it a few mm off the bars; docs/plan.md).
 
 OMPL is the optional extra ``pip install 'pbds[plan]'`` (the ``ompl`` wheel on PyPI); it is
 imported on the first plan, and :class:`pbds.MissingDependencyError` names that line when it
@@ -61,7 +65,7 @@ class PlannerSettings:
     time: the same plans on a loaded machine) of the first attempt; ``planners`` the OMPL
     geometric planner (a class with ``setRange``: ``"RRTConnect"``, ``"LBKPIECE1"``,
     ``"BKPIECE1"``, ``"RRT"``, ...) of each attempt, one attempt each (module docstring:
-    margins relaxed, times x8);
+    margins relaxed, times x ``growth``);
     ``range`` (rad, Euclidean in joint space) the longest tree extension, ``simplify`` (s)
     OMPL's simplification budget, and the
     validity's ``margin`` (m), ``ramp`` (rad) and ``resolution`` (rad);
@@ -74,7 +78,8 @@ class PlannerSettings:
     rate: their length is the route around the cage, not local detours; docs/plan.md)."""
 
     time_limit: float = 1.5
-    planners: tuple[str, ...] = ("RRTConnect", "LBKPIECE1")
+    planners: tuple[str, ...] = ("RRTConnect", "LBKPIECE1", "LBKPIECE1")
+    growth: float = 4.0
     range: float = 1.0
     simplify: float = 1.0
     margin: float = 0.015
@@ -84,7 +89,7 @@ class PlannerSettings:
     tries: int = 2
 
     def __post_init__(self) -> None:
-        for name in ("time_limit", "range", "resolution", "ramp"):
+        for name in ("time_limit", "range", "resolution", "ramp", "growth"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise DomainError(f"PlannerSettings.{name} must be finite and > 0, got {v}")
@@ -173,7 +178,7 @@ def plan(
             checked += v.states
             v = dataclasses.replace(v, margin=m).for_query(a, b)
         t = time.thread_time()
-        path = _query(v, a, b, S, S.planners[k], S.time_limit * 8.0**k)
+        path = _query(v, a, b, S, S.planners[k], S.time_limit * S.growth**k)
         if path is not None:  # more queries of the same time, the shortest path kept
             dt = max(time.thread_time() - t, 1.0)
             for _ in range(S.tries - 1):

@@ -217,6 +217,14 @@ def test_apf_converges_without_obstacles():
     assert np.all(np.diff(tr.V) <= 1e-12)  # mechanical energy never increases
 
 
+def test_apf_start_inside_an_obstacle_is_a_constraint_error():
+    """pbds.rollout refuses an APF start inside an obstacle with the library's error (the
+    MotionBenchMaker runner met one: an AttributeError before APF had the policy interface)."""
+    apf = APF.circles(GOAL, [[0.0, 0.0]], [1.0])
+    with pytest.raises(pbds.ConstraintViolationError, match="start is not a valid state"):
+        pbds.rollout(apf, np.array([0.2, 0.1]), np.zeros(2), 0.1, 0.01)
+
+
 def test_apf_force_is_minus_gradient_of_potential():
     apf = APF.circles(GOAL, [[0.0, 0.0], [1.0, 2.5]], [1.0, 0.5])
     qs = jnp.array([[1.5, 0.3], [0.9, 1.7], [-2.0, -2.0]])

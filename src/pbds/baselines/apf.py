@@ -34,7 +34,7 @@ from pbds.errors import DomainError, NonFiniteError
 from pbds.manifolds import Euclidean, Manifold
 from pbds.maps import DistanceToSphere
 from pbds.maps.base import Map
-from pbds.policy import validate_state
+from pbds.policy import PolicyBase, validate_state
 from pbds.tasks.components import BarrierMetric, ConstantWeight
 from pbds.tasks.task import Task
 
@@ -44,12 +44,14 @@ Array = jax.Array
 
 
 @pytree
-class APF:
+class APF(PolicyBase):
     """Khatib attractive + FIRAS repulsive potential field with viscous damping on R^n.
 
     ``goal`` (n,); ``obstacles``: a distance map (single or family, e.g.
     ``maps.DistanceToSphere(centres, radii)``), a sequence of such maps, or ``None``. Parameters
-    and defaults as in the module docstring. Usable by ``pbds.rollout`` like a ``Policy``.
+    and defaults as in the module docstring. Usable by ``pbds.rollout`` like a ``Policy``
+    (the :class:`pbds.PolicyBase` interface: a start inside an obstacle is a
+    ``ConstraintViolationError``, not an AttributeError).
     """
 
     goal: Array

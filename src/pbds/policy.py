@@ -59,9 +59,10 @@ from pbds.errors import (
 )
 from pbds.fold import Node, check_children, fold, leaves
 from pbds.manifolds import Manifold
-from pbds.maps import lanes
 from pbds.maps.base import Map, push_jet
 from pbds.maps.jacobian import Dense, Identity
+from pbds.shares import ACTIVE_ROWS, Share, leaf_share, sum_shares
+from pbds.shares import leaf_chart_jet as _leaf_chart_jet  # noqa: F401 (pbds.energy reads it)
 from pbds.tasks.task import Task
 
 __all__ = [
@@ -75,12 +76,15 @@ __all__ = [
     "Node",
     "Policy",
     "PolicyBase",
+    "Share",
     "TaskTree",
     "compile_options",
     "jit",
+    "leaf_share",
     "pinv_solve",
     "push",
     "push_jet",
+    "sum_shares",
 ]
 
 Array = jax.Array
@@ -123,104 +127,6 @@ def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
         return V @ (inv * (V.T @ r)), cond
 
     return jax.lax.cond(ok, cholesky_branch, eigen_branch, None)
-
-
-def _leaf_chart_jet(task: Task, jet: Jet, chart: Any) -> tuple[Any, Jet]:
-    """Chart of N (forced or chosen at y) and the array jet in that chart, for one task."""
-    N = task.manifold
-    if N.is_euclidean:
-        return 0, jet
-    c = N.choose_chart(jet[0]) if chart is None else chart
-    return c, push_jet(lambda z: N.embedding_to_chart(c, z), jet)
-
-
-def _task_terms(task: Task, jet: Jet, chart: Any) -> tuple[Array, ...]:
-    """(J (n, m), W (n, n), b (n,), kinetic, potential) of one task (not a family) from the
-    array jet of its embedding coordinates: J^T W J and J^T W b are its shares of eq. 7.
-    Extrinsic tasks (``Task.extrinsic``) without a forced chart are evaluated in embedding
-    coordinates; all others in a chart of N (b = A - Jdot qd there, eq. 8)."""
-    if task.extrinsic and chart is None:
-        x, xd, k, J = jet
-        W, b = task.extrinsic_terms(x, xd, k)
-        kin, pot = task.extrinsic_energy(x, xd)
-        return J, W, b, kin, pot
-    c, (y, u, k, J) = _leaf_chart_jet(task, jet, chart)
-    W, a = task.terms(c, y, u)
-    kin, pot = task.energy(c, y, u)
-    return J, W, a - k, kin, pot
-
-
-@pytree
-class Share:
-    """One leaf task's (or family's) share of the sums of eq. 7 and of eq. 9.
-
-    Diagonal weights give ``rows``: Jacobian rows J (R, m), weights w (R,) and targets b (R,)
-    (stacked over the whole tree into one Gram product, J^T diag(w) J and J^T diag(w) b);
-    other tasks their summed ``P`` (m, m) and ``r`` (m,). ``kinetic`` is a logarithm for
-    barrier metrics (``log_kinetic``), ``potential`` the summed potentials; ``distance`` the
-    smallest distance over a constraint (barrier-metric) task's members (None for other
-    tasks; read by the validated calls, :func:`pbds.checks.constraint_margin`).
-    """
-
-    rows: tuple[Array, Array, Array] | None
-    P: Array | None
-    r: Array | None
-    kinetic: Array
-    potential: Array
-    barrier: bool = static(default=False)
-    distance: Array | None = None
-
-
-def leaf_share(task: Task, jet: Jet, chart: Any = None) -> Share:
-    """The share of ``task`` (a family: vmapped over its members) at the engine jet ``jet``
-    of its parent (J a :class:`~pbds.maps.jacobian.Jacobian`), in chart ``chart`` of N
-    (None: chosen per member)."""
-    y, u, k, Jac = task.map.jet(jet)
-    J = Jac.dense()
-    if task.batch is None:
-        J, W, b, kin, pot = (a[None] for a in _task_terms(task, (y, u, k, J), chart))
-    else:
-        J, W, b, kin, pot = jax.vmap(lambda *j: _task_terms(task, j, chart))(y, u, k, J)
-    barrier = task.metric.is_barrier
-    kin = jax.scipy.special.logsumexp(kin) if barrier else jnp.sum(kin)
-    pot = jnp.sum(pot)
-    dist = jnp.min(jax.lax.optimization_barrier(y)[..., 0]) if barrier else None
-    if task.diagonal_weight and (task.manifold.is_euclidean or chart is None):
-        m = J.shape[-1]
-        w = jnp.diagonal(W, axis1=-2, axis2=-1)
-        rows = (J.reshape(-1, m), w.reshape(-1), b.reshape(-1))
-        return Share(rows, None, None, kin, pot, barrier, dist)
-    WJ = jnp.einsum("kab,kbm->kam", W, J)
-    P = jnp.einsum("kam,kan->mn", J, WJ)
-    r = jnp.einsum("kam,ka->m", WJ, b)
-    return Share(None, P, r, kin, pot, barrier, dist)
-
-
-def sum_shares(shares: Sequence[Share], m: int) -> tuple[Array, Array, Array, Array]:
-    """(P, r, V, log_barrier): the sums of eq. 7 over the shares (the rows stacked, J laid
-    out transposed (m, R), so that XLA's dot contracts the minor axis of both operands:
-    same-run A/B on the mug call, one CPU, 117 -> 103 us), eq. 9's V over the non-barrier
-    tasks and the log of the barrier tasks' kinetic energy (-inf when there are none)."""
-    P = jnp.zeros((m, m))
-    r = jnp.zeros(m)
-    rows = [s.rows for s in shares if s.rows is not None]
-    if rows:
-        JT = jnp.concatenate([x[0].T for x in rows], axis=1)
-        w = jnp.concatenate([x[1] for x in rows])
-        b = jnp.concatenate([x[2] for x in rows])
-        # stored once (pbds.maps.lanes.materialise): fused into the (m, R) product below, the
-        # weights' and targets' arithmetic was recomputed for each of the m rows of JT
-        w, b = lanes.materialise((w, b))
-        wJT = JT * w
-        P, r = P + wJT @ JT.T, r + wJT @ b
-    for s in shares:
-        if s.P is not None:
-            P, r = P + s.P, r + s.r
-    V = sum((s.kinetic + s.potential for s in shares if not s.barrier), jnp.zeros(()))
-    V = V + sum((s.potential for s in shares if s.barrier), jnp.zeros(()))
-    logs = [s.kinetic for s in shares if s.barrier]
-    log_barrier = jax.scipy.special.logsumexp(jnp.stack(logs)) if logs else -jnp.inf
-    return P, r, V, jnp.asarray(log_barrier)
 
 
 class PolicyBase:
@@ -409,14 +315,23 @@ class Policy(PolicyBase):
     robot's coordinates through every node's map once (``Map.jet``: closed forms where a map
     has one, a structured Jacobian where its children can read it) and gives each leaf's
     :class:`Share`; diagonal-weight shares are stacked into one Gram product
-    (:func:`sum_shares`).
+    (:func:`sum_shares`), in which a family's rows are formed only for its members of
+    non-zero weight while at most ``active_rows`` of them are (every row otherwise; the same
+    result either way, :mod:`pbds.shares`).
     """
 
     manifold: Manifold = static()
     children: tuple[Any, ...]
     rcond: float = static(default=1e-10)
+    active_rows: int = static(default=ACTIVE_ROWS)
 
-    def __init__(self, manifold: Manifold, tasks: Sequence[Any], rcond: float = 1e-10) -> None:
+    def __init__(
+        self,
+        manifold: Manifold,
+        tasks: Sequence[Any],
+        rcond: float = 1e-10,
+        active_rows: int = ACTIVE_ROWS,
+    ) -> None:
         if not isinstance(manifold, Manifold):
             raise DomainError(f"Policy needs a Manifold, got {type(manifold).__name__}")
         if isinstance(tasks, (Task, Node)):
@@ -431,6 +346,7 @@ class Policy(PolicyBase):
         object.__setattr__(self, "manifold", manifold)
         object.__setattr__(self, "children", children)
         object.__setattr__(self, "rcond", rc)
+        object.__setattr__(self, "active_rows", int_at_least(active_rows, "active_rows", 1))
 
     @property
     def tasks(self) -> list[Task]:
@@ -485,7 +401,9 @@ class Policy(PolicyBase):
         pushed: Mapping[str, Jet] | None = None,
     ) -> tuple[Array, Array]:
         """(P, r) = (sum J^T W J, sum J^T W A) in chart ``chart`` of M (see :meth:`shares`)."""
-        P, r, _, _ = sum_shares(self.shares(chart, q, qd, task_charts, pushed), self.manifold.dim)
+        P, r, _, _ = sum_shares(
+            self.shares(chart, q, qd, task_charts, pushed), self.manifold.dim, self.active_rows
+        )
         return P, r
 
     def chart_acceleration(
@@ -499,7 +417,7 @@ class Policy(PolicyBase):
     ) -> tuple[Array, Array, Array]:
         """:meth:`chart_acceleration` and the smallest constraint distance, from one fold."""
         shares = self.shares(chart, q, qd, task_charts)
-        P, r, _, _ = sum_shares(shares, self.manifold.dim)
+        P, r, _, _ = sum_shares(shares, self.manifold.dim, self.active_rows)
         return (*pinv_solve(P, r), checks.constraint_margin(shares))
 
     def chart_lyapunov(self, chart: Any, q: Array, qd: Array) -> tuple[Array, Array]:

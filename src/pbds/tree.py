@@ -22,7 +22,8 @@ import jax
 import jax.numpy as jnp
 
 from pbds.fold import fold
-from pbds.policy import Jet, Policy, _leaf_chart_jet, pinv_solve, push_jet
+from pbds.policy import Jet, Policy, pinv_solve, push_jet
+from pbds.shares import leaf_chart_jet as _leaf_chart_jet
 from pbds.tasks.task import Task
 
 __all__ = ["pullup_acceleration", "pullup_terms"]

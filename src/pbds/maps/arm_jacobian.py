@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import FrozenIndex, pytree, static
-from pbds.maps.jacobian import Jacobian
+from pbds.maps.jacobian import Jacobian, static_take
 
 __all__ = ["ArmJacobian", "screw_jet"]
 
@@ -55,10 +55,12 @@ class ArmJacobian(Jacobian):
     def num_joints(self) -> int:
         return int(self.Z.shape[-2])
 
-    def masks(self, idx: np.ndarray) -> np.ndarray:
-        """(K, J) 0/1: joint j moves point idx[k]."""
-        link = np.asarray(self.link.array)[np.asarray(idx)]
-        return (np.arange(self.num_joints)[None, :] < link[:, None]).astype(np.float64)
+    def masks(self, idx: np.ndarray | Array) -> np.ndarray | Array:
+        """(K, J) 0/1: joint j moves point idx[k] (idx static: a NumPy constant; traced: a
+        gather)."""
+        link = np.asarray(self.link.array)
+        table = (np.arange(self.num_joints)[None, :] < link[:, None]).astype(np.float64)
+        return static_take(table, idx)
 
     def block_rows(self, blocks: np.ndarray, g: Array, P: Array) -> Array:
         """(K, J) rows g_k^T dP_k/dq of the points ``blocks`` (K,) (block i of y is point i:

@@ -30,7 +30,17 @@ from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold, Product
 from pbds.maps.jacobian import Dense, Jacobian
 
-__all__ = ["Compose", "FunctionMap", "Jet", "Map", "ProductMap", "compose", "push_jet"]
+__all__ = [
+    "Compose",
+    "FormedMembers",
+    "FunctionMap",
+    "Jet",
+    "Map",
+    "MemberJet",
+    "ProductMap",
+    "compose",
+    "push_jet",
+]
 
 Array = jax.Array
 Jet = tuple[Array, Array, Array, Jacobian]
@@ -53,9 +63,49 @@ def push_jet(f: Callable[[Array], Array], jet: tuple[Array, Array, Array, Array]
     return y1, u1, k1, J1
 
 
+class MemberJet:
+    """The jet of a family's K members (a single map: K = 1) with the second-order terms and
+    the Jacobian rows formed on demand.
+
+    ``y``, ``ydot`` (K, n): every member's value and velocity (what weights, energies and
+    distances read). :meth:`full` gives every member's ``(k (K, n), J (K, n, m))`` (k = Jdot
+    qd); :meth:`take` only those of some members, which is how the engine skips the rows of
+    zero weight (``pbds.shares``). The default ``take`` gathers from ``full``; a family whose
+    members' k and J are cheaper formed one by one (the sphere families of
+    :mod:`pbds.maps.robot`: a screw product per member) overrides it.
+    """
+
+    y: Array
+    ydot: Array
+
+    def full(self) -> tuple[Array, Array]:
+        """(k (K, n), J (K, n, m)) of every member."""
+        raise NotImplementedError
+
+    def take(self, members: Array) -> tuple[Array, Array]:
+        """(k (S, n), J (S, n, m)) of the members ``members`` (S,) (an int array, traced)."""
+        k, J = self.full()
+        return k[members], J[members]
+
+
+@pytree
+class FormedMembers(MemberJet):
+    """A member jet formed in full (the default of :meth:`Map.member_jet`): ``k`` (K, n)
+    and ``J`` (K, n, m) arrays."""
+
+    y: Array
+    ydot: Array
+    k: Array
+    J: Array
+
+    def full(self) -> tuple[Array, Array]:
+        return self.k, self.J
+
+
 class Map:
     """Abstract task map. Subclasses define ``codomain``, ``domain_dim`` and ``__call__``;
-    they may override :meth:`jet` with a closed form."""
+    they may override :meth:`jet` with a closed form, and a family :meth:`member_jet`
+    with rows formed per member."""
 
     @property
     def codomain(self) -> Manifold:
@@ -81,6 +131,17 @@ class Map:
         y, u, k, J = jet
         y1, u1, k1, J1 = push_jet(self, (y, u, k, J.dense()))
         return y1, u1, k1, Dense(J1)
+
+    def member_jet(self, jet: Jet) -> MemberJet:
+        """The jet of this map's members (:class:`MemberJet`; a single map is one member):
+        by default :meth:`jet`, formed in full. Override it in a family whose members' k and
+        J rows can be formed for a few members only (the engine forms them for the members
+        of non-zero weight)."""
+        y, u, k, J = self.jet(jet)
+        D = J.dense()
+        if self.batch is None:
+            y, u, k, D = y[None], u[None], k[None], D[None]
+        return FormedMembers(y, u, k, D)
 
     def out_shape(self) -> tuple[int, ...]:
         d = self.codomain.embed_dim

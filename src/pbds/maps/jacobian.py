@@ -24,7 +24,7 @@ import numpy as np
 
 from pbds._pytree import pytree, static
 
-__all__ = ["Dense", "Identity", "Jacobian"]
+__all__ = ["Dense", "Identity", "Jacobian", "static_take"]
 
 Array = jax.Array
 
@@ -45,11 +45,11 @@ class Jacobian:
         return Dense(outer.dense() @ self.dense())
 
     def block_rows(self, blocks: np.ndarray, g: Array, P: Array) -> Array:
-        """(K, m) rows ``g_k^T J[3 b_k : 3 b_k + 3]`` for static blocks b (K,) of y, along
-        directions g (K, 3); ``P`` (K, 3) the blocks' values (a point's position; used by
-        structured forms, ignored here)."""
+        """(K, m) rows ``g_k^T J[3 b_k : 3 b_k + 3]`` for blocks b (K,) of y (static, or a
+        traced int array), along directions g (K, 3); ``P`` (K, 3) the blocks' values (a
+        point's position; used by structured forms, ignored here)."""
         D = self.dense()
-        Jb = D[: 3 * (D.shape[0] // 3)].reshape(D.shape[0] // 3, 3, -1)[np.asarray(blocks)]
+        Jb = D[: 3 * (D.shape[0] // 3)].reshape(D.shape[0] // 3, 3, -1)[blocks]
         return jnp.einsum("ka,kam->km", g, Jb)
 
     def block_pair_rows(
@@ -58,6 +58,14 @@ class Jacobian:
         """(K, m) rows ``g_k^T (J[block a_k] - J[block b_k])`` along g_k parallel to
         ``P_a - P_b``, the difference of the two blocks' values (a distance's gradient)."""
         return self.block_rows(blocks_a, g, P_a) - self.block_rows(blocks_b, g, P_b)
+
+
+def static_take(table: np.ndarray, index: np.ndarray | Array) -> np.ndarray | Array:
+    """``table[index]`` along the first axis: a NumPy constant for a static index (folded
+    into the program), a gather for a traced one (members chosen at run time)."""
+    if isinstance(index, np.ndarray):
+        return table[index]
+    return jnp.asarray(table)[index]
 
 
 @pytree

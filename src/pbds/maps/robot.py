@@ -38,7 +38,7 @@ from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold
 from pbds.maps import lanes
 from pbds.maps.arm_jacobian import ArmJacobian, screw_jet
-from pbds.maps.base import Map, as_array
+from pbds.maps.base import Map, MemberJet, as_array
 from pbds.maps.jacobian import Dense
 
 __all__ = [
@@ -259,8 +259,51 @@ class LayoutFamily(Map):
         return self.layout.dim
 
 
+class MemberwiseFamily(LayoutFamily):
+    """A layout family that writes its closed-form jet for any subset of its members
+    (``members_jet``): its ``jet`` is that of all members, and its rows are formed per member
+    (:class:`LayoutMembers`), for the members the engine selects."""
+
+    def members_jet(self, jet: tuple, members: Array | None) -> tuple:
+        """(y, ydot, k (S,), J (S, m)) of the members ``members`` (S,) (None: all) at the
+        parent's jet: one distance each."""
+        raise NotImplementedError
+
+    def jet(self, jet: tuple) -> tuple:
+        y, yd, kk, J = self.members_jet(jet, None)
+        return y[:, None], yd[:, None], kk[:, None], Dense(J[:, None, :])
+
+    def member_jet(self, jet: tuple) -> MemberJet:
+        """Values and velocities of every member now (the rest of the formulas is dead code
+        there, removed by XLA); k and the Jacobian rows per member on demand."""
+        y, yd, _, _ = self.members_jet(jet, None)
+        return LayoutMembers(self, jet, y[:, None], yd[:, None])
+
+
 @pytree
-class SphereBoxDistances(LayoutFamily):
+class LayoutMembers(MemberJet):
+    """The member jet of a :class:`MemberwiseFamily` at its parent's jet ``parent``: k and J of
+    selected members by the family's ``members_jet`` on those members only (their spheres'
+    jets gathered, one screw product per row)."""
+
+    family: MemberwiseFamily
+    parent: tuple
+    y: Array
+    ydot: Array
+
+    def full(self) -> tuple[Array, Array]:
+        return self._kj(None)
+
+    def take(self, members: Array) -> tuple[Array, Array]:
+        return self._kj(members)
+
+    def _kj(self, members: Array | None) -> tuple[Array, Array]:
+        _, _, kk, J = self.family.members_jet(self.parent, members)
+        return kk[:, None], J[:, None, :]
+
+
+@pytree
+class SphereBoxDistances(MemberwiseFamily):
     """Family of K signed distances ``box_distance(c_{i_k}, box_k) - r_k`` (> 0 outside).
 
     The parent point is the flat output of :class:`ArmKinematics` (``layout``); ``sphere``
@@ -306,14 +349,16 @@ class SphereBoxDistances(LayoutFamily):
         d = jnp.where(qmax > 0.0, outside, qmax)
         return (d - self.radius)[:, None]
 
-    def jet(self, jet: tuple) -> tuple:
+    def members_jet(self, jet: tuple, members: Array | None) -> tuple:
         """Closed-form push of the parent's jet: outside, the gradient in box coordinates is
         sign(p) m / |m| (m the positive excesses) and the Hessian (diag(active) - g g^T)/|m|;
         inside, the nearest face's normal and no curvature."""
-        idx = self.sphere.array
+        idx, (radius, centre, R, h) = _members_of(
+            self.sphere.array, (self.radius, self.centre, self.rotation, self.half_extents), members
+        )
         c, u, k = _centre_jets(self.layout, jet, idx)
-        R, h = self.rotation, self.half_extents  # box-to-world; R^T maps world to box
-        p, pu, pk = (lanes.rmatvec(R, v) for v in (c - self.centre, u, k))
+        # R box-to-world; R^T maps world to box
+        p, pu, pk = (lanes.rmatvec(R, v) for v in (c - centre, u, k))
         q = jnp.abs(p) - h
         qmax = lanes.max_last(q)
         sgn = jnp.where(p >= 0.0, 1.0, -1.0)
@@ -332,9 +377,8 @@ class SphereBoxDistances(LayoutFamily):
         active = jnp.where(q > 0.0, 1.0, 0.0)
         curv = jnp.where(outside, (lanes.dot(active * pu, pu) - yd**2) / ds, 0.0)
         kk = lanes.dot(g, pk) + curv
-        y, yd, kk, gw = lanes.materialise((d - self.radius, yd, kk, lanes.matvec(R, g)))
-        JJ = jet[3].block_rows(idx, gw, c)
-        return y[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
+        y, yd, kk, gw = lanes.materialise((d - radius, yd, kk, lanes.matvec(R, g)))
+        return y, yd, kk, jet[3].block_rows(idx, gw, c)
 
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):
@@ -485,7 +529,7 @@ class SphereCupDistances(LayoutFamily):
 
 
 @pytree
-class SpherePairDistances(LayoutFamily):
+class SpherePairDistances(MemberwiseFamily):
     """Family of K distances ``|c_a - c_b| - r_a - r_b`` between spheres of the layout."""
 
     a: np.ndarray = static()
@@ -512,10 +556,11 @@ class SpherePairDistances(LayoutFamily):
         d = geometry.safe_norm(c[self.a.array] - c[self.b.array])
         return (d - self.radius_sum)[:, None]
 
-    def jet(self, jet: tuple) -> tuple:
+    def members_jet(self, jet: tuple, members: Array | None) -> tuple:
         """Closed-form push of the parent's jet (the second-order term of |v| is
         |vdot_perp|^2 / |v|; zero substitutes where the centres coincide)."""
-        ia, ib = self.a.array, self.b.array
+        ia, (radius_sum,) = _members_of(self.a.array, (self.radius_sum,), members)
+        ib, _ = _members_of(self.b.array, (), members)
         cs = _centre_jets(self.layout, jet, None)
         (ca, ua, ka), (cb, ub, kb) = tuple(t[ia] for t in cs), tuple(t[ib] for t in cs)
         dv, du, dk = ca - cb, ua - ub, ka - kb
@@ -525,8 +570,15 @@ class SpherePairDistances(LayoutFamily):
         e = jnp.where(pos[:, None], dv / ns[:, None], 0.0)
         yd = jnp.sum(e * du, -1)
         kk = jnp.sum(e * dk, -1) + jnp.where(pos, (jnp.sum(du * du, -1) - yd**2) / ns, 0.0)
-        JJ = jet[3].block_pair_rows(ia, ib, e, ca, cb)
-        return (n - self.radius_sum)[:, None], yd[:, None], kk[:, None], Dense(JJ[:, None, :])
+        return n - radius_sum, yd, kk, jet[3].block_pair_rows(ia, ib, e, ca, cb)
+
+
+def _members_of(index: np.ndarray, params: tuple, members: Array | None) -> tuple:
+    """(sphere index, params) of a family's members ``members`` (None: all; the static
+    index then stays a NumPy constant)."""
+    if members is None:
+        return index, params
+    return jnp.asarray(index)[members], tuple(p[members] for p in params)
 
 
 def _centre_jets(layout: KinematicsLayout, jet: tuple, idx: Any) -> tuple:

@@ -1,8 +1,9 @@
 """Rows formed for the members of non-zero weight only (``pbds.shares``): the selected sums
 equal the full ones (every row formed) on states with 0, a few, exactly S and more than S
 live members per family (the last through the full fallback), for the sphere families'
-per-member rows (``LayoutMembers``) and the generic default (``FormedMembers``), one state
-at a time and batched (``chunk_cond``: one branch per batch)."""
+per-member rows (``LayoutMembers``), a user's on-demand family and the default
+(``FormedMembers``, never selected), one state
+at a time and batched (``chunk_switch``: one branch per batch)."""
 
 from __future__ import annotations
 
@@ -13,8 +14,9 @@ import pytest
 
 import pbds
 from pbds import manifolds, maps, tasks
-from pbds._pytree import replace
+from pbds._pytree import pytree, replace
 from pbds.bench.panda_public import public_panda_policy, public_panda_states
+from pbds.maps.base import MemberJet
 from pbds.maps.jacobian import Identity
 from pbds.shares import ACTIVE_ROWS, MemberRows, _gram
 
@@ -144,7 +146,41 @@ def test_batched_panda_selection_equals_single_states(panda):
             _assert_same([x[j] for x in out], ref)
 
 
-def _circle_policy(n_on: int, q: np.ndarray, qd: np.ndarray) -> pbds.Policy:
+@pytree
+class _CircleMembers(MemberJet):
+    """A user's on-demand member jet: k and J of the members asked for from the sub-family
+    of those circles alone (``Map.jet``'s nested forward mode)."""
+
+    family: maps.DistanceToSphere
+    parent: tuple
+    y: jax.Array
+    ydot: jax.Array
+
+    @property
+    def on_demand(self) -> bool:
+        return True
+
+    def full(self):
+        return self.take(jnp.arange(self.y.shape[0]))
+
+    def take(self, members):
+        f = self.family
+        sub = replace(f, center=f.center[members], radius=f.radius[members])
+        _, _, k, J = maps.DistanceToSphere.jet(sub, self.parent)
+        return k, J.dense()
+
+
+@pytree
+class _OnDemandCircles(maps.DistanceToSphere):
+    def __init__(self, center, radius):  # the parent's validation, not a dataclass __init__
+        super().__init__(center, radius)
+
+    def member_jet(self, jet):
+        y, u, _, _ = self.jet(jet)
+        return _CircleMembers(self, jet, y, u)
+
+
+def _circle_policy(n_on: int, q: np.ndarray, qd: np.ndarray, on_demand: bool) -> pbds.Policy:
     """Damping and 40 circle obstacles on R^2, exactly n_on of them on at (q, qd)."""
     R2 = manifolds.Euclidean(2)
     t = np.linspace(0.0, 2 * np.pi, 40, endpoint=False)
@@ -154,7 +190,8 @@ def _circle_policy(n_on: int, q: np.ndarray, qd: np.ndarray) -> pbds.Policy:
     d = np.sort(dist[rate < 0])
     assert d.size > n_on
     beta = 0.5 * (d[n_on - 1] + d[n_on]) if n_on else 0.5 * d[0]
-    obstacle = tasks.Obstacle(maps.DistanceToSphere(centres, 0.3), beta=beta)
+    family = (_OnDemandCircles if on_demand else maps.DistanceToSphere)(centres, 0.3)
+    obstacle = tasks.Obstacle(family, beta=beta)
     damping = tasks.Damping(maps.Identity(R2), gain=1.0)
     return pbds.Policy(R2, [damping, obstacle], active_rows=S)
 
@@ -162,25 +199,27 @@ def _circle_policy(n_on: int, q: np.ndarray, qd: np.ndarray) -> pbds.Policy:
 Q2, QD2 = np.array([0.2, -0.1]), np.array([0.3, 0.5])
 
 
+@pytest.mark.parametrize("on_demand", [True, False])
 @pytest.mark.parametrize("n_on", [0, 3, S, S + 1])
-def test_generic_member_jet_rows(n_on):
-    """A family without a per-member jet (the default ``Map.member_jet``, rows gathered from
-    the full jet) gives the same sums selected and in full."""
-    sel = _circle_policy(n_on, Q2, QD2)
+def test_user_family_rows(n_on, on_demand):
+    """A user's family with an on-demand member jet (rows of the live members only, under
+    the engine's switch) and one with the default (``Map.member_jet``: formed in full, never
+    selected) give the sums of every row."""
+    sel = _circle_policy(n_on, Q2, QD2, on_demand)
     assert _live_counts(sel, Q2, QD2) == [n_on]
     _assert_same(_terms(sel, Q2, QD2), _terms(replace(sel, active_rows=FULL), Q2, QD2))
 
 
-def test_batched_selection_one_branch_per_batch():
-    """Under vmap (``chunk_cond``): a batch whose states all fit takes the selected branch,
-    one state beyond S sends the whole batch to the full one; both equal the full sums."""
+@pytest.mark.parametrize("counts", [(0, 0, 0), (2, 0, 1), (2, S, 0), (2, S + 1, 0)])
+def test_batched_selection_one_branch_per_batch(counts):
+    """Under vmap (``chunk_switch``) the whole batch takes the most general branch any of its
+    states needs (none live, at most S, more): every state's sums equal the full ones."""
     q, qd = np.stack([Q2] * 3), np.stack([QD2] * 3)
-    for counts in ((2, S, 0), (2, S + 1, 0)):
-        pols = [_circle_policy(n, Q2, QD2) for n in counts]
-        out = _batched_terms(jax.tree.map(lambda *a: jnp.stack(a), *pols), q, qd)
-        for j, pol in enumerate(pols):
-            ref = _terms(replace(pol, active_rows=FULL), Q2, QD2)
-            _assert_same([x[j] for x in out], ref)
+    pols = [_circle_policy(n, Q2, QD2, True) for n in counts]
+    out = _batched_terms(jax.tree.map(lambda *a: jnp.stack(a), *pols), q, qd)
+    for j, pol in enumerate(pols):
+        ref = _terms(replace(pol, active_rows=FULL), Q2, QD2)
+        _assert_same([x[j] for x in out], ref)
 
 
 def test_active_rows_must_be_a_positive_integer():

@@ -15,9 +15,10 @@ every member farther than its activation distance or moving away: on an arm amon
 :class:`~pbds.maps.base.MemberJet` (values and velocities of every member, from which the
 weights and accelerations follow; k and J formed on demand), and :func:`sum_shares` forms k,
 J and the Gram product only for the ``active_rows`` first members of non-zero weight of each
-family, by ``lax.cond``; when a family has more, the other branch forms every row (exact:
-the same sums, in another order of the additions). Under ``vmap`` the choice is made once
-for the whole batch (:func:`chunk_cond`): the selected branch when every state fits.
+family (none at all while no member is live), by ``lax.switch``; when a family has more,
+the last branch forms every row (exact: the same sums, in another order of the additions).
+Under ``vmap`` the choice is made once for the whole batch (:func:`chunk_switch`): the most
+general branch any state of the batch needs.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from pbds.maps import lanes
 from pbds.maps.base import FormedMembers, MemberJet, push_jet
 from pbds.tasks.task import Task
 
-__all__ = ["ACTIVE_ROWS", "MemberRows", "Share", "chunk_cond", "leaf_share", "sum_shares"]
+__all__ = ["ACTIVE_ROWS", "MemberRows", "Share", "chunk_switch", "leaf_share", "sum_shares"]
 
 Array = jax.Array
 Jet = tuple[Array, Array, Array, Any]
@@ -180,13 +181,19 @@ def _gram(rows: Sequence[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
 
 
 def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Array]:
-    """(P, r) of the stacked rows: families of more than ``active_rows`` members form the
-    rows of their live members only while each has at most that many, every row otherwise."""
-    few = [x for x in rows if x.size <= active_rows]
-    many = [x for x in rows if x.size > active_rows]
+    """(P, r) of the stacked rows. Families of more than ``active_rows`` members whose rows
+    are formed on demand (``MemberJet.on_demand``) add nothing while none of their members
+    is live, the rows of their live members while each has at most ``active_rows``, and
+    every row otherwise (:func:`chunk_switch` over the three)."""
+    many = [x for x in rows if x.size > active_rows and x.members.on_demand]
+    few = [x for x in rows if not (x.size > active_rows and x.members.on_demand)]
     if not many:
         return _gram([x.full() for x in few])
-    fits = jnp.all(jnp.stack([jnp.sum(x.live()) <= active_rows for x in many]))
+    counts = jnp.stack([jnp.sum(x.live()) for x in many])
+    case = jnp.where(jnp.all(counts == 0), 0, jnp.where(jnp.all(counts <= active_rows), 1, 2))
+
+    def none(ops):
+        return _gram([x.full() for x in ops[0]])
 
     def selected(ops):
         few, many = ops
@@ -195,16 +202,16 @@ def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Arra
     def full(ops):
         return _gram([x.full() for x in (*ops[0], *ops[1])])
 
-    return chunk_cond(fits, selected, full, (few, many))
+    return chunk_switch(case, (none, selected, full), (few, many))
 
 
-def chunk_cond(pred: Array, true_fn: Callable, false_fn: Callable, operands: Any) -> Any:
-    """``lax.cond(pred, true_fn, false_fn, operands)`` that stays a branch under ``vmap``:
-    batched, it runs ``true_fn`` on the whole batch when ``pred`` holds for every state,
-    ``false_fn`` otherwise (a plain ``vmap`` of ``cond`` runs both branches and selects).
-    Both functions must agree wherever ``pred`` holds. NumPy leaves of ``operands`` stay
-    compile-time constants. Forward-mode differentiable (``jax.custom_batching.custom_vmap``),
-    not reverse-mode."""
+def chunk_switch(index: Array, branches: Sequence[Callable], operands: Any) -> Any:
+    """``lax.switch(index, branches, operands)`` for branches ordered from the most special
+    to the most general (branch i is exact wherever ``index <= i``), that stays a switch under
+    ``vmap``: batched, it runs the branch of the largest index of the batch on the whole
+    batch (a plain ``vmap`` of ``switch`` runs every branch and selects). NumPy leaves of
+    ``operands`` stay compile-time constants. Forward-mode differentiable
+    (``jax.custom_batching.custom_vmap``), not reverse-mode."""
     leaves, tree = jax.tree.flatten(operands)
     const = {i: x for i, x in enumerate(leaves) if isinstance(x, np.ndarray)}
     dyn = [x for i, x in enumerate(leaves) if i not in const]
@@ -218,23 +225,21 @@ def chunk_cond(pred: Array, true_fn: Callable, false_fn: Callable, operands: Any
         return lambda d: fn(rebuild(d))
 
     @custom_vmap
-    def choose(p, d):
-        return jax.lax.cond(p, branch(true_fn), branch(false_fn), d)
+    def choose(i, d):
+        return jax.lax.switch(i, [branch(fn) for fn in branches], d)
 
     @choose.def_vmap
-    def _batched(axis_size, in_batched, p, d):
-        p_batched, d_batched = in_batched
-        every = jnp.all(p) if p_batched else p
+    def _batched(axis_size, in_batched, i, d):
+        i_batched, d_batched = in_batched
         axes = ([0 if b else None for b in d_batched],)
-        out = jax.lax.cond(
-            every,
-            jax.vmap(branch(true_fn), in_axes=axes),
-            jax.vmap(branch(false_fn), in_axes=axes),
+        out = jax.lax.switch(
+            jnp.max(i) if i_batched else i,
+            [jax.vmap(branch(fn), in_axes=axes) for fn in branches],
             d,
         )
         return out, jax.tree.map(lambda _: True, out)
 
-    return choose(pred, dyn)
+    return choose(index, dyn)
 
 
 def sum_shares(

@@ -78,6 +78,13 @@ class MemberJet:
     y: Array
     ydot: Array
 
+    @property
+    def on_demand(self) -> bool:
+        """True when :meth:`take` forms k and J for the members asked for only (cheaper than
+        :meth:`full`); the engine selects rows only in such families. The default's rows are
+        formed in full already: False."""
+        return False
+
     def full(self) -> tuple[Array, Array]:
         """(k (K, n), J (K, n, m)) of every member."""
         raise NotImplementedError

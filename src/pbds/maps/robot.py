@@ -291,6 +291,10 @@ class LayoutMembers(MemberJet):
     y: Array
     ydot: Array
 
+    @property
+    def on_demand(self) -> bool:
+        return True
+
     def full(self) -> tuple[Array, Array]:
         return self._kj(None)
 

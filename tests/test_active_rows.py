@@ -181,9 +181,9 @@ class _OnDemandCircles(maps.DistanceToSphere):
 
 
 def _circle_policy(n_on: int, q: np.ndarray, qd: np.ndarray, on_demand: bool) -> pbds.Policy:
-    """Damping and 40 circle obstacles on R^2, exactly n_on of them on at (q, qd)."""
+    """Damping and 120 circle obstacles on R^2, exactly n_on of them on at (q, qd)."""
     R2 = manifolds.Euclidean(2)
-    t = np.linspace(0.0, 2 * np.pi, 40, endpoint=False)
+    t = np.linspace(0.0, 2 * np.pi, 120, endpoint=False)
     centres = np.stack([2.0 * np.cos(t), 2.0 * np.sin(t)], 1)
     dist = np.linalg.norm(centres - q, axis=1) - 0.3
     rate = -(centres - q) @ qd / np.linalg.norm(centres - q, axis=1)
@@ -200,7 +200,7 @@ Q2, QD2 = np.array([0.2, -0.1]), np.array([0.3, 0.5])
 
 
 @pytest.mark.parametrize("on_demand", [True, False])
-@pytest.mark.parametrize("n_on", [0, 3, S, S + 1])
+@pytest.mark.parametrize("n_on", [0, 3, S, S + 1, 2 * S + 3])
 def test_user_family_rows(n_on, on_demand):
     """A user's family with an on-demand member jet (rows of the live members only, under
     the engine's switch) and one with the default (``Map.member_jet``: formed in full, never
@@ -210,7 +210,9 @@ def test_user_family_rows(n_on, on_demand):
     _assert_same(_terms(sel, Q2, QD2), _terms(replace(sel, active_rows=FULL), Q2, QD2))
 
 
-@pytest.mark.parametrize("counts", [(0, 0, 0), (2, 0, 1), (2, S, 0), (2, S + 1, 0)])
+@pytest.mark.parametrize(
+    "counts", [(0, 0, 0), (2, 0, 1), (2, S, 0), (2, S + 1, 0), (0, 2 * S + 3, 0)]
+)
 def test_batched_selection_one_branch_per_batch(counts):
     """Under vmap (``chunk_switch``) the whole batch takes the most general branch any of its
     states needs (none live, at most S, more): every state's sums equal the full ones."""

@@ -268,8 +268,10 @@ class PolicyBase:
         One compiled program (``BATCHED_COMPILE_OPTIONS``) maps the policy over chunks of
         ``chunk`` states (:func:`pbds.batch.chunked`) and runs on ``workers`` threads at once
         (default: one per usable CPU, :func:`pbds.batch.on_threads`). The default chunk was
-        measured on the public Panda policy of ``pbds.bench.panda_public`` (1024 states, 2
-        CPUs): 8: 16.4k, 16: 18.7k, 32: 16.5k, 64: 11.4k evals/s."""
+        measured on the public Panda policy of ``pbds.bench.panda_public`` (1024 states, one
+        worker, CPU time, a loaded machine): chunks of 1, 4, 8, 16, 32, 64 states gave 19.0k,
+        20.5k, 22.5k, 22.7k, 21.8k, 20.7k evals/s (with the row selection of
+        :mod:`pbds.shares`, whose branch is chosen once per chunk)."""
         from pbds import batch, realtime
 
         M = self.manifold

@@ -162,7 +162,7 @@ def leaf_share(task: Task, jet: Jet, chart: Any = None) -> Share:
             WJ = jnp.einsum("kab,kbm->kam", W, J)
             rows, P, r = None, jnp.einsum("kam,kan->mn", J, WJ), jnp.einsum("kam,ka->m", WJ, b)
     kin = jax.scipy.special.logsumexp(kin) if barrier else jnp.sum(kin)
-    dist = jnp.min(jax.lax.optimization_barrier(y)[..., 0]) if barrier else None
+    dist = jnp.min(y[..., 0]) if barrier else None
     return Share(rows, P, r, kin, jnp.sum(pot), barrier, dist)
 
 

@@ -224,6 +224,23 @@ def test_batched_selection_one_branch_per_batch(counts):
         _assert_same([x[j] for x in out], ref)
 
 
+@pytest.mark.parametrize("n_on", [2, S + 1])
+def test_derivatives_through_the_selection(n_on):
+    """Forward and reverse mode through the selected sums equal those of the full sums."""
+    sel = _circle_policy(n_on, Q2, QD2, True)
+
+    @jax.jit
+    def derivatives(policy, q, qd):
+        def r(x):
+            return policy.chart_terms(0, x, qd)[1]
+
+        return jax.jvp(r, (q,), (jnp.array([1.0, -0.5]),))[1], jax.grad(lambda x: r(x)[0])(q)
+
+    ref = derivatives(replace(sel, active_rows=FULL), Q2, QD2)
+    assert np.linalg.norm(np.asarray(ref[1])) > 0
+    _assert_same(derivatives(sel, Q2, QD2), ref)
+
+
 def test_active_rows_must_be_a_positive_integer():
     R2 = manifolds.Euclidean(2)
     with pytest.raises(pbds.DomainError, match="active_rows"):

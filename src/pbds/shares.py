@@ -210,8 +210,9 @@ def chunk_switch(index: Array, branches: Sequence[Callable], operands: Any) -> A
     to the most general (branch i is exact wherever ``index <= i``), that stays a switch under
     ``vmap``: batched, it runs the branch of the largest index of the batch on the whole
     batch (a plain ``vmap`` of ``switch`` runs every branch and selects). NumPy leaves of
-    ``operands`` stay compile-time constants. Forward-mode differentiable
-    (``jax.custom_batching.custom_vmap``), not reverse-mode."""
+    ``operands`` stay compile-time constants. Differentiable in both modes: derivatives go
+    through the plain ``lax.switch`` (a ``jax.custom_jvp`` around the
+    ``jax.custom_batching.custom_vmap`` rule, which has no reverse mode of its own)."""
     leaves, tree = jax.tree.flatten(operands)
     const = {i: x for i, x in enumerate(leaves) if isinstance(x, np.ndarray)}
     dyn = [x for i, x in enumerate(leaves) if i not in const]
@@ -224,9 +225,12 @@ def chunk_switch(index: Array, branches: Sequence[Callable], operands: Any) -> A
     def branch(fn: Callable) -> Callable:
         return lambda d: fn(rebuild(d))
 
+    def plain(i, d):
+        return jax.lax.switch(i, [branch(fn) for fn in branches], d)
+
     @custom_vmap
     def choose(i, d):
-        return jax.lax.switch(i, [branch(fn) for fn in branches], d)
+        return plain(i, d)
 
     @choose.def_vmap
     def _batched(axis_size, in_batched, i, d):
@@ -239,7 +243,17 @@ def chunk_switch(index: Array, branches: Sequence[Callable], operands: Any) -> A
         )
         return out, jax.tree.map(lambda _: True, out)
 
-    return choose(index, dyn)
+    # derivatives through the plain switch (custom_vmap alone has no reverse mode)
+    @jax.custom_jvp
+    def differentiable(i, d):
+        return choose(i, d)
+
+    @differentiable.defjvp
+    def _tangent(primals, tangents):
+        i, d = primals
+        return jax.jvp(lambda d_: plain(i, d_), (d,), (tangents[1],))
+
+    return differentiable(index, dyn)
 
 
 def sum_shares(

@@ -428,12 +428,25 @@ def test_shortcut_of_a_plan_in_a_scene(controller, problems, judge):
     assert np.all(v.path(out) > 0)
 
 
-@pytest.mark.parametrize(("scenario", "index"), [("box", 1), ("table_pick", 1)])
-def test_planned_and_executed_without_collision(controller, problems, judge, scenario, index):
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        "box",
+        "table_pick",
+        "bookshelf_small",
+        "bookshelf_tall",
+        "bookshelf_thin",
+        "table_under_pick",
+    ],
+)
+def test_planned_and_executed_without_collision(controller, problems, judge, scenario):
+    """Problem 1 of six of the seven kinds (cage's plans take 10-25 s of CPU: its problems 1
+    and 2 are in the slow test below): planned, executed to the goal within the joint speed
+    limits, no mesh collision, the run inside the policy's own model."""
     from pbds.bench.mbm.run import Settings, evaluate
 
-    p, allowed, world = _scene(problems, judge, scenario, index)
-    r = controller.rollout(p.q_start, p.world, p.q_goal, 8.0, 0.01, allowed)
+    p, allowed, world = _scene(problems, judge, scenario, 1)
+    r = controller.rollout(p.q_start, p.world, p.q_goal, 15.0, 0.01, allowed)
     assert r.status == "ran" and r.info["plan_status"] in ("exact", "trivial")
     # the plan is valid in the planner's own model, the run in the policy's
     assert np.isfinite(r.q).all()
@@ -442,7 +455,7 @@ def test_planned_and_executed_without_collision(controller, problems, judge, sce
         for q in r.q[::10]
     ]
     assert min(d) > 0
-    rec = evaluate(p, r, judge.judge(p.world, r.q, r.t, allowed), Settings(duration=8.0))
+    rec = evaluate(p, r, judge.judge(p.world, r.q, r.t, allowed), Settings(duration=15.0))
     assert rec["outcome"] == "success", rec
     assert rec["speed_use"] < 1.0  # within the Panda's rated joint speeds
 
@@ -517,3 +530,21 @@ def test_carrot_reach_shortens_where_the_chord_cuts_a_corner_near_the_world():
     # without the chord rule (shortest = lookahead) nothing is shortened below lookahead
     plain = reach_path(disc, W, 16, lookahead=0.4, extra=0.4, shortest=0.4)
     assert min(float(plain.lead_at(s)) for s in np.linspace(0, 2, 41)) >= -1e-12
+
+
+def test_rmpflow_plan_baseline_resolves_its_tree(problems, judge):
+    """The rmpflow-plan baseline's reach policy has no hardware-limit tasks (RMPflow folds
+    weights into metrics, scalar weights only), so RMPflow accepts its tree."""
+    from pbds.baselines import RMPflow
+    from pbds.bench.mbm.controllers import open_hand_panda
+    from pbds.bench.mbm.plan_controller import PlanController
+    from pbds.scenes.reach import fill
+    from pbds.scenes.reach_tasks import JointGoal
+
+    c = PlanController(open_hand_panda(), framework="rmpflow")
+    assert c.name == "rmpflow-plan"
+    names = [t.name for t in c.policy.template.tasks]
+    assert not any("speed_limit" in n or "braking" in n for n in names), names
+    _, _, world = _scene(problems, judge, "box", 1)
+    tree = fill(c.policy.template, world, JointGoal(c._mid))
+    RMPflow(tree.manifold, tree.children)  # raised DomainError with the limit tasks

@@ -7,7 +7,8 @@ plan in the scene's own sphere model, the reach policy's joint goal a carrot alo
 constraint tasks active, replanning on a stall. Its rollouts carry ``info`` (planning time,
 replans, plan and executed path lengths) that the runner adds to each record.
 ``PlanController(robot, framework="rmpflow")`` (``rmpflow-plan``) is the baseline: RMPflow
-resolving the same tasks, guided by the same plans (the planner is seeded once per process,
+resolving the same tasks (without the hardware-limit tasks, whose vector weights RMPflow
+cannot fold into its metrics), guided by the same plans (the planner is seeded once per process,
 so the two controllers' plans are the same planner's, not identical paths).
 """
 
@@ -23,6 +24,7 @@ from pbds.bench.mbm.reach_controller import CAPACITY, ReachSceneController, to_w
 from pbds.errors import ConstraintViolationError, IllPosedPolicyError, NonFiniteError
 from pbds.plan.planner import PlannerSettings, require_ompl
 from pbds.plan.track import PlanGuided, TrackSettings
+from pbds.scenes.reach_tasks import ReachDesign
 from pbds.world import World
 
 __all__ = ["PlanController"]
@@ -41,7 +43,9 @@ class PlanController(ReachSceneController):
         framework: str = "pbds",
     ) -> None:
         require_ompl()
-        super().__init__(robot)
+        # RMPflow folds a task's weight into its metric (scalar weights only), so the
+        # rmpflow-plan baseline runs the reach policy without the hardware-limit tasks
+        super().__init__(robot, None if framework == "pbds" else ReachDesign(hardware_limits=False))
         self.guided = PlanGuided(self.policy, planner, settings, framework)
         self.name = "pbds-plan" if framework == "pbds" else f"{framework}-plan"
 

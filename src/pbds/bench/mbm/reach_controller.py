@@ -17,7 +17,7 @@ import numpy as np
 from pbds.bench.mbm.controllers import Rollout, classified
 from pbds.bench.mbm.loader import World as SceneWorld
 from pbds.scenes.reach import reach
-from pbds.scenes.reach_tasks import JointGoal
+from pbds.scenes.reach_tasks import JointGoal, ReachDesign
 from pbds.world import Capacity, World
 
 __all__ = ["CAPACITY", "FINGERS", "ReachSceneController", "to_world"]
@@ -52,16 +52,20 @@ def to_world(scene: SceneWorld, allowed: str | None = None, capacity: Capacity =
 
 class ReachSceneController:
     """The runner's controller protocol (:mod:`pbds.bench.mbm.controllers`) on
-    :func:`pbds.scenes.reach` (default design)."""
+    :func:`pbds.scenes.reach` (``design``: its :class:`ReachDesign`, None the default)."""
 
     name = "pbds"
 
-    def __init__(self, robot: Any) -> None:
+    def __init__(self, robot: Any, design: ReachDesign | None = None) -> None:
         self.robot = robot
         lo, hi = (np.asarray(a, dtype=np.float64) for a in robot.joint_limits)
         self._lo, self._hi, self._mid = lo, hi, (lo + hi) / 2
         self.policy = reach(
-            robot, World.empty(CAPACITY), JointGoal(self._mid), contact_groups=(FINGERS,)
+            robot,
+            World.empty(CAPACITY),
+            JointGoal(self._mid),
+            design,
+            contact_groups=(FINGERS,),
         )
 
     def compile(self, duration: float, dt: float) -> float:

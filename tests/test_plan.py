@@ -497,7 +497,7 @@ def test_crossing_balls_are_avoided(tmp_path):
     assert "__VISER_EMBED_DATA__" in page.read_text()
 
 
-class _Disc:
+class _DiscModel:
     """A stand-in host model in a 2-D joint space: one 'sphere' at the configuration, one
     disc obstacle (centre c, radius r); the clearance capped at 5 cm like the host model."""
 
@@ -516,7 +516,7 @@ def test_carrot_reach_shortens_where_the_chord_cuts_a_corner_near_the_world():
     from pbds.plan.carrot import reach_path
 
     W = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
-    disc = _Disc([0.85, 0.15], 0.05)  # the path keeps 0.1 from it; the chord 0.6 -> 1.4 not
+    disc = _DiscModel([0.85, 0.15], 0.05)  # the path keeps 0.1 from it; the chord 0.6 -> 1.4 not
     path = reach_path(disc, W, 16, lookahead=0.4, extra=0.4, shortest=0.1)
     np.testing.assert_allclose(path.waypoints()[[0, -1]], W[[0, -1]])
     reach = lambda s: 0.4 + float(path.lead_at(s))  # noqa: E731

@@ -2,6 +2,7 @@ import os
 from pathlib import Path
 
 import jax
+import pytest
 from hypothesis import settings
 
 # XLA's CPU loop emitters for every program the tests compile (in this process and in the
@@ -41,3 +42,36 @@ if _cache:
 settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("random", derandomize=False)
 settings.load_profile(__import__("os").environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+class CLIResult:
+    """What a ``pbds`` command printed and returned (the fields of ``subprocess.run``'s)."""
+
+    def __init__(self, returncode: int, stdout: str, stderr: str):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+@pytest.fixture
+def pbds_cli(monkeypatch):
+    """``pbds_cli(*args, cwd=None)`` runs ``pbds.cli.main`` in this process (exit code,
+    stdout, stderr; argparse's exits caught): the tests of flag checks and one-line errors,
+    which need no fresh process, without a JAX import per case (~2 s each). The entry point
+    itself (`python -m pbds_cli`, interrupts, exit status) keeps its subprocess tests."""
+    import contextlib
+    import io
+
+    from pbds.cli import main
+
+    def run(*args: str, cwd=None) -> CLIResult:
+        out, err = io.StringIO(), io.StringIO()
+        with monkeypatch.context() as m:
+            if cwd is not None:
+                m.chdir(cwd)
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                try:
+                    code = main(list(args))
+                except SystemExit as e:
+                    code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+        return CLIResult(code, out.getvalue(), err.getvalue())
+
+    return run

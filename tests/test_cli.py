@@ -22,9 +22,11 @@ def test_list(capsys):
         assert name in out
 
 
-def test_help_everywhere():
-    for args in (["--help"], ["demo", "--help"], ["bench", "--help"], ["list", "--help"]):
-        res = run(*args)
+def test_help_everywhere(pbds_cli):
+    res = run("--help")  # the installed entry point, in a process of its own
+    assert res.returncode == 0 and "usage" in res.stdout
+    for args in (["demo", "--help"], ["bench", "--help"], ["list", "--help"]):
+        res = pbds_cli(*args)
         assert res.returncode == 0 and "usage" in res.stdout
 
 
@@ -38,18 +40,18 @@ def test_help_everywhere():
         (["bench", "minima", "--scenes", "0"], "--scenes"),
     ],
 )
-def test_errors_are_one_line(args, message):
-    res = run(*args)
+def test_errors_are_one_line(pbds_cli, args, message):
+    res = pbds_cli(*args)
     assert res.returncode == 1
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
     assert "Traceback" not in res.stderr
 
 
-def test_usage_errors():
-    res = run("demo")  # missing NAME
+def test_usage_errors(pbds_cli):
+    res = run("demo")  # missing NAME (the process's exit status)
     assert res.returncode == 2 and "Traceback" not in res.stderr
-    res = run("demo", "so3", "--scenario", "x")
+    res = pbds_cli("demo", "so3", "--scenario", "x")
     assert res.returncode == 2 and "invalid int" in res.stderr
 
 
@@ -73,23 +75,23 @@ def test_so3_demo_writes_its_figure(tmp_path):
         (["--frobnicate"], "unrecognized arguments", 2),
     ],
 )
-def test_robustness_bad_input_is_one_line(args, message, code):
-    res = run("bench", "robustness", *args)
+def test_robustness_bad_input_is_one_line(pbds_cli, args, message, code):
+    res = pbds_cli("bench", "robustness", *args)
     assert res.returncode == code, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr
     assert "Traceback" not in res.stderr
 
 
-def test_robustness_markdown_without_markers(tmp_path):
+def test_robustness_markdown_without_markers(pbds_cli, tmp_path):
     md = tmp_path / "B.md"
     md.write_text("# Benchmarks\n\n## Robustness\n\nno markers here\n")
-    res = run("bench", "robustness", "--markdown", str(md))
+    res = pbds_cli("bench", "robustness", "--markdown", str(md))
     assert res.returncode == 1 and "markers" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     md.chmod(0o444)
     if not os.access(md, os.W_OK):  # (root ignores permissions)
-        res = run("bench", "robustness", "--markdown", str(md))
+        res = pbds_cli("bench", "robustness", "--markdown", str(md))
         assert res.returncode == 1 and "cannot write" in res.stderr
 
 

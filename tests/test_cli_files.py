@@ -56,10 +56,10 @@ def outside(tmp_path):
     return p
 
 
-def test_decoys_and_links_survive_a_demo(tmp_path, outside):
+def test_decoys_and_links_survive_a_demo(pbds_cli, tmp_path, outside):
     out = tmp_path / "out"
     planted = _plant(out, outside)
-    res = run("demo", "so3", "--out", str(out))
+    res = pbds_cli("demo", "so3", "--out", str(out))
     assert res.returncode == 0, res.stderr
     assert (out / "so3_attitude.png").stat().st_size > 10_000
     _intact(planted, out, outside, b"precious")
@@ -84,13 +84,13 @@ def test_decoys_and_links_survive_a_demo(tmp_path, outside):
         (["bench", "robustness", "--markdown", ""], "--markdown must not be empty"),
     ],
 )
-def test_bad_flags_fail_before_any_work(tmp_path, outside, args, message):
+def test_bad_flags_fail_before_any_work(pbds_cli, tmp_path, outside, args, message):
     out = tmp_path / "new" / "tree"
     planted = _plant(tmp_path / "cwd", outside)
     res = (
-        run(*args, "--out", str(out), cwd=tmp_path / "cwd")
+        pbds_cli(*args, "--out", str(out), cwd=tmp_path / "cwd")
         if "--out" not in args
-        else run(*args, cwd=tmp_path / "cwd")
+        else pbds_cli(*args, cwd=tmp_path / "cwd")
     )
     assert res.returncode == 1, (res.stdout, res.stderr)
     lines = res.stderr.strip().splitlines()
@@ -99,31 +99,31 @@ def test_bad_flags_fail_before_any_work(tmp_path, outside, args, message):
     _intact(planted, tmp_path / "cwd", outside, b"precious")
 
 
-def test_output_that_is_a_link_is_refused(tmp_path, outside):
+def test_output_that_is_a_link_is_refused(pbds_cli, tmp_path, outside):
     out = tmp_path / "out"
     out.mkdir()
     (out / "so3_attitude.png").symlink_to(outside)
-    res = run("demo", "so3", "--out", str(out))
+    res = pbds_cli("demo", "so3", "--out", str(out))
     assert res.returncode == 1 and "symbolic link" in res.stderr, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert outside.read_bytes() == b"precious" and (out / "so3_attitude.png").is_symlink()
 
 
-def test_out_is_a_file_or_under_one(tmp_path):
+def test_out_is_a_file_or_under_one(pbds_cli, tmp_path):
     f = tmp_path / "afile"
     f.write_text("mine")
     for out in (f, f / "sub"):
-        res = run("demo", "so3", "--out", str(out))
+        res = pbds_cli("demo", "so3", "--out", str(out))
         assert res.returncode == 1 and "not a folder" in res.stderr, res.stderr
     assert f.read_text() == "mine"
 
 
-def test_read_only_folder(tmp_path):
+def test_read_only_folder(pbds_cli, tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o555)
     try:
-        res = run("demo", "so3", "--out", str(ro / "sub"))
+        res = pbds_cli("demo", "so3", "--out", str(ro / "sub"))
         if os.access(ro, os.W_OK):  # root ignores permissions: then the write just works
             assert res.returncode == 0, res.stderr
         else:

@@ -44,17 +44,21 @@ __all__ = [
     "FALLBACK_FACTOR",
     "RK4_STABILITY",
     "SPEED_FLOOR",
+    "STARTS",
     "TimeVaryingPolicy",
     "Trajectory",
     "acceleration_at",
     "barrier_distances",
     "batch_size",
     "batch_starts",
+    "begin",
     "chart_scheme",
     "check_start",
     "energy_terms",
     "finish",
+    "first_policy",
     "fixed_step_bound",
+    "over_starts",
     "prepare",
     "rollout",
     "rollout_batch",
@@ -201,14 +205,12 @@ def energy_terms(policy: Any, chart: Any, q: Array, qd: Array) -> tuple[Array, A
     return fn(chart, q, qd)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 5, 6))
-def _rollout_core(
-    policy: Any, x0: Array, v0: Array, n: int, dt: float, fixed: int | None, log: bool = False
-):
+def _rollout_core(policy: Any, x0: Array, v0: Array, n: int, fixed: int | None, log: bool, dt):
     """RK4 (``integrate.RK4``, unrolled: bit-for-bit the hand-written scheme) at fixed dt
     through ``integrate.fixed_step``: the chart is the carried discrete state, re-chosen
     before every step under automatic switching; time-varying policies see t. Outputs per
-    sample: x, v (n, d), chart (n,), V, log barrier energy, rcond (n,) [, task values]."""
+    sample: x, v (n, d), chart (n,), V, log barrier energy, rcond (n,) [, task values].
+    Static: n, fixed, log (run it through :func:`over_starts`)."""
     M = policy.manifold
     switching = fixed is None and M.num_charts > 1
     c0 = M.choose_chart(x0) if fixed is None else jnp.asarray(fixed, jnp.int32)
@@ -432,9 +434,77 @@ def check_start(policy: Any, x0: Any) -> None:
         raise ConstraintViolationError(f"the start is not a valid state: {cause}")
 
 
-_limit_one = jax.jit(lambda p, a, b: _speed_limit(p, a, b))
-_limit_batch = jax.jit(jax.vmap(lambda p, a, b: _speed_limit(p, a, b), in_axes=(None, 0, 0)))
-_limit_stacked = jax.jit(jax.vmap(lambda p, a, b: _speed_limit(p, a, b)))
+# -- the three ways a rollout's starts are given ------------------------------------------------
+STARTS = ("one", "batch", "stacked")
+"""``"one"``: one policy from one start (x0, v0 of shape (d,)); ``"batch"``: one policy from
+B starts (B, d); ``"stacked"``: B policies of one structure stacked leaf-wise into one pytree,
+each from its own start (B, d)."""
+
+
+def begin(
+    starts: str,
+    policy: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    on_error: str,
+    extra: int = 0,
+    log_tasks: bool = False,
+) -> tuple[int, Array, Array]:
+    """The sample count N (:func:`prepare`) and the start states of a rollout of ``starts``
+    (:data:`STARTS`): one start validated and outside every constraint, a batch validated by
+    :func:`batch_starts`, stacked policies' starts as given (a stacked policy is not a single
+    valid policy). Returns (N, x0, v0)."""
+    batch = 1 if starts == "one" else batch_size(x0)
+    n = prepare(policy, x0 if log_tasks else None, duration, dt, on_error, extra, batch, log_tasks)
+    if starts == "one":
+        x0, v0 = validate_state(policy.manifold, x0, v0)
+        check_start(policy, x0)
+        return n, x0, v0
+    if starts == "batch":
+        return (n, *batch_starts(policy, x0, v0))
+    return n, jnp.asarray(x0, dtype=jnp.float64), jnp.asarray(v0, dtype=jnp.float64)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def over_starts(core: Any, starts: str, static: tuple, policy: Any, x0: Any, v0: Any, *args):
+    """``core(policy, x0, v0, *static, *args)`` compiled for ``starts`` (:data:`STARTS`):
+    once, vmapped over a batch of starts, or vmapped over stacked policies and their starts
+    (leading axis B on every output). ``core`` and ``static`` (hashable) are compile-time."""
+    if starts == "one":
+        return core(policy, x0, v0, *static, *args)
+    axis = 0 if starts == "stacked" else None
+    return jax.vmap(lambda p, a, b: core(p, a, b, *static, *args), in_axes=(axis, 0, 0))(
+        policy, x0, v0
+    )
+
+
+def first_policy(starts: str, policy: Any) -> Any:
+    """The policy whose names and charts describe every rollout of ``starts``: the first of
+    stacked policies, else the policy itself."""
+    return jax.tree.map(lambda a: a[0], policy) if starts == "stacked" else policy
+
+
+def _fixed_step(
+    starts: str,
+    policy: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    charts: Any,
+    on_error: str,
+    log_tasks: bool = False,
+) -> Trajectory:
+    """:func:`rollout`, :func:`rollout_batch` and :func:`rollout_policies` (``starts``)."""
+    _validate.rollout_arguments(policy, charts, log_tasks=log_tasks)
+    log = bool(log_tasks)
+    n, X0, V0 = begin(starts, policy, x0, v0, duration, dt, on_error, log_tasks=log)
+    static = (n, chart_scheme(policy.manifold, charts), log)
+    outs = over_starts(_rollout_core, starts, static, policy, X0, V0, float(dt))
+    limit = lambda: over_starts(_speed_limit, starts, (), policy, X0, V0)  # noqa: E731
+    return finish(first_policy(starts, policy), outs, n, float(dt), on_error, limit)
 
 
 def rollout(
@@ -461,13 +531,7 @@ def rollout(
     duration or dt that is not finite and > 0, above ``integrate.MAX_SAMPLES`` samples or
     an output above ``integrate.MAX_OUTPUT_BYTES``.
     """
-    _validate.rollout_arguments(policy, charts, log_tasks=log_tasks)
-    M = policy.manifold
-    n = prepare(policy, x0, duration, dt, on_error, log_tasks=bool(log_tasks))
-    x0, v0 = validate_state(M, x0, v0)
-    check_start(policy, x0)
-    outs = _rollout_core(policy, x0, v0, n, float(dt), chart_scheme(M, charts), bool(log_tasks))
-    return finish(policy, outs, n, float(dt), on_error, lambda: _limit_one(policy, x0, v0))
+    return _fixed_step("one", policy, x0, v0, duration, dt, charts, on_error, log_tasks)
 
 
 def batch_starts(policy: Any, x0: Any, v0: Any) -> tuple[Array, Array]:
@@ -501,17 +565,7 @@ def rollout_batch(
     on_error: str = "raise",
 ) -> Trajectory:
     """``rollout`` of B >= 1 initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
-    _validate.rollout_arguments(policy, charts)
-    M = policy.manifold
-    n = prepare(policy, None, duration, dt, on_error, batch=batch_size(x0))
-    X0, V0 = batch_starts(policy, x0, v0)
-    outs = _batch_core(policy, X0, V0, n, float(dt), chart_scheme(M, charts))
-    return finish(policy, outs, n, float(dt), on_error, lambda: _limit_batch(policy, X0, V0))
-
-
-@functools.partial(jax.jit, static_argnums=(3, 5))
-def _batch_core(policy, X0, V0, n, dt, fixed):
-    return jax.vmap(lambda a, b: _rollout_core(policy, a, b, n, dt, fixed))(X0, V0)
+    return _fixed_step("batch", policy, x0, v0, duration, dt, charts, on_error)
 
 
 def rollout_policies(
@@ -530,17 +584,4 @@ def rollout_policies(
     Inputs are not validated here (the stacked policy is not a single valid policy); use it
     for benchmarks over many scenes sharing one compiled function.
     """
-    _validate.rollout_arguments(policies, charts)
-    M = policies.manifold
-    X0 = jnp.asarray(x0, dtype=jnp.float64)
-    V0 = jnp.asarray(v0, dtype=jnp.float64)
-    n = prepare(policies, None, duration, dt, on_error, batch=batch_size(X0))
-    outs = _policies_core(policies, X0, V0, n, float(dt), chart_scheme(M, charts))
-    first = jax.tree.map(lambda a: a[0], policies)
-    limit = lambda: _limit_stacked(policies, X0, V0)  # noqa: E731
-    return finish(first, outs, n, float(dt), on_error, limit)
-
-
-@functools.partial(jax.jit, static_argnums=(3, 5))
-def _policies_core(policies, X0, V0, n, dt, fixed):
-    return jax.vmap(lambda p, a, b: _rollout_core(p, a, b, n, dt, fixed))(policies, X0, V0)
+    return _fixed_step("stacked", policies, x0, v0, duration, dt, charts, on_error)

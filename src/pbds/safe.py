@@ -66,7 +66,6 @@ speed bound ``sqrt(2 E(0))`` (:func:`speed_bound`) the stress suite checks.
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import jax
@@ -77,20 +76,19 @@ from pbds import _validate, integrate
 from pbds.energy import chart_lyapunov, embedding_lyapunov, lyapunov, speed_bound
 from pbds.errors import DomainError, IllPosedPolicyError, NonFiniteError
 from pbds.fold import barrier_values
-from pbds.policy import PolicyBase, validate_state
+from pbds.policy import PolicyBase
 from pbds.rollout import (
     RK4_STABILITY,
     TimeVaryingPolicy,
     Trajectory,
     acceleration_at,
-    batch_size,
-    batch_starts,
+    begin,
     chart_scheme,
-    check_start,
     energy_terms,
     finish,
+    first_policy,
     fixed_step_bound,
-    prepare,
+    over_starts,
     task_values,
 )
 from pbds.tasks.components import MAX_WEIGHT, STIFFNESS_REF, BarrierWeight, stiffness_reference
@@ -134,19 +132,18 @@ def _barrier_values(policy: Any, chart: Any, q: Array, t: Array) -> Array:
     return static_barrier_distances(policy, chart, q)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 10))
 def _safe_core(
     policy: Any,
     x0: Array,
     v0: Array,
     n: int,
+    log: bool,
     dt: Array,
     scheme: Array,
     rtol: float,
     atol: float,
     guard: float,
     max_substeps: int,
-    log: bool = False,
 ):
     """The safe integrator: one ``while_loop`` over sub-step attempts for the whole rollout.
 
@@ -154,6 +151,7 @@ def _safe_core(
     point, so under ``vmap`` the cost is the largest total number of attempts in the batch
     (not the sum over samples of the batch's largest count). ``scheme``: -1 to switch charts
     automatically, else a fixed chart index (traced: all chart schemes share one compile).
+    Static: n, log (run it through ``pbds.rollout.over_starts``).
     """
     M = policy.manifold
     switching = M.num_charts > 1
@@ -329,6 +327,34 @@ def _split(outs):
     return main, {k: np.asarray(outs[6 + i]) for i, k in enumerate(names)}
 
 
+def _adaptive(
+    starts: str,
+    policy: Any,
+    x0: Any,
+    v0: Any,
+    duration: float,
+    dt: float,
+    charts: Any,
+    on_error: str,
+    options: dict[str, Any],
+    return_stats: bool,
+    log_tasks: bool = False,
+) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
+    """:func:`rollout`, :func:`rollout_batch` and :func:`rollout_policies` (``starts``: see
+    ``pbds.rollout.STARTS``); ``options`` the adaptive ones given (``_SAFE_DEFAULTS``)."""
+    _validate.rollout_arguments(
+        policy, charts, log_tasks=log_tasks, return_stats=return_stats, adaptive=options
+    )
+    opts = _options(**{**_SAFE_DEFAULTS, **options})
+    log = bool(log_tasks)
+    n, X0, V0 = begin(starts, policy, x0, v0, duration, dt, on_error, _STATS, log)
+    scheme = _scheme_index(policy.manifold, charts)
+    outs = over_starts(_safe_core, starts, (n, log), policy, X0, V0, float(dt), scheme, *opts)
+    main, stats = _split(outs)
+    traj = _finish_safe(first_policy(starts, policy), main, n, float(dt), on_error)
+    return (traj, stats) if return_stats else traj
+
+
 def rollout(
     policy: Any,
     x0: Any,
@@ -362,38 +388,10 @@ def rollout(
     does. Cost and when to use it: module docstring. Time-varying policies: subclasses of
     :class:`TimeVaryingPolicy`.
     """
-    _validate.rollout_arguments(
-        policy,
-        charts,
-        log_tasks=log_tasks,
-        return_stats=return_stats,
-        adaptive=dict(rtol=rtol, atol=atol, guard=guard, max_substeps=max_substeps),
+    options = dict(rtol=rtol, atol=atol, guard=guard, max_substeps=max_substeps)
+    return _adaptive(
+        "one", policy, x0, v0, duration, dt, charts, on_error, options, return_stats, log_tasks
     )
-    opts = _options(rtol, atol, guard, max_substeps)
-    M = policy.manifold
-    n = prepare(policy, x0, duration, dt, on_error, extra=_STATS, log_tasks=bool(log_tasks))
-    x0, v0 = validate_state(M, x0, v0)
-    check_start(policy, x0)
-    outs = _safe_core(
-        policy, x0, v0, n, float(dt), _scheme_index(M, charts), *opts, bool(log_tasks)
-    )
-    main, stats = _split(outs)
-    traj = _finish_safe(policy, main, n, float(dt), on_error)
-    return (traj, stats) if return_stats else traj
-
-
-@functools.partial(jax.jit, static_argnums=(3,))
-def _safe_batch(policy, X0, V0, n, dt, fixed, rtol, atol, guard, max_substeps):
-    return jax.vmap(
-        lambda a, b: _safe_core(policy, a, b, n, dt, fixed, rtol, atol, guard, max_substeps)
-    )(X0, V0)
-
-
-@functools.partial(jax.jit, static_argnums=(3,))
-def _safe_policies(policies, X0, V0, n, dt, fixed, rtol, atol, guard, max_substeps):
-    return jax.vmap(
-        lambda p, a, b: _safe_core(p, a, b, n, dt, fixed, rtol, atol, guard, max_substeps)
-    )(policies, X0, V0)
 
 
 def rollout_batch(
@@ -408,15 +406,7 @@ def rollout_batch(
     **options: Any,
 ) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
     """:func:`rollout` of B initial states (x0, v0 of shape (B, d)) in one vmapped scan."""
-    _validate.rollout_arguments(policy, charts, return_stats=return_stats, adaptive=options)
-    opts = _options(**{**_SAFE_DEFAULTS, **options})
-    M = policy.manifold
-    n = prepare(policy, None, duration, dt, on_error, extra=_STATS, batch=batch_size(x0))
-    X0, V0 = batch_starts(policy, x0, v0)
-    outs = _safe_batch(policy, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
-    main, stats = _split(outs)
-    traj = _finish_safe(policy, main, n, float(dt), on_error)
-    return (traj, stats) if return_stats else traj
+    return _adaptive("batch", policy, x0, v0, duration, dt, charts, on_error, options, return_stats)
 
 
 def rollout_policies(
@@ -431,14 +421,6 @@ def rollout_policies(
     **options: Any,
 ) -> Trajectory | tuple[Trajectory, dict[str, np.ndarray]]:
     """:func:`rollout` of B stacked policies of one structure (see ``pbds.rollout_policies``)."""
-    _validate.rollout_arguments(policies, charts, return_stats=return_stats, adaptive=options)
-    opts = _options(**{**_SAFE_DEFAULTS, **options})
-    M = policies.manifold
-    X0 = jnp.asarray(x0, dtype=jnp.float64)
-    V0 = jnp.asarray(v0, dtype=jnp.float64)
-    n = prepare(policies, None, duration, dt, on_error, extra=_STATS, batch=batch_size(X0))
-    outs = _safe_policies(policies, X0, V0, n, float(dt), _scheme_index(M, charts), *opts)
-    main, stats = _split(outs)
-    first = jax.tree.map(lambda a: a[0], policies)
-    traj = _finish_safe(first, main, n, float(dt), on_error)
-    return (traj, stats) if return_stats else traj
+    return _adaptive(
+        "stacked", policies, x0, v0, duration, dt, charts, on_error, options, return_stats
+    )

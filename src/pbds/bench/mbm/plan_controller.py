@@ -19,8 +19,7 @@ from typing import Any
 import numpy as np
 
 from pbds.bench.mbm.controllers import Rollout
-from pbds.bench.mbm.loader import World as SceneWorld
-from pbds.bench.mbm.reach_controller import CAPACITY, ReachSceneController, to_world
+from pbds.bench.mbm.reach_controller import ReachSceneController
 from pbds.errors import ConstraintViolationError, IllPosedPolicyError, NonFiniteError
 from pbds.plan.planner import PlannerSettings, require_ompl
 from pbds.plan.track import PlanGuided, TrackSettings
@@ -55,21 +54,14 @@ class PlanController(ReachSceneController):
         again = self.rollout(self._mid, None, self._mid + 0.1, 2 * self.guided.settings.chunk, dt)
         return max(first.seconds + first.info["planning_s"] - again.seconds, 0.0)
 
-    def rollout(
-        self,
-        q0: Any,
-        world: SceneWorld | None,
-        q_goal: Any,
-        duration: float,
-        dt: float,
-        allowed: str | None = None,
+    def run_from_rest(
+        self, q0: np.ndarray, world: World, q_goal: np.ndarray, duration: float, dt: float
     ) -> Rollout:
-        w = World.empty(CAPACITY) if world is None else to_world(world, allowed)
-        goal = np.clip(np.asarray(q_goal, dtype=np.float64), self._lo, self._hi)
-        q0 = np.asarray(q0, dtype=np.float64)
+        """The plan-guided execution from rest at ``q0`` (the base class's ``rollout`` gives
+        the scene as a World and the goal clipped to the joint limits)."""
         z = np.zeros_like(q0)
         try:
-            ex = self.guided.execute(q0, w, goal, duration, dt)
+            ex = self.guided.execute(q0, world, q_goal, duration, dt)
         except ConstraintViolationError as e:
             return Rollout(np.zeros(1), q0[None], z[None], "start_refused", str(e))
         except (NonFiniteError, IllPosedPolicyError) as e:  # pragma: no cover (defensive)

@@ -13,8 +13,16 @@ from hypothesis import settings
 # batched calls already use them, pbds.compile.LOOP_EMITTERS; single calls default to the
 # fusion emitters, faster at run time for arms); what the tests check is the same program
 # either way, and tests/test_compile_emitters.py checks that both emitters give the same
-# accelerations. PBDS_TEST_XLA_FLAGS="" runs the suite with XLA's defaults.
-_flags = os.environ.setdefault("PBDS_TEST_XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+# accelerations. LLVM's optimisation level 0 for the same reason: the suite's programs run
+# a few thousand times at most, and O0 compiles them faster (measured, cache off, same hour,
+# user CPU: tests/test_mug_scene.py -k "tree_flat or scenario_succeeds" 89 and 85 s -> 57 and
+# 66 s; tests/test_sim.py + tests/test_rollout_reliability.py 102 -> 76 s; the example
+# scenes 31 -> 26 s). O0 changes the machine code, not the arithmetic (no fast-math either
+# way): every tolerance in the suite holds as before. PBDS_TEST_XLA_FLAGS="" runs the suite
+# with XLA's defaults.
+_flags = os.environ.setdefault(
+    "PBDS_TEST_XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"
+)
 if _flags:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flags).strip()
 

@@ -274,6 +274,34 @@ def test_runner_writes_a_trajectory_per_problem(smoke, problems, robot):
     assert "| table_under_pick | 1 |" in table and "| total | 2 |" in table
 
 
+def test_a_run_stopped_part_way_keeps_its_records(smoke, problems, robot, tmp_path):
+    """summary.json is rewritten after every problem: a controller that fails on the second
+    problem leaves the first one's record ("complete": false)."""
+    S = smoke[3]
+    base = make_controller(robot)  # compiled by the smoke run
+    calls = []
+
+    class Failing:
+        def compile(self, duration, dt):
+            return base.compile(duration, dt)
+
+        def rollout(self, *args):
+            calls.append(1)
+            if len(calls) == 2:
+                raise RuntimeError("the controller broke")
+            return base.rollout(*args)
+
+    sel = [("table_under_pick", 1), ("box", 1)]
+    with pytest.raises(RuntimeError, match="broke"):
+        mbm.run(problems, sel, tmp_path, ["pbds"], S, robot, lambda r, n: Failing())
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["complete"] is False
+    records = summary["controllers"]["pbds"]["records"]
+    assert [r["problem"] for r in records] == ["table_under_pick_0001"], records
+    assert summary["controllers"]["pbds"]["total"]["problems"] == 1
+    assert json.loads((smoke[0] / "summary.json").read_text())["complete"] is True
+
+
 def test_a_new_world_costs_no_compile(smoke, problems, robot, judge):
     """Every other scenario's world, goal and grasped object through the same program (a new
     controller, too): no compile at all."""

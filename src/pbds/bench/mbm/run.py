@@ -235,25 +235,38 @@ def run(
                 rec["hand_error"] = float(np.linalg.norm(hand))
                 rec["goal_outside_limits"] = bool(np.any(p.q_goal < lo) or np.any(p.q_goal > hi))
                 records.append(rec | {"file": str(path)})
-        scen = {s: _aggregate([r for r in records if r["scenario"] == s]) for s in SCENARIOS}
-        result["controllers"][name] = {
-            "compile_s": compile_s,
-            "wall_s": time.perf_counter() - t0,
-            "judge_s": judge_s,
-            "total": _aggregate(records),
-            "scenarios": {s: a for s, a in scen.items() if a["problems"]},
-            "records": records,
-        }
+                # the records so far, after every problem: a run stopped part-way (a crash,
+                # Ctrl-C, a time limit) keeps what it measured ("complete": false)
+                result["controllers"][name] = _summary(records, compile_s, t0, judge_s)
+                _write_json(summary_json, result | {"complete": False})
     result["wall_s"] = time.perf_counter() - t_start
     result["files"] = [str(f) for fs in files.values() for f in fs] + [
         str(summary_json),
         str(summary_md),
     ]
-    with atomic_path(summary_json) as tmp:
-        tmp.write_text(json.dumps(jsonable(result), indent=1))
+    result["complete"] = True
+    _write_json(summary_json, result)
     with atomic_path(summary_md) as tmp:
         tmp.write_text(format_tables(result) + "\n")
     return result
+
+
+def _summary(records: list[dict], compile_s: float, t0: float, judge_s: float) -> dict:
+    """One controller's entry of summary.json: its records and their aggregates."""
+    scen = {s: _aggregate([r for r in records if r["scenario"] == s]) for s in SCENARIOS}
+    return {
+        "compile_s": compile_s,
+        "wall_s": time.perf_counter() - t0,
+        "judge_s": judge_s,
+        "total": _aggregate(records),
+        "scenarios": {s: a for s, a in scen.items() if a["problems"]},
+        "records": records,
+    }
+
+
+def _write_json(path: Path, result: dict) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(jsonable(result), indent=1))
 
 
 def _fmt(v: float, spec: str) -> str:

@@ -2,6 +2,7 @@
 loop with a carried controller state, and the rollouts built on it (identical results)."""
 
 import functools
+import os
 
 import jax
 import jax.numpy as jnp
@@ -121,7 +122,11 @@ def test_rk4_rollout_equals_the_old_scheme_on_fig5c():
         np.testing.assert_array_equal(new.chart_index, c)
         np.testing.assert_allclose(new.V, V, rtol=1e-12)
         np.testing.assert_allclose(new.rcond, cond, rtol=1e-12)
-        assert np.array_equal(new.x, x)  # in fact bit for bit (same arithmetic, same order)
+        if "optimization_level=0" not in os.environ.get("XLA_FLAGS", ""):
+            # in fact bit for bit (same arithmetic, same order) with XLA's default LLVM
+            # optimisation; the suite's O0 (tests/conftest.py) emits the two programs'
+            # operations differently, and they then agree to the 1e-12 above, not bit for bit
+            assert np.array_equal(new.x, x)
 
 
 # -- the carried controller state -------------------------------------------------------------

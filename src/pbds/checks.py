@@ -166,7 +166,11 @@ def float_pair(x: Any, v: Any, what: str) -> tuple[np.ndarray, np.ndarray]:
 def as_arrays(M: Manifold, x: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
     """(x, v) as float64 arrays of shape (M.embed_dim,) (ShapeError otherwise)."""
     d = M.embed_dim
-    x, v = float_pair(x, v, f"{M!r} expects x and v as arrays of {d} numbers")
+    # the message is formatted only when a conversion is needed (float64 arrays pass)
+    if not (type(x) is np.ndarray and type(v) is np.ndarray) or (
+        x.dtype != np.float64 or v.dtype != np.float64
+    ):
+        x, v = float_pair(x, v, f"{M!r} expects x and v as arrays of {d} numbers")
     if x.shape != (d,) or v.shape != (d,):
         raise ShapeError(f"{M!r} expects x and v of shape ({d},), got {x.shape} and {v.shape}")
     return x, v

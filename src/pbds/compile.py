@@ -14,6 +14,8 @@ from types import MappingProxyType
 from typing import Any
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 __all__ = [
     "ARM_COMPILE_OPTIONS",
@@ -25,6 +27,8 @@ __all__ = [
     "Options",
     "compile_options",
     "jit",
+    "pack",
+    "unpack",
 ]
 
 Options = Mapping[str, Any]
@@ -129,6 +133,11 @@ class _Jit:
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         return self._either("__call__", *args, **kwargs)
 
+    def top(self) -> Any:
+        """The compiled function for top-level calls only (with the options; no fallback
+        for calls inside another trace): one Python step less per call."""
+        return self._top()
+
     def lower(self, *args: Any, **kwargs: Any) -> Any:
         return self._either("lower", *args, **kwargs)
 
@@ -143,3 +152,53 @@ def jit(fn: Any = None, *, options: Options | None = None, **kwargs: Any) -> Any
     if fn is None:
         return functools.partial(jit, options=options, **kwargs)
     return _Jit(fn, kwargs, CPU_COMPILE_OPTIONS if options is None else options)
+
+
+Layout = tuple[tuple[int, int, tuple[int, ...]], ...]
+"""Where :func:`pack` put each array: (buffer, offset, shape) per array, in order."""
+
+
+PACKED_SIZE = 64
+"""Arrays of at most this many entries are packed together by :func:`pack`; larger ones keep
+their own buffer (a slice of a buffer that a gather or a conditional reads is copied by
+XLA at every call: 3 copies of the box family's arrays, measured on the validated public
+Panda call)."""
+
+
+def pack(arrays: list[Any]) -> tuple[tuple[jax.Array, ...], Layout]:
+    """(buffers, layout): the arrays concatenated into one flat buffer per dtype (arrays of
+    weak type, and those of more than ``PACKED_SIZE`` entries, keep a buffer each), and
+    where each went (static: part of a program's key). A compiled call then takes a few
+    buffers instead of one argument per array: each argument of a call costs its dispatch
+    (measured on the validated public Panda call, docs/BENCHMARKS.md). Done once per set of
+    arrays; :func:`unpack` inside the program gives them back (slices of the buffers)."""
+    arrays = [jnp.asarray(a) for a in arrays]
+    groups: dict[Any, list[int]] = {}
+    for i, a in enumerate(arrays):
+        alone = a.weak_type or a.size > PACKED_SIZE
+        groups.setdefault((a.dtype, i if alone else -1), []).append(i)
+    buffers: list[jax.Array] = []
+    where: dict[int, tuple[int, int, tuple[int, ...]]] = {}
+    for members in groups.values():
+        offset = 0
+        for i in members:
+            where[i] = (len(buffers), offset, tuple(arrays[i].shape))
+            offset += arrays[i].size
+        if len(members) == 1:
+            buffers.append(arrays[members[0]])
+            where[members[0]] = (len(buffers) - 1, -1, tuple(arrays[members[0]].shape))
+        else:
+            buffers.append(jnp.concatenate([arrays[i].reshape(-1) for i in members]))
+    return tuple(buffers), tuple(where[i] for i in range(len(arrays)))
+
+
+def unpack(buffers: tuple[jax.Array, ...], layout: Layout) -> list[jax.Array]:
+    """The arrays of :func:`pack` from its buffers (jit-able: static slices)."""
+    out = []
+    for b, offset, shape in layout:
+        if offset < 0:  # a buffer of its own
+            out.append(buffers[b])
+        else:
+            size = int(np.prod(shape, dtype=np.int64))
+            out.append(buffers[b][offset : offset + size].reshape(shape))
+    return out

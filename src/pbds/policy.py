@@ -19,7 +19,7 @@ equal the flat policy, in which every task's map is composed down to the root.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import jax
@@ -48,6 +48,8 @@ from pbds.compile import (
     SEQUENTIAL_SCHEDULE,
     compile_options,
     jit,
+    pack,
+    unpack,
 )
 from pbds.errors import (
     ConstraintViolationError,
@@ -145,8 +147,8 @@ class PolicyBase:
         ``chart``: the identity Jacobian for a Euclidean robot (never multiplied), the
         chart parametrisation's otherwise."""
         m = self.manifold.dim
-        if self.manifold.is_euclidean:
-            return q, qd, jnp.zeros_like(q), Identity(m)
+        if self.manifold.is_euclidean:  # k = 0 as a NumPy constant (maps.jacobian.is_zero)
+            return q, qd, np.zeros(q.shape, q.dtype), Identity(m)
         jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
         y, u, k, J = push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
         return y, u, k, Dense(J)
@@ -203,15 +205,18 @@ class PolicyBase:
         x, v = as_arrays(M, x, v)
         c = None if chart is None else M.chart_index(chart_choice(chart))
         tc = task_chart_choice(task_charts)
-        out = np.asarray(self._checked_call(c, tc)(x, v))
+        out = np.asarray(self._checked_call(c, tc)(np.concatenate((x, v))))
         d = M.embed_dim
         cond, dist, res, finite_in, finite_out, margin = out[d:].tolist()
+        a = out[:d]
+        if finite_in and finite_out and dist <= MANIFOLD_TOL and res <= MANIFOLD_TOL:
+            if margin > CONTACT_DISTANCE and cond > self.rcond:  # every check passed
+                return a
         if not finite_in:
             raise checks.bad_state(x, v)
         check_on_manifold(M, x, v, dist, res)
         if margin <= CONTACT_DISTANCE:
             raise ConstraintViolationError(self.constraint_cause(x, margin))
-        a = out[:d]
         if not finite_out:
             raise checks.bad_result(self, x, a, cond)
         if not cond > self.rcond:
@@ -222,14 +227,16 @@ class PolicyBase:
         return a
 
     def _checked_call(self, chart: Any, task_charts: Any, chunk: int = 0) -> Any:
-        """``(x, v) -> (a, rcond, distance, tangent error, flags)`` compiled for this
-        policy's structure (one program per tree structure, charts and NumPy leaves, shared
-        by every policy of that structure: new JAX-array goals, gains or obstacles do not
-        recompile; NumPy leaves, such as barrier exponents, are compile-time constants that
-        fold, as in :meth:`jit`); ``chunk`` > 0: the batched form over chunks of that many
-        states. The JAX leaves are bound once per policy object and passed as a flat list
-        (passing the policy itself would flatten its tree in Python at every call: measured
-        65 us on Fig. 5a)."""
+        """``xv -> (a, rcond, distance, tangent error, flags, margin)`` for
+        ``xv = (x, v)`` concatenated (one input array), compiled for this policy's structure
+        (one program per tree structure, charts and NumPy leaves, shared by every policy of
+        that structure: new JAX-array goals, gains or obstacles do not recompile; NumPy
+        leaves, such as barrier exponents, are compile-time constants that fold, as in
+        :meth:`jit`); ``chunk`` > 0: the batched form over chunks of that many states, xv
+        (B, 2 d). The JAX leaves are packed once per policy object into one flat buffer per
+        dtype (:func:`pbds.compile.pack`) and bound to the program: passing the policy
+        itself would flatten its tree in Python at every call (measured 65 us on Fig. 5a),
+        and every argument of a compiled call costs its dispatch."""
         cache = self.__dict__.setdefault("_checked_calls", {})
         key = (chart, task_charts, chunk)
         if key not in cache:
@@ -240,12 +247,14 @@ class PolicyBase:
                 if isinstance(leaf, np.ndarray)
             )
             fixed = {c[0] for c in const}
-            dyn = [jnp.asarray(leaf) for i, leaf in enumerate(leaves) if i not in fixed]
-            program = _checked_program(treedef, const, chart is not None, task_charts, chunk)
+            buffers, layout = pack([leaf for i, leaf in enumerate(leaves) if i not in fixed])
+            program = _checked_program(
+                treedef, const, layout, chart is not None, task_charts, chunk
+            )
             # a forced robot chart is an argument of the program, not a constant: one
             # program serves every chart (the charts' formulas take a traced index)
             index = jnp.asarray(0 if chart is None else chart, jnp.int32)
-            cache[key] = functools.partial(program, dyn, index)
+            cache[key] = functools.partial(program.top(), buffers, index)
         return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
@@ -286,7 +295,8 @@ class PolicyBase:
             raise DomainError(f"chunk must be an integer >= 1, got {chunk!r}")
         fn = self._checked_call(None, None, int(chunk))
         n = realtime.usable_cpus() if workers is None else int_at_least(workers, "workers", 1)
-        out = np.asarray(batch.on_threads(fn, (X, V), n, min_states=chunk))
+        XV = np.concatenate((X, V), axis=1)
+        out = np.asarray(batch.on_threads(fn, (XV,), n, min_states=chunk))
         cond, dist, res, finite_in, finite_out, margin = out[:, d:].T
         bad = (finite_in != 1.0) | ~(dist <= MANIFOLD_TOL) | ~(res <= MANIFOLD_TOL)
         bad |= (finite_out != 1.0) | ~(cond > self.rcond) | (margin <= CONTACT_DISTANCE)
@@ -455,35 +465,37 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
 
 @functools.lru_cache(maxsize=64)
 def _checked_program(
-    treedef: Any, const: tuple, forced: bool, task_charts: Any, chunk: int
-) -> Callable[..., Any]:
-    """The compiled validated call of every policy with this tree structure and these
-    constant (NumPy) leaves ``const`` ((index, dtype, shape, bytes) each):
-    ``(JAX leaves, robot chart index, x, v) -> packed result`` (see
-    ``PolicyBase._checked_call``; the index is read only when ``forced``)."""
+    treedef: Any, const: tuple, layout: tuple, forced: bool, task_charts: Any, chunk: int
+) -> Any:
+    """The compiled validated call of every policy with this tree structure, these
+    constant (NumPy) leaves ``const`` ((index, dtype, shape, bytes) each) and JAX leaves
+    packed as ``layout`` (:func:`pbds.compile.pack`): ``(buffers, robot chart index, xv) ->
+    packed result`` (see ``PolicyBase._checked_call``; the index is read only when
+    ``forced``)."""
     fixed = {i: np.frombuffer(b, dtype=d).reshape(shape) for i, d, shape, b in const}
 
-    def one(leaves: list[Array], index: Array, x: Array, v: Array) -> Array:
-        it = iter(leaves)
+    def one(buffers: tuple[Array, ...], index: Array, xv: Array) -> Array:
+        it = iter(unpack(buffers, layout))
         full = [fixed[i] if i in fixed else next(it) for i in range(treedef.num_leaves)]
         policy = jax.tree.unflatten(treedef, full)
         chart = index if forced else None
-        return _checked_acceleration(policy, x, v, chart, task_charts)
+        d = xv.shape[-1] // 2
+        return _checked_acceleration(policy, xv[:d], xv[d:], chart, task_charts)
 
     if chunk == 0:
         return jit(one)
     from pbds import batch
 
-    def many(leaves: list[Array], index: Array, X: Array, V: Array) -> Array:
-        return batch.chunked(lambda x, v: one(leaves, index, x, v), chunk)(X, V)
+    def many(buffers: tuple[Array, ...], index: Array, XV: Array) -> Array:
+        return batch.chunked(lambda xv: one(buffers, index, xv), chunk)(XV)
 
     return jit(many, options=BATCHED_COMPILE_OPTIONS)
 
 
 def _checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
     """(a, rcond, distance of x from M, relative tangent error of v, inputs finite, outputs
-    finite) in one vector: the state is projected onto M (and v onto its tangent space)
-    before the policy runs."""
+    finite, margin) in one vector: the state is projected onto M (and v onto its tangent
+    space) before the policy runs."""
     M = policy.manifold
     xp, vp, dist, res = project_state(M, x, v)
     a, cond, margin = policy.embedding_acceleration_margin(xp, vp, chart, task_charts)

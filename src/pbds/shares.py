@@ -189,7 +189,9 @@ def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Arra
     few = [x for x in rows if not (x.size > active_rows and x.members.on_demand)]
     if not many:
         return _gram([x.full() for x in few])
-    counts = jnp.stack([jnp.sum(x.live()) for x in many])
+    # counted in float64 (exact below 2^53): an integer sum is a tree of reduce-window
+    # kernels on XLA's CPU backend, two more kernels per family
+    counts = jnp.stack([jnp.sum(jnp.where(x.live(), 1.0, 0.0)) for x in many])
     case = jnp.where(jnp.all(counts == 0), 0, jnp.where(jnp.all(counts <= active_rows), 1, 2))
 
     def none(ops):

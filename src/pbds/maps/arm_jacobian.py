@@ -128,18 +128,33 @@ def _prefix_sums(a: Array) -> Array:
 def screw_jet(J: ArmJacobian, O: Array, qd: Array) -> tuple[Array, Array]:
     """(ydot, Jdot qd) of the flat (points, axes) vector at joint rates qd (J,), for its
     Jacobian ``J`` in screw form and the world joint origins ``O`` (J, 3). Formulas in the
-    module docstring."""
-    w, v = J.twists(qd)
-    p_dot, a_dot = J.velocities(w, v)
-    z_dot = jnp.cross(w[:-1], J.Z)
-    o_dot = jnp.cross(w[:-1], O) + v[:-1]
-    m_dot = jnp.cross(o_dot, J.Z) + jnp.cross(O, z_dot)
-    # the same link sums of the rates of the screws: (alpha, a) = sum_{j<k} qd_j (zdot_j, mdot_j)
-    alpha, acc = ArmJacobian(z_dot, m_dot, J.points, J.axes, J.link).twists(qd)
+    module docstring. Written for few XLA kernels: the link twists (w, v) and their rates
+    (alpha, a) as one (J + 1, 6) prefix sum each, gathered per point in one (S + 1, 12)
+    gather, and the cross products over components (elementwise, fused into the loops that
+    form ydot and k)."""
     pl = np.asarray(J.link.array)
-    p_acc = jnp.cross(alpha[pl], J.points) + jnp.cross(w[pl], p_dot) + acc[pl]
-    wf, af = w[pl[-1]], alpha[pl[-1]]
-    a_acc = jnp.cross(af[None], J.axes) + jnp.cross(wf[None], a_dot)
+    twist = _prefix_sums(jnp.concatenate([J.Z, J.M], -1) * qd[:, None])  # (J + 1, 6): w, v
+    w, v = twist[:-1, :3], twist[:-1, 3:]
+    z_dot = _cross(w, J.Z)
+    o_dot = _cross(w, O) + v
+    m_dot = _cross(o_dot, J.Z) + _cross(O, z_dot)
+    rates = _prefix_sums(jnp.concatenate([z_dot, m_dot], -1) * qd[:, None])  # alpha, a
+    links = jnp.concatenate([twist, rates], -1)  # (J + 1, 12)
+    at = links[pl]  # (S + 1, 12): the twist and its rate of each point's link
+    wp, vp, alp, acp = at[:, 0:3], at[:, 3:6], at[:, 6:9], at[:, 9:12]
+    p_dot = _cross(wp, J.points) + vp
+    p_acc = _cross(alp, J.points) + _cross(wp, p_dot) + acp
+    wf, af = links[pl[-1], 0:3][None], links[pl[-1], 6:9][None]
+    a_dot = _cross(wf, J.axes)
+    a_acc = _cross(af, J.axes) + _cross(wf, a_dot)
     u = jnp.concatenate([p_dot.reshape(-1), a_dot.reshape(-1)])
     k = jnp.concatenate([p_acc.reshape(-1), a_acc.reshape(-1)])
     return u, k
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """``a x b`` over the last axis (3,), written over components (``jnp.cross`` slices and
+    concatenates in a nested jit)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)

@@ -18,13 +18,15 @@ provide ``dense`` and may override the products it makes cheaper:
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import pytree, static
 
-__all__ = ["Dense", "Identity", "Jacobian", "static_take"]
+__all__ = ["Dense", "Identity", "Jacobian", "is_zero", "static_take"]
 
 Array = jax.Array
 
@@ -66,6 +68,14 @@ def static_take(table: np.ndarray, index: np.ndarray | Array) -> np.ndarray | Ar
     if isinstance(index, np.ndarray):
         return table[index]
     return jnp.asarray(table)[index]
+
+
+def is_zero(v: Any) -> bool:
+    """Whether ``v`` is a NumPy constant of zeros (the second-order term of a Euclidean
+    robot's root jet, ``PolicyBase.root_jet``): a map may then skip ``J @ v``, which XLA
+    computes in full (x * 0 is not folded for floats: NaN * 0 is NaN). Measured on the
+    public Panda policy: the kinematics' J @ k was 5 of its 32 kernels per call."""
+    return isinstance(v, np.ndarray) and not v.any()
 
 
 @pytree

@@ -39,7 +39,7 @@ from pbds.manifolds import Euclidean, Manifold
 from pbds.maps import lanes
 from pbds.maps.arm_jacobian import ArmJacobian, screw_jet
 from pbds.maps.base import Map, MemberJet, as_array
-from pbds.maps.jacobian import Dense
+from pbds.maps.jacobian import Dense, is_zero
 
 __all__ = [
     "ArmKinematics",
@@ -189,7 +189,7 @@ class ArmKinematics(Map):
         q, qd, k_in, J_in = jet
         out, J, origins = self._screw_form(q)
         u, kk = screw_jet(J, origins, qd)
-        return out, u, kk + J.apply(k_in), J_in.chain(J)
+        return out, u, kk if is_zero(k_in) else kk + J.apply(k_in), J_in.chain(J)
 
     def _screw_form(self, q: Array) -> tuple[Array, ArmJacobian, Array]:
         """(FK(q) flat, its Jacobian in screw form, the world joint origins (J, 3))."""
@@ -273,10 +273,18 @@ class MemberwiseFamily(LayoutFamily):
         y, yd, kk, J = self.members_jet(jet, None)
         return y[:, None], yd[:, None], kk[:, None], Dense(J[:, None, :])
 
-    def member_jet(self, jet: tuple) -> MemberJet:
-        """Values and velocities of every member now (the rest of the formulas is dead code
-        there, removed by XLA); k and the Jacobian rows per member on demand."""
+    def members_values(self, jet: tuple) -> tuple[Array, Array]:
+        """(y, ydot) (K,) of every member at the parent's jet: the part of
+        :meth:`members_jet` the engine reads for all members (the weights, energies and
+        margins); the default drops the rest of ``members_jet`` (dead code for XLA). A family
+        may write it on its own, fused into fewer loops."""
         y, yd, _, _ = self.members_jet(jet, None)
+        return y, yd
+
+    def member_jet(self, jet: tuple) -> MemberJet:
+        """Values and velocities of every member now (:meth:`members_values`); k and the
+        Jacobian rows per member on demand."""
+        y, yd = self.members_values(jet)
         return LayoutMembers(self, jet, y[:, None], yd[:, None])
 
 
@@ -383,6 +391,35 @@ class SphereBoxDistances(MemberwiseFamily):
         kk = lanes.dot(g, pk) + curv
         y, yd, kk, gw = lanes.materialise((d - radius, yd, kk, lanes.matvec(R, g)))
         return y, yd, kk, jet[3].block_rows(idx, gw, c)
+
+    def members_values(self, jet: tuple) -> tuple[Array, Array]:
+        """(y, ydot) of every member, the formulas of :meth:`members_jet` over the vector
+        components (one (K,) array each: no stacked (K, 3) intermediates, no face mask), so
+        that XLA fuses them into few loops; equal to ``members_jet``'s to rounding."""
+        # the spheres' centres and velocities component-major (3, K): contiguous per
+        # component, so that the loops below vectorise over the members
+        idx = self.sphere.array
+        c, u = (t[self.layout.spheres].reshape(-1, 3).T[:, idx] for t in jet[:2])
+        R, h = self.rotation, self.half_extents
+        dc = [c[i] - self.centre[:, i] for i in range(3)]
+        p = [sum(dc[i] * R[:, i, j] for i in range(3)) for j in range(3)]  # R^T (c - centre)
+        pu = [sum(u[i] * R[:, i, j] for i in range(3)) for j in range(3)]
+        q = [jnp.abs(p[j]) - h[:, j] for j in range(3)]
+        qmax = jnp.maximum(jnp.maximum(q[0], q[1]), q[2])
+        outside = qmax > 0.0
+        sgu = [jnp.where(p[j] >= 0.0, pu[j], -pu[j]) for j in range(3)]  # sign(p) pu
+        inv = 1.0 / jnp.where(outside, qmax, 1.0)  # |m| as max m * |m / max m| (safe_norm)
+        s = [jnp.maximum(q[j], 0.0) * inv for j in range(3)]
+        ns = jnp.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+        # inside: the nearest face's normal, the first largest q
+        f0 = (q[0] >= q[1]) & (q[0] >= q[2])
+        f1 = q[1] >= q[2]
+        yd_in = jnp.where(f0, sgu[0], jnp.where(f1, sgu[1], sgu[2]))
+        yd_out = (s[0] * sgu[0] + s[1] * sgu[1] + s[2] * sgu[2]) / jnp.where(outside, ns, 1.0)
+        y = jnp.where(outside, qmax * ns, qmax) - self.radius
+        # one (K, 2) array stored once: one loop for both (two would repeat the chain)
+        both = lanes.materialise(jnp.stack([y, jnp.where(outside, yd_out, yd_in)], -1))
+        return both[:, 0], both[:, 1]
 
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):

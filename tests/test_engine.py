@@ -218,3 +218,40 @@ def test_user_jit_and_vmap_of_engine_calls():
     np.testing.assert_allclose(
         jax.jit(lambda v: f(jnp.zeros(2), v))(jnp.ones(2)), -2.0 * jnp.ones(2)
     )
+
+
+def test_pack_and_unpack_round_trip():
+    from pbds.compile import PACKED_SIZE, pack, unpack
+
+    arrays = [
+        jnp.asarray(2.0),  # weak type: its own buffer
+        jnp.arange(6.0).reshape(2, 3),
+        jnp.asarray(np.float64(3.5)),
+        jnp.arange(4, dtype=jnp.int32),
+        jnp.ones(PACKED_SIZE + 1),  # large: its own buffer
+        jnp.asarray([True, False]),
+    ]
+    buffers, layout = pack(arrays)
+    assert len(buffers) == 5  # float64 (two), int32, bool packed; the weak and the large alone
+    back = jax.jit(lambda b: unpack(b, layout))(buffers)
+    for a, b in zip(arrays, back, strict=True):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.weak_type == b.weak_type
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_small_solve_equals_the_lapack_one(m, monkeypatch):
+    rng = np.random.default_rng(m)
+    mats = []
+    for _ in range(5):
+        A = rng.normal(size=(m, m))
+        mats.append(A @ A.T + 1e-3 * np.eye(m))
+    mats.append(np.outer(mats[0][0], mats[0][0]))  # singular: the eigen branch
+    mats.append(np.full((m, m), np.nan))
+    r = rng.normal(size=m)
+    small = [policy.pinv_solve(jnp.asarray(P), jnp.asarray(r)) for P in mats]
+    monkeypatch.setattr(policy, "SMALL_SOLVE", 0)
+    for P, (x, c) in zip(mats, small, strict=True):
+        x0, c0 = policy.pinv_solve(jnp.asarray(P), jnp.asarray(r))
+        np.testing.assert_allclose(x, x0, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(c, c0, rtol=1e-10, atol=1e-12)

@@ -113,6 +113,19 @@ def test_box_jet_equals_the_einsum_formulation(setup):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13)
 
 
+def test_member_values_equal_the_jet(setup):
+    """``members_values`` (the sphere-box family's own, over components) equals the values
+    and velocities of ``members_jet``, inside and outside the boxes."""
+    kin_jet, boxes, pairs, states, _ = setup
+    for fam in (boxes, pairs):
+        vals = jax.jit(fam.members_values)
+        full = jax.jit(lambda jet, fam=fam: fam.members_jet(jet, None)[:2])
+        for q, qd in states:
+            jet = kin_jet(q, qd, jnp.zeros(7))
+            for a, b in zip(vals(jet), full(jet), strict=True):
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13)
+
+
 def test_lanes_match_the_reductions():
     rng = np.random.default_rng(3)
     A = jnp.asarray(rng.normal(size=(5, 3, 3)))

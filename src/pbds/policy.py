@@ -101,19 +101,54 @@ def push(f: Map, jet: Jet) -> Jet:
     return f.jet(jet)
 
 
+SMALL_SOLVE = 3
+"""Up to this size m, :func:`pinv_solve` writes the Cholesky factor and its two triangular
+solves out entry by entry (a few fused loops) instead of LAPACK's factorisation and two
+triangular-solve kernels (Fig. 5a's 2x2 system, docs/BENCHMARKS.md); larger systems
+(an arm's 7x7) would become dozens of kernels that way."""
+
+
+def _small_cholesky_solve(P: Array, r: Array) -> tuple[Array, Array]:
+    """(P^-1 r, diag L) for P = L L^T of size m <= ``SMALL_SOLVE``, written out (NaN where P
+    is not positive definite, as ``jnp.linalg.cholesky``)."""
+    m = P.shape[0]
+    L: list[list[Any]] = [[None] * m for _ in range(m)]
+    inv = [None] * m
+    for j in range(m):
+        L[j][j] = jnp.sqrt(P[j, j] - sum(L[j][k] * L[j][k] for k in range(j)))
+        inv[j] = 1.0 / L[j][j]
+        for i in range(j + 1, m):
+            L[i][j] = (P[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) * inv[j]
+    y: list[Any] = [None] * m
+    for i in range(m):  # L y = r
+        y[i] = (r[i] - sum(L[i][k] * y[k] for k in range(i))) * inv[i]
+    x: list[Any] = [None] * m
+    for i in reversed(range(m)):  # L^T x = y
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, m))) * inv[i]
+    return jnp.stack(x), jnp.stack([L[j][j] for j in range(m)])
+
+
 def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
     """P^+ r for symmetric PSD P (eq. 7), and an estimate of lambda_min / lambda_max.
 
     The common, well-posed case is a Cholesky solve (3x cheaper than an eigendecomposition
-    here); rcond is then estimated as (min diag L / max diag L)^2. When P is singular or
-    nearly so, the eigendecomposition gives the pseudo-inverse and the exact rcond.
+    here; written out for m <= ``SMALL_SOLVE``); rcond is then estimated as (min diag L /
+    max diag L)^2. When P is singular or nearly so, the eigendecomposition gives the
+    pseudo-inverse and the exact rcond.
     """
-    L = jnp.linalg.cholesky(P)
-    d = jnp.diagonal(L)
+    if P.shape[0] <= SMALL_SOLVE:
+        x, d = _small_cholesky_solve(P, r)
+        finite = jnp.all(jnp.isfinite(d))
+    else:
+        L = jnp.linalg.cholesky(P)
+        d = jnp.diagonal(L)
+        finite = jnp.all(jnp.isfinite(L))
     dmax = jnp.max(d)
-    ok = jnp.all(jnp.isfinite(L)) & (jnp.min(d) > 1e-6 * dmax)
+    ok = finite & (jnp.min(d) > 1e-6 * dmax)
 
     def cholesky_branch(_):
+        if P.shape[0] <= SMALL_SOLVE:
+            return x, (jnp.min(d) / dmax) ** 2
         qdd = jax.scipy.linalg.cho_solve((L, True), r)
         return qdd, (jnp.min(d) / dmax) ** 2
 

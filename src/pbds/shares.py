@@ -176,8 +176,10 @@ def _gram(rows: Sequence[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
     # stored once (pbds.maps.lanes.materialise): fused into the (m, R) product below, the
     # weights' and targets' arithmetic was recomputed for each of the m rows of JT
     w, b = lanes.materialise((w, b))
-    wJT = JT * w
-    return wJT @ JT.T, wJT @ b
+    # one dot for both sums: J^T diag(w) [J | b] (two dots cost a kernel more)
+    JbT = jnp.concatenate([JT, b[None]], axis=0)  # (m + 1, R)
+    Pr = (JT * w) @ JbT.T
+    return Pr[:, :-1], Pr[:, -1]
 
 
 def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Array]:

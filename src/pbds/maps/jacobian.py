@@ -95,7 +95,7 @@ class Identity(Jacobian):
     n: int = static()
 
     def dense(self) -> Array:
-        return jnp.eye(self.n)
+        return np.eye(self.n)  # a NumPy constant: folded (jnp.eye is an iota kernel)
 
     def apply(self, v: Array) -> Array:
         return v

@@ -16,6 +16,7 @@ from pbds._validate import MAX_LENGTH, float_array, int_at_least, real_scalar
 from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import Euclidean, Manifold, Sphere
 from pbds.maps.base import Map, family_call
+from pbds.maps.jacobian import Dense, is_zero
 
 __all__ = [
     "DEFAULT_POINT_SMOOTHING",
@@ -387,6 +388,20 @@ class JointLimitDistances(Map):
 
     def __call__(self, x: Array) -> Array:
         return jnp.concatenate([x - self.lower, self.upper - x])[:, None]
+
+    def jet(self, jet: tuple) -> tuple:
+        """Closed form (the map is affine): (y, (u, -u), (k, -k), (J, -J)) per member; a
+        NumPy zero k (a Euclidean root's, ``pbds.maps.jacobian.is_zero``) stays one."""
+        x, u, k, J = jet
+        D = J.dense()
+        n = 2 * D.shape[0]
+        kk = np.zeros((n, 1)) if is_zero(k) else jnp.concatenate([k, -k])[:, None]
+        return (
+            self(x),
+            jnp.concatenate([u, -u])[:, None],
+            kk,
+            Dense(jnp.concatenate([D, -D])[:, None, :]),
+        )
 
 
 @pytree

@@ -14,13 +14,9 @@ children read that vector:
   (self-collision);
 - ``KinematicsLayout`` names the slices.
 
-Derivatives: ``ArmKinematics`` carries an analytic forward-mode rule (``jax.custom_jvp``):
-for a revolute chain the velocity of a point p fixed to link k is
-``sum_{j <= k} qd_j z_j x (p - o_j)`` and the rate of a unit axis a fixed to link k is
-``w_k x a`` with ``w_k = sum_{j <= k} qd_j z_j`` (z_j, o_j the world axis and origin of joint
-j). The rule is written with jnp ops, so nested ``jvp`` (the J-dot q-dot term of the policy)
-differentiates it again; it is much cheaper than forward-mode through the chain of 4x4
-products. It is checked against plain autodiff of the same FK in ``tests/test_mug_scene.py``.
+Derivatives: ``ArmKinematics.jet`` is the closed-form screw jet of
+:mod:`pbds.maps.arm_jacobian`; its ``__call__`` carries the same first-order rule as a
+``jax.custom_jvp`` (checked against plain autodiff of the FK in ``tests/test_mug_scene.py``).
 """
 
 from __future__ import annotations
@@ -182,10 +178,8 @@ class ArmKinematics(Map):
 
     def jet(self, jet: tuple) -> tuple:
         """Closed-form push of (q, qd, k, J): (y, J_f qd, J_f k + D^2 f(qd, qd), J_f J) by the
-        screw form of :mod:`pbds.maps.arm_jacobian`. The Jacobian is ``J.chain(J_f)``: the
-        :class:`~pbds.maps.arm_jacobian.ArmJacobian` itself at the root of a Euclidean robot
-        (J the identity), whose rows the sphere-distance families read without the dense
-        matrix; the dense product otherwise."""
+        screw form of :mod:`pbds.maps.arm_jacobian` (J_f k skipped for a NumPy zero k). The
+        Jacobian is ``J.chain(J_f)``: the ``ArmJacobian`` itself at a Euclidean root."""
         q, qd, k_in, J_in = jet
         out, J, origins = self._screw_form(q)
         u, kk = screw_jet(J, origins, qd)
@@ -212,12 +206,6 @@ class ArmKinematics(Map):
         return jnp.concatenate([centres.reshape(-1), p, z, y]), J, oj
 
 
-def _analytic_tangent(m: ArmKinematics, q: Array, qd: Array) -> tuple[Array, Array]:
-    """(FK(q), D FK(q) qd) in closed form (the screw form's J qd)."""
-    out, J, _ = m._screw_form(q)
-    return out, J.apply(qd)
-
-
 @jax.custom_jvp
 def _arm_fk(m: ArmKinematics, q: Array) -> Array:
     return m._fk(q)
@@ -225,9 +213,10 @@ def _arm_fk(m: ArmKinematics, q: Array) -> Array:
 
 @_arm_fk.defjvp
 def _arm_fk_jvp(primals: tuple[Any, Array], tangents: tuple[Any, Array]):
-    m, q = primals
-    _, qd = tangents
-    return _analytic_tangent(m, q, qd)
+    """(FK(q), D FK(q) qd) in closed form (the screw form's J qd)."""
+    (m, q), (_, qd) = primals, tangents
+    out, J, _ = m._screw_form(q)
+    return out, J.apply(qd)
 
 
 # -- distance families ---------------------------------------------------------------------
@@ -274,10 +263,8 @@ class MemberwiseFamily(LayoutFamily):
         return y[:, None], yd[:, None], kk[:, None], Dense(J[:, None, :])
 
     def members_values(self, jet: tuple) -> tuple[Array, Array]:
-        """(y, ydot) (K,) of every member at the parent's jet: the part of
-        :meth:`members_jet` the engine reads for all members (the weights, energies and
-        margins); the default drops the rest of ``members_jet`` (dead code for XLA). A family
-        may write it on its own, fused into fewer loops."""
+        """(y, ydot) (K,) of every member (what the engine reads of all members); by default
+        :meth:`members_jet`'s (the rest is dead code for XLA)."""
         y, yd, _, _ = self.members_jet(jet, None)
         return y, yd
 
@@ -291,8 +278,7 @@ class MemberwiseFamily(LayoutFamily):
 @pytree
 class LayoutMembers(MemberJet):
     """The member jet of a :class:`MemberwiseFamily` at its parent's jet ``parent``: k and J of
-    selected members by the family's ``members_jet`` on those members only (their spheres'
-    jets gathered, one screw product per row)."""
+    selected members by the family's ``members_jet`` on those members only."""
 
     family: MemberwiseFamily
     parent: tuple
@@ -393,33 +379,12 @@ class SphereBoxDistances(MemberwiseFamily):
         return y, yd, kk, jet[3].block_rows(idx, gw, c)
 
     def members_values(self, jet: tuple) -> tuple[Array, Array]:
-        """(y, ydot) of every member, the formulas of :meth:`members_jet` over the vector
-        components (one (K,) array each: no stacked (K, 3) intermediates, no face mask), so
-        that XLA fuses them into few loops; equal to ``members_jet``'s to rounding."""
-        # the spheres' centres and velocities component-major (3, K): contiguous per
-        # component, so that the loops below vectorise over the members
+        """(y, ydot) of every member by :func:`pbds.maps.lanes.box_distance_rates` (centres
+        and velocities gathered component-major (3, K))."""
         idx = self.sphere.array
         c, u = (t[self.layout.spheres].reshape(-1, 3).T[:, idx] for t in jet[:2])
-        R, h = self.rotation, self.half_extents
-        dc = [c[i] - self.centre[:, i] for i in range(3)]
-        p = [sum(dc[i] * R[:, i, j] for i in range(3)) for j in range(3)]  # R^T (c - centre)
-        pu = [sum(u[i] * R[:, i, j] for i in range(3)) for j in range(3)]
-        q = [jnp.abs(p[j]) - h[:, j] for j in range(3)]
-        qmax = jnp.maximum(jnp.maximum(q[0], q[1]), q[2])
-        outside = qmax > 0.0
-        sgu = [jnp.where(p[j] >= 0.0, pu[j], -pu[j]) for j in range(3)]  # sign(p) pu
-        inv = 1.0 / jnp.where(outside, qmax, 1.0)  # |m| as max m * |m / max m| (safe_norm)
-        s = [jnp.maximum(q[j], 0.0) * inv for j in range(3)]
-        ns = jnp.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
-        # inside: the nearest face's normal, the first largest q
-        f0 = (q[0] >= q[1]) & (q[0] >= q[2])
-        f1 = q[1] >= q[2]
-        yd_in = jnp.where(f0, sgu[0], jnp.where(f1, sgu[1], sgu[2]))
-        yd_out = (s[0] * sgu[0] + s[1] * sgu[1] + s[2] * sgu[2]) / jnp.where(outside, ns, 1.0)
-        y = jnp.where(outside, qmax * ns, qmax) - self.radius
-        # one (K, 2) array stored once: one loop for both (two would repeat the chain)
-        both = lanes.materialise(jnp.stack([y, jnp.where(outside, yd_out, yd_in)], -1))
-        return both[:, 0], both[:, 1]
+        d, dd = lanes.box_distance_rates(c, u, self.centre, self.rotation, self.half_extents)
+        return d - self.radius, dd
 
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):

@@ -532,7 +532,10 @@ def _checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
     finite, margin) in one vector: the state is projected onto M (and v onto its tangent
     space) before the policy runs."""
     M = policy.manifold
-    xp, vp, dist, res = project_state(M, x, v)
+    if M.is_euclidean:  # every x is on M, every v tangent (|x - x| would cost 3 kernels)
+        xp, vp, dist, res = x, v, jnp.zeros((), x.dtype), jnp.zeros((), x.dtype)
+    else:
+        xp, vp, dist, res = project_state(M, x, v)
     a, cond, margin = policy.embedding_acceleration_margin(xp, vp, chart, task_charts)
     # |.| <= MAX_VALUE is false for NaN and inf too: one comparison checks both
     finite_in = jnp.all(jnp.abs(x) <= MAX_VALUE) & jnp.all(jnp.abs(v) <= MAX_VALUE)

@@ -176,10 +176,8 @@ def _gram(rows: Sequence[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
     # stored once (pbds.maps.lanes.materialise): fused into the (m, R) product below, the
     # weights' and targets' arithmetic was recomputed for each of the m rows of JT
     w, b = lanes.materialise((w, b))
-    # one dot for both sums: J^T diag(w) [J | b] (two dots cost a kernel more)
-    JbT = jnp.concatenate([JT, b[None]], axis=0)  # (m + 1, R)
-    Pr = (JT * w) @ JbT.T
-    return Pr[:, :-1], Pr[:, -1]
+    wJT = JT * w
+    return wJT @ JT.T, wJT @ b
 
 
 def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Array]:
@@ -191,9 +189,7 @@ def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Arra
     few = [x for x in rows if not (x.size > active_rows and x.members.on_demand)]
     if not many:
         return _gram([x.full() for x in few])
-    # counted in float64 (exact below 2^53): an integer sum is a tree of reduce-window
-    # kernels on XLA's CPU backend, two more kernels per family
-    counts = jnp.stack([jnp.sum(jnp.where(x.live(), 1.0, 0.0)) for x in many])
+    counts = jnp.stack([jnp.sum(x.live()) for x in many])
     case = jnp.where(jnp.all(counts == 0), 0, jnp.where(jnp.all(counts <= active_rows), 1, 2))
 
     def none(ops):

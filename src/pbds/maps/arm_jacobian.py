@@ -28,7 +28,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds._pytree import FrozenIndex, pytree, static
-from pbds.maps import lanes
 from pbds.maps.jacobian import Jacobian, static_take
 
 __all__ = ["ArmJacobian", "screw_jet"]
@@ -83,7 +82,7 @@ class ArmJacobian(Jacobian):
         instead of an XLA dot call (same-run A/B, one CPU: mug call 128 -> 104 us, 1024-state
         batch 56 -> 52 ms)."""
         screw = jnp.concatenate([self.Z, self.M], axis=-1)  # (J, 6)
-        wrench = jnp.concatenate([lanes.cross(P, g), g], axis=-1)  # (K, 6)
+        wrench = jnp.concatenate([jnp.cross(P, g), g], axis=-1)  # (K, 6)
         return jnp.sum(wrench[:, None, :] * screw[None, :, :], axis=-1)
 
     def twists(self, rates: Array) -> tuple[Array, Array]:
@@ -95,7 +94,7 @@ class ArmJacobian(Jacobian):
         """(Pdot (S + 1, 3), adot (2, 3)) of the points and the frame axes for link twists
         (w, v): ``w_k x P + v_k`` and ``w_k x a``."""
         pl = np.asarray(self.link.array)
-        return lanes.cross(w[pl], self.points) + v[pl], lanes.cross(w[pl[-1]][None], self.axes)
+        return jnp.cross(w[pl], self.points) + v[pl], jnp.cross(w[pl[-1]][None], self.axes)
 
     def apply(self, rates: Array) -> Array:
         """(3 S + 9,) J @ rates for joint rates (J,): the points' and axes' velocities."""
@@ -106,9 +105,9 @@ class ArmJacobian(Jacobian):
         """(3 S + 9, J) the ordinary Jacobian."""
         n = self.points.shape[0]
         mask = self.masks(np.arange(n))  # (S + 1, J)
-        Jp = lanes.cross(self.Z[None], self.points[:, None, :]) + self.M[None]  # (S+1, J, 3)
+        Jp = jnp.cross(self.Z[None], self.points[:, None, :]) + self.M[None]  # (S+1, J, 3)
         Jp = Jp * mask[..., None]
-        Ja = lanes.cross(self.Z[None], self.axes[:, None, :]) * mask[-1][None, :, None]
+        Ja = jnp.cross(self.Z[None], self.axes[:, None, :]) * mask[-1][None, :, None]
         return jnp.concatenate(
             [
                 jnp.swapaxes(Jp, 1, 2).reshape(-1, self.num_joints),
@@ -136,18 +135,26 @@ def screw_jet(J: ArmJacobian, O: Array, qd: Array) -> tuple[Array, Array]:
     pl = np.asarray(J.link.array)
     twist = _prefix_sums(jnp.concatenate([J.Z, J.M], -1) * qd[:, None])  # (J + 1, 6): w, v
     w, v = twist[:-1, :3], twist[:-1, 3:]
-    z_dot = lanes.cross(w, J.Z)
-    o_dot = lanes.cross(w, O) + v
-    m_dot = lanes.cross(o_dot, J.Z) + lanes.cross(O, z_dot)
+    z_dot = _cross(w, J.Z)
+    o_dot = _cross(w, O) + v
+    m_dot = _cross(o_dot, J.Z) + _cross(O, z_dot)
     rates = _prefix_sums(jnp.concatenate([z_dot, m_dot], -1) * qd[:, None])  # alpha, a
     links = jnp.concatenate([twist, rates], -1)  # (J + 1, 12)
     at = links[pl]  # (S + 1, 12): the twist and its rate of each point's link
     wp, vp, alp, acp = at[:, 0:3], at[:, 3:6], at[:, 6:9], at[:, 9:12]
-    p_dot = lanes.cross(wp, J.points) + vp
-    p_acc = lanes.cross(alp, J.points) + lanes.cross(wp, p_dot) + acp
+    p_dot = _cross(wp, J.points) + vp
+    p_acc = _cross(alp, J.points) + _cross(wp, p_dot) + acp
     wf, af = links[pl[-1], 0:3][None], links[pl[-1], 6:9][None]
-    a_dot = lanes.cross(wf, J.axes)
-    a_acc = lanes.cross(af, J.axes) + lanes.cross(wf, a_dot)
+    a_dot = _cross(wf, J.axes)
+    a_acc = _cross(af, J.axes) + _cross(wf, a_dot)
     u = jnp.concatenate([p_dot.reshape(-1), a_dot.reshape(-1)])
     k = jnp.concatenate([p_acc.reshape(-1), a_acc.reshape(-1)])
     return u, k
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """``a x b`` over the last axis (3,), written over components (``jnp.cross`` slices and
+    concatenates in a nested jit)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)

@@ -24,7 +24,7 @@ import functools
 import jax
 import jax.numpy as jnp
 
-__all__ = ["box_distance_rates", "cross", "dot", "materialise", "matvec", "max_last", "rmatvec"]
+__all__ = ["box_distance_rates", "dot", "materialise", "matvec", "max_last", "rmatvec"]
 
 Array = jax.Array
 
@@ -32,14 +32,6 @@ Array = jax.Array
 def dot(a: Array, b: Array) -> Array:
     """``sum_i a[..., i] b[..., i]`` (..., n) x (..., n) -> (...), unrolled."""
     return functools.reduce(jnp.add, [a[..., i] * b[..., i] for i in range(a.shape[-1])])
-
-
-def cross(a: Array, b: Array) -> Array:
-    """``a x b`` over the last axis (3,), unrolled (``jnp.cross`` slices and concatenates in
-    a nested jit of its own)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
 def max_last(a: Array) -> Array:

@@ -154,20 +154,20 @@ class ArmKinematics(Map):
     def _links(self, q: Array) -> Array:
         return self.robot.link_poses(q)
 
-    def _points(self, T: Array) -> tuple[Array, Array, Array]:
-        """(points (S + 1, 3): the sphere centres and the frame origin, in one gather and
-        product; the frame's z and y axes (3,) each: R times the columns 2 and 1 of T_lf)."""
+    def _points(self, T: Array) -> tuple[Array, Array, Array, Array]:
         link, c_local, T_lf, f_link = self._constants()
-        Tp = T[np.concatenate([link, [f_link]])]
-        local = np.concatenate([c_local, T_lf[None, :3, 3]])
-        points = lanes.matvec(Tp[:, :3, :3], jnp.asarray(local)) + Tp[:, :3, 3]
-        R = T[f_link, :3, :3]
+        Ts = T[link]
+        centres = lanes.matvec(Ts[:, :3, :3], jnp.asarray(c_local)) + Ts[:, :3, 3]
+        Tf = T[f_link]
+        R = Tf[:3, :3]
+        p = lanes.matvec(R, jnp.asarray(T_lf[:3, 3])) + Tf[:3, 3]
+        # the frame's z and y axes: R times the columns 2 and 1 of T_lf
         z, y = (lanes.matvec(R, jnp.asarray(T_lf[:3, i])) for i in (2, 1))
-        return points, z, y
+        return centres, p, z, y
 
     def _fk(self, q: Array) -> Array:
-        points, z, y = self._points(self._links(q))
-        return jnp.concatenate([points.reshape(-1), z, y])
+        centres, p, z, y = self._points(self._links(q))
+        return jnp.concatenate([centres.reshape(-1), p, z, y])
 
     def __call__(self, x: Array) -> Array:
         if x.shape != (self.domain_dim,):
@@ -189,7 +189,7 @@ class ArmKinematics(Map):
         """(FK(q) flat, its Jacobian in screw form, the world joint origins (J, 3))."""
         link, _, _, f_link = self._constants()
         T = self._links(q)  # (L, 4, 4): link k is moved by joints 0..k-1
-        points, z, y = self._points(T)
+        centres, p, z, y = self._points(T)
         axes_local = np.asarray(self.robot.joint_axis, dtype=np.float64)  # in joint frames
         # Joint j rotates link j + 1 about its axis; the joint frame of a revolute joint is the
         # child link frame up to the rotation about the axis itself (which leaves it fixed).
@@ -198,12 +198,12 @@ class ArmKinematics(Map):
         oj = Tc[:, :3, 3]  # (J, 3) world origins
         J = ArmJacobian(
             zj,
-            lanes.cross(oj, zj),
-            points,
+            jnp.cross(oj, zj),
+            jnp.concatenate([centres, p[None]]),
             jnp.stack([z, y]),
             FrozenIndex(np.concatenate([link, [f_link]])),
         )
-        return jnp.concatenate([points.reshape(-1), z, y]), J, oj
+        return jnp.concatenate([centres.reshape(-1), p, z, y]), J, oj
 
 
 @jax.custom_jvp

@@ -19,7 +19,7 @@ equal the flat policy, in which every task's map is composed down to the root.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import jax
@@ -48,6 +48,8 @@ from pbds.compile import (
     SEQUENTIAL_SCHEDULE,
     compile_options,
     jit,
+    pack,
+    unpack,
 )
 from pbds.errors import (
     ConstraintViolationError,
@@ -99,19 +101,54 @@ def push(f: Map, jet: Jet) -> Jet:
     return f.jet(jet)
 
 
+SMALL_SOLVE = 3
+"""Up to this size m, :func:`pinv_solve` writes the Cholesky factor and its two triangular
+solves out entry by entry (a few fused loops) instead of LAPACK's factorisation and two
+triangular-solve kernels (Fig. 5a's 2x2 system, docs/BENCHMARKS.md); larger systems
+(an arm's 7x7) would become dozens of kernels that way."""
+
+
+def _small_cholesky_solve(P: Array, r: Array) -> tuple[Array, Array]:
+    """(P^-1 r, diag L) for P = L L^T of size m <= ``SMALL_SOLVE``, written out (NaN where P
+    is not positive definite, as ``jnp.linalg.cholesky``)."""
+    m = P.shape[0]
+    L: list[list[Any]] = [[None] * m for _ in range(m)]
+    inv = [None] * m
+    for j in range(m):
+        L[j][j] = jnp.sqrt(P[j, j] - sum(L[j][k] * L[j][k] for k in range(j)))
+        inv[j] = 1.0 / L[j][j]
+        for i in range(j + 1, m):
+            L[i][j] = (P[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) * inv[j]
+    y: list[Any] = [None] * m
+    for i in range(m):  # L y = r
+        y[i] = (r[i] - sum(L[i][k] * y[k] for k in range(i))) * inv[i]
+    x: list[Any] = [None] * m
+    for i in reversed(range(m)):  # L^T x = y
+        x[i] = (y[i] - sum(L[k][i] * x[k] for k in range(i + 1, m))) * inv[i]
+    return jnp.stack(x), jnp.stack([L[j][j] for j in range(m)])
+
+
 def pinv_solve(P: Array, r: Array, rcond: float = 1e-12) -> tuple[Array, Array]:
     """P^+ r for symmetric PSD P (eq. 7), and an estimate of lambda_min / lambda_max.
 
     The common, well-posed case is a Cholesky solve (3x cheaper than an eigendecomposition
-    here); rcond is then estimated as (min diag L / max diag L)^2. When P is singular or
-    nearly so, the eigendecomposition gives the pseudo-inverse and the exact rcond.
+    here; written out for m <= ``SMALL_SOLVE``); rcond is then estimated as (min diag L /
+    max diag L)^2. When P is singular or nearly so, the eigendecomposition gives the
+    pseudo-inverse and the exact rcond.
     """
-    L = jnp.linalg.cholesky(P)
-    d = jnp.diagonal(L)
+    if P.shape[0] <= SMALL_SOLVE:
+        x, d = _small_cholesky_solve(P, r)
+        finite = jnp.all(jnp.isfinite(d))
+    else:
+        L = jnp.linalg.cholesky(P)
+        d = jnp.diagonal(L)
+        finite = jnp.all(jnp.isfinite(L))
     dmax = jnp.max(d)
-    ok = jnp.all(jnp.isfinite(L)) & (jnp.min(d) > 1e-6 * dmax)
+    ok = finite & (jnp.min(d) > 1e-6 * dmax)
 
     def cholesky_branch(_):
+        if P.shape[0] <= SMALL_SOLVE:
+            return x, (jnp.min(d) / dmax) ** 2
         qdd = jax.scipy.linalg.cho_solve((L, True), r)
         return qdd, (jnp.min(d) / dmax) ** 2
 
@@ -145,8 +182,8 @@ class PolicyBase:
         ``chart``: the identity Jacobian for a Euclidean robot (never multiplied), the
         chart parametrisation's otherwise."""
         m = self.manifold.dim
-        if self.manifold.is_euclidean:
-            return q, qd, jnp.zeros_like(q), Identity(m)
+        if self.manifold.is_euclidean:  # k = 0 as a NumPy constant (maps.jacobian.is_zero)
+            return q, qd, np.zeros(q.shape, q.dtype), Identity(m)
         jet = (q, qd, jnp.zeros_like(q), jnp.eye(m, dtype=q.dtype))
         y, u, k, J = push_jet(lambda p: self.manifold.chart_to_embedding(chart, p), jet)
         return y, u, k, Dense(J)
@@ -203,15 +240,18 @@ class PolicyBase:
         x, v = as_arrays(M, x, v)
         c = None if chart is None else M.chart_index(chart_choice(chart))
         tc = task_chart_choice(task_charts)
-        out = np.asarray(self._checked_call(c, tc)(x, v))
+        out = np.asarray(self._checked_call(c, tc)(np.concatenate((x, v))))
         d = M.embed_dim
         cond, dist, res, finite_in, finite_out, margin = out[d:].tolist()
+        a = out[:d]
+        if finite_in and finite_out and dist <= MANIFOLD_TOL and res <= MANIFOLD_TOL:
+            if margin > CONTACT_DISTANCE and cond > self.rcond:  # every check passed
+                return a
         if not finite_in:
             raise checks.bad_state(x, v)
         check_on_manifold(M, x, v, dist, res)
         if margin <= CONTACT_DISTANCE:
             raise ConstraintViolationError(self.constraint_cause(x, margin))
-        a = out[:d]
         if not finite_out:
             raise checks.bad_result(self, x, a, cond)
         if not cond > self.rcond:
@@ -222,14 +262,16 @@ class PolicyBase:
         return a
 
     def _checked_call(self, chart: Any, task_charts: Any, chunk: int = 0) -> Any:
-        """``(x, v) -> (a, rcond, distance, tangent error, flags)`` compiled for this
-        policy's structure (one program per tree structure, charts and NumPy leaves, shared
-        by every policy of that structure: new JAX-array goals, gains or obstacles do not
-        recompile; NumPy leaves, such as barrier exponents, are compile-time constants that
-        fold, as in :meth:`jit`); ``chunk`` > 0: the batched form over chunks of that many
-        states. The JAX leaves are bound once per policy object and passed as a flat list
-        (passing the policy itself would flatten its tree in Python at every call: measured
-        65 us on Fig. 5a)."""
+        """``xv -> (a, rcond, distance, tangent error, flags, margin)`` for
+        ``xv = (x, v)`` concatenated (one input array), compiled for this policy's structure
+        (one program per tree structure, charts and NumPy leaves, shared by every policy of
+        that structure: new JAX-array goals, gains or obstacles do not recompile; NumPy
+        leaves, such as barrier exponents, are compile-time constants that fold, as in
+        :meth:`jit`); ``chunk`` > 0: the batched form over chunks of that many states, xv
+        (B, 2 d). The JAX leaves are packed once per policy object into one flat buffer per
+        dtype (:func:`pbds.compile.pack`) and bound to the program: passing the policy
+        itself would flatten its tree in Python at every call (measured 65 us on Fig. 5a),
+        and every argument of a compiled call costs its dispatch."""
         cache = self.__dict__.setdefault("_checked_calls", {})
         key = (chart, task_charts, chunk)
         if key not in cache:
@@ -240,12 +282,14 @@ class PolicyBase:
                 if isinstance(leaf, np.ndarray)
             )
             fixed = {c[0] for c in const}
-            dyn = [jnp.asarray(leaf) for i, leaf in enumerate(leaves) if i not in fixed]
-            program = _checked_program(treedef, const, chart is not None, task_charts, chunk)
+            buffers, layout = pack([leaf for i, leaf in enumerate(leaves) if i not in fixed])
+            program = _checked_program(
+                treedef, const, layout, chart is not None, task_charts, chunk
+            )
             # a forced robot chart is an argument of the program, not a constant: one
             # program serves every chart (the charts' formulas take a traced index)
             index = jnp.asarray(0 if chart is None else chart, jnp.int32)
-            cache[key] = functools.partial(program, dyn, index)
+            cache[key] = functools.partial(program.top(), buffers, index)
         return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
@@ -286,7 +330,8 @@ class PolicyBase:
             raise DomainError(f"chunk must be an integer >= 1, got {chunk!r}")
         fn = self._checked_call(None, None, int(chunk))
         n = realtime.usable_cpus() if workers is None else int_at_least(workers, "workers", 1)
-        out = np.asarray(batch.on_threads(fn, (X, V), n, min_states=chunk))
+        XV = np.concatenate((X, V), axis=1)
+        out = np.asarray(batch.on_threads(fn, (XV,), n, min_states=chunk))
         cond, dist, res, finite_in, finite_out, margin = out[:, d:].T
         bad = (finite_in != 1.0) | ~(dist <= MANIFOLD_TOL) | ~(res <= MANIFOLD_TOL)
         bad |= (finite_out != 1.0) | ~(cond > self.rcond) | (margin <= CONTACT_DISTANCE)
@@ -455,37 +500,42 @@ def TaskTree(manifold: Manifold, children: Sequence[Any], rcond: float = 1e-10) 
 
 @functools.lru_cache(maxsize=64)
 def _checked_program(
-    treedef: Any, const: tuple, forced: bool, task_charts: Any, chunk: int
-) -> Callable[..., Any]:
-    """The compiled validated call of every policy with this tree structure and these
-    constant (NumPy) leaves ``const`` ((index, dtype, shape, bytes) each):
-    ``(JAX leaves, robot chart index, x, v) -> packed result`` (see
-    ``PolicyBase._checked_call``; the index is read only when ``forced``)."""
+    treedef: Any, const: tuple, layout: tuple, forced: bool, task_charts: Any, chunk: int
+) -> Any:
+    """The compiled validated call of every policy with this tree structure, these
+    constant (NumPy) leaves ``const`` ((index, dtype, shape, bytes) each) and JAX leaves
+    packed as ``layout`` (:func:`pbds.compile.pack`): ``(buffers, robot chart index, xv) ->
+    packed result`` (see ``PolicyBase._checked_call``; the index is read only when
+    ``forced``)."""
     fixed = {i: np.frombuffer(b, dtype=d).reshape(shape) for i, d, shape, b in const}
 
-    def one(leaves: list[Array], index: Array, x: Array, v: Array) -> Array:
-        it = iter(leaves)
+    def one(buffers: tuple[Array, ...], index: Array, xv: Array) -> Array:
+        it = iter(unpack(buffers, layout))
         full = [fixed[i] if i in fixed else next(it) for i in range(treedef.num_leaves)]
         policy = jax.tree.unflatten(treedef, full)
         chart = index if forced else None
-        return _checked_acceleration(policy, x, v, chart, task_charts)
+        d = xv.shape[-1] // 2
+        return _checked_acceleration(policy, xv[:d], xv[d:], chart, task_charts)
 
     if chunk == 0:
         return jit(one)
     from pbds import batch
 
-    def many(leaves: list[Array], index: Array, X: Array, V: Array) -> Array:
-        return batch.chunked(lambda x, v: one(leaves, index, x, v), chunk)(X, V)
+    def many(buffers: tuple[Array, ...], index: Array, XV: Array) -> Array:
+        return batch.chunked(lambda xv: one(buffers, index, xv), chunk)(XV)
 
     return jit(many, options=BATCHED_COMPILE_OPTIONS)
 
 
 def _checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
     """(a, rcond, distance of x from M, relative tangent error of v, inputs finite, outputs
-    finite) in one vector: the state is projected onto M (and v onto its tangent space)
-    before the policy runs."""
+    finite, margin) in one vector: the state is projected onto M (and v onto its tangent
+    space) before the policy runs."""
     M = policy.manifold
-    xp, vp, dist, res = project_state(M, x, v)
+    if M.is_euclidean:  # every x is on M, every v tangent (|x - x| would cost 3 kernels)
+        xp, vp, dist, res = x, v, jnp.zeros((), x.dtype), jnp.zeros((), x.dtype)
+    else:
+        xp, vp, dist, res = project_state(M, x, v)
     a, cond, margin = policy.embedding_acceleration_margin(xp, vp, chart, task_charts)
     # |.| <= MAX_VALUE is false for NaN and inf too: one comparison checks both
     finite_in = jnp.all(jnp.abs(x) <= MAX_VALUE) & jnp.all(jnp.abs(v) <= MAX_VALUE)

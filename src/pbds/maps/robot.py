@@ -14,13 +14,9 @@ children read that vector:
   (self-collision);
 - ``KinematicsLayout`` names the slices.
 
-Derivatives: ``ArmKinematics`` carries an analytic forward-mode rule (``jax.custom_jvp``):
-for a revolute chain the velocity of a point p fixed to link k is
-``sum_{j <= k} qd_j z_j x (p - o_j)`` and the rate of a unit axis a fixed to link k is
-``w_k x a`` with ``w_k = sum_{j <= k} qd_j z_j`` (z_j, o_j the world axis and origin of joint
-j). The rule is written with jnp ops, so nested ``jvp`` (the J-dot q-dot term of the policy)
-differentiates it again; it is much cheaper than forward-mode through the chain of 4x4
-products. It is checked against plain autodiff of the same FK in ``tests/test_mug_scene.py``.
+Derivatives: ``ArmKinematics.jet`` is the closed-form screw jet of
+:mod:`pbds.maps.arm_jacobian`; its ``__call__`` carries the same first-order rule as a
+``jax.custom_jvp`` (checked against plain autodiff of the FK in ``tests/test_mug_scene.py``).
 """
 
 from __future__ import annotations
@@ -39,7 +35,7 @@ from pbds.manifolds import Euclidean, Manifold
 from pbds.maps import lanes
 from pbds.maps.arm_jacobian import ArmJacobian, screw_jet
 from pbds.maps.base import Map, MemberJet, as_array
-from pbds.maps.jacobian import Dense
+from pbds.maps.jacobian import Dense, is_zero
 
 __all__ = [
     "ArmKinematics",
@@ -182,14 +178,12 @@ class ArmKinematics(Map):
 
     def jet(self, jet: tuple) -> tuple:
         """Closed-form push of (q, qd, k, J): (y, J_f qd, J_f k + D^2 f(qd, qd), J_f J) by the
-        screw form of :mod:`pbds.maps.arm_jacobian`. The Jacobian is ``J.chain(J_f)``: the
-        :class:`~pbds.maps.arm_jacobian.ArmJacobian` itself at the root of a Euclidean robot
-        (J the identity), whose rows the sphere-distance families read without the dense
-        matrix; the dense product otherwise."""
+        screw form of :mod:`pbds.maps.arm_jacobian` (J_f k skipped for a NumPy zero k). The
+        Jacobian is ``J.chain(J_f)``: the ``ArmJacobian`` itself at a Euclidean root."""
         q, qd, k_in, J_in = jet
         out, J, origins = self._screw_form(q)
         u, kk = screw_jet(J, origins, qd)
-        return out, u, kk + J.apply(k_in), J_in.chain(J)
+        return out, u, kk if is_zero(k_in) else kk + J.apply(k_in), J_in.chain(J)
 
     def _screw_form(self, q: Array) -> tuple[Array, ArmJacobian, Array]:
         """(FK(q) flat, its Jacobian in screw form, the world joint origins (J, 3))."""
@@ -212,12 +206,6 @@ class ArmKinematics(Map):
         return jnp.concatenate([centres.reshape(-1), p, z, y]), J, oj
 
 
-def _analytic_tangent(m: ArmKinematics, q: Array, qd: Array) -> tuple[Array, Array]:
-    """(FK(q), D FK(q) qd) in closed form (the screw form's J qd)."""
-    out, J, _ = m._screw_form(q)
-    return out, J.apply(qd)
-
-
 @jax.custom_jvp
 def _arm_fk(m: ArmKinematics, q: Array) -> Array:
     return m._fk(q)
@@ -225,9 +213,10 @@ def _arm_fk(m: ArmKinematics, q: Array) -> Array:
 
 @_arm_fk.defjvp
 def _arm_fk_jvp(primals: tuple[Any, Array], tangents: tuple[Any, Array]):
-    m, q = primals
-    _, qd = tangents
-    return _analytic_tangent(m, q, qd)
+    """(FK(q), D FK(q) qd) in closed form (the screw form's J qd)."""
+    (m, q), (_, qd) = primals, tangents
+    out, J, _ = m._screw_form(q)
+    return out, J.apply(qd)
 
 
 # -- distance families ---------------------------------------------------------------------
@@ -273,18 +262,23 @@ class MemberwiseFamily(LayoutFamily):
         y, yd, kk, J = self.members_jet(jet, None)
         return y[:, None], yd[:, None], kk[:, None], Dense(J[:, None, :])
 
-    def member_jet(self, jet: tuple) -> MemberJet:
-        """Values and velocities of every member now (the rest of the formulas is dead code
-        there, removed by XLA); k and the Jacobian rows per member on demand."""
+    def members_values(self, jet: tuple) -> tuple[Array, Array]:
+        """(y, ydot) (K,) of every member (what the engine reads of all members); by default
+        :meth:`members_jet`'s (the rest is dead code for XLA)."""
         y, yd, _, _ = self.members_jet(jet, None)
+        return y, yd
+
+    def member_jet(self, jet: tuple) -> MemberJet:
+        """Values and velocities of every member now (:meth:`members_values`); k and the
+        Jacobian rows per member on demand."""
+        y, yd = self.members_values(jet)
         return LayoutMembers(self, jet, y[:, None], yd[:, None])
 
 
 @pytree
 class LayoutMembers(MemberJet):
     """The member jet of a :class:`MemberwiseFamily` at its parent's jet ``parent``: k and J of
-    selected members by the family's ``members_jet`` on those members only (their spheres'
-    jets gathered, one screw product per row)."""
+    selected members by the family's ``members_jet`` on those members only."""
 
     family: MemberwiseFamily
     parent: tuple
@@ -383,6 +377,14 @@ class SphereBoxDistances(MemberwiseFamily):
         kk = lanes.dot(g, pk) + curv
         y, yd, kk, gw = lanes.materialise((d - radius, yd, kk, lanes.matvec(R, g)))
         return y, yd, kk, jet[3].block_rows(idx, gw, c)
+
+    def members_values(self, jet: tuple) -> tuple[Array, Array]:
+        """(y, ydot) of every member by :func:`pbds.maps.lanes.box_distance_rates` (centres
+        and velocities gathered component-major (3, K))."""
+        idx = self.sphere.array
+        c, u = (t[self.layout.spheres].reshape(-1, 3).T[:, idx] for t in jet[:2])
+        d, dd = lanes.box_distance_rates(c, u, self.centre, self.rotation, self.half_extents)
+        return d - self.radius, dd
 
 
 def cup_distance_normal(x: Array, base: Array, axis: Array, radius: Array, height: Array):

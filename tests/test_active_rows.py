@@ -208,6 +208,8 @@ def test_user_family_rows(n_on, on_demand):
     sel = _circle_policy(n_on, Q2, QD2, on_demand)
     assert _live_counts(sel, Q2, QD2) == [n_on]
     _assert_same(_terms(sel, Q2, QD2), _terms(replace(sel, active_rows=FULL), Q2, QD2))
+    # active_rows=None: no selection at all, the same sums
+    _assert_same(_terms(sel, Q2, QD2), _terms(replace(sel, active_rows=None), Q2, QD2))
 
 
 @pytest.mark.parametrize(
@@ -245,3 +247,4 @@ def test_active_rows_must_be_a_positive_integer():
     R2 = manifolds.Euclidean(2)
     with pytest.raises(pbds.DomainError, match="active_rows"):
         pbds.Policy(R2, [tasks.Damping(maps.Identity(R2))], active_rows=0)
+    assert pbds.Policy(R2, [tasks.Damping(maps.Identity(R2))], active_rows=None).active_rows is None

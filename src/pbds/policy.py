@@ -364,20 +364,21 @@ class Policy(PolicyBase):
     :class:`Share`; diagonal-weight shares are stacked into one Gram product
     (:func:`sum_shares`), in which a family's rows are formed only for its members of
     non-zero weight while at most ``active_rows`` of them are (every row otherwise; the same
-    result either way, :mod:`pbds.shares`).
+    result either way, :mod:`pbds.shares`). ``active_rows=None`` forms every row always (no
+    selection: faster where families are small or often live, e.g. the mug scene).
     """
 
     manifold: Manifold = static()
     children: tuple[Any, ...]
     rcond: float = static(default=1e-10)
-    active_rows: int = static(default=ACTIVE_ROWS)
+    active_rows: int | None = static(default=ACTIVE_ROWS)
 
     def __init__(
         self,
         manifold: Manifold,
         tasks: Sequence[Any],
         rcond: float = 1e-10,
-        active_rows: int = ACTIVE_ROWS,
+        active_rows: int | None = ACTIVE_ROWS,
     ) -> None:
         if not isinstance(manifold, Manifold):
             raise DomainError(f"Policy needs a Manifold, got {type(manifold).__name__}")
@@ -393,7 +394,8 @@ class Policy(PolicyBase):
         object.__setattr__(self, "manifold", manifold)
         object.__setattr__(self, "children", children)
         object.__setattr__(self, "rcond", rc)
-        object.__setattr__(self, "active_rows", int_at_least(active_rows, "active_rows", 1))
+        rows = None if active_rows is None else int_at_least(active_rows, "active_rows", 1)
+        object.__setattr__(self, "active_rows", rows)
 
     @property
     def tasks(self) -> list[Task]:

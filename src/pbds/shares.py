@@ -180,11 +180,14 @@ def _gram(rows: Sequence[tuple[Array, Array, Array]]) -> tuple[Array, Array]:
     return wJT @ JT.T, wJT @ b
 
 
-def _row_sums(rows: Sequence[MemberRows], active_rows: int) -> tuple[Array, Array]:
+def _row_sums(rows: Sequence[MemberRows], active_rows: int | None) -> tuple[Array, Array]:
     """(P, r) of the stacked rows. Families of more than ``active_rows`` members whose rows
     are formed on demand (``MemberJet.on_demand``) add nothing while none of their members
     is live, the rows of their live members while each has at most ``active_rows``, and
-    every row otherwise (:func:`chunk_switch` over the three)."""
+    every row otherwise (:func:`chunk_switch` over the three); ``active_rows`` None: every
+    row always."""
+    if active_rows is None:
+        return _gram([x.full() for x in rows])
     many = [x for x in rows if x.size > active_rows and x.members.on_demand]
     few = [x for x in rows if not (x.size > active_rows and x.members.on_demand)]
     if not many:
@@ -257,7 +260,7 @@ def chunk_switch(index: Array, branches: Sequence[Callable], operands: Any) -> A
 
 
 def sum_shares(
-    shares: Sequence[Share], m: int, active_rows: int = ACTIVE_ROWS
+    shares: Sequence[Share], m: int, active_rows: int | None = ACTIVE_ROWS
 ) -> tuple[Array, Array, Array, Array]:
     """(P, r, V, log_barrier): the sums of eq. 7 over the shares (the rows stacked into one
     Gram product, each family's formed for its live members only while at most

@@ -530,7 +530,10 @@ def build_policy(
         root.insert(
             1, tasks.Attractor(maps.Identity(Euclidean(n)), potential=posture, name="posture")
         )
-    policy = Policy(Euclidean(n), root)
+    # every row formed, no row selection (pbds.shares): the mug's families are small or
+    # live near the grasp, and selection cost the scenario-5 replay 1.30x with the hardware
+    # limits off and 1.04x with them on (same-run lock-step A/B, one CPU, 2026-12-17)
+    policy = Policy(Euclidean(n), root, active_rows=None)
     info = {
         "box_pairs": len(pairs),
         "box_pairs_unpruned": int(len(moving) * len(boxes)),
@@ -592,4 +595,4 @@ def flatten_policy(policy: Policy) -> Policy:
                 flat.append(c if inner is None else replace(c, map=maps.compose(c.map, inner)))
 
     visit(policy.children, None)
-    return Policy(policy.manifold, flat, policy.rcond)
+    return Policy(policy.manifold, flat, policy.rcond, policy.active_rows)

@@ -83,3 +83,35 @@ def pbds_cli(monkeypatch):
         return CLIResult(code, out.getvalue(), err.getvalue())
 
     return run
+
+
+# The longest test files first (measured per file, `--durations=0`, 2026-12-17): `make test`
+# hands whole files to its two workers (`--dist loadfile`, so a file's compiled fixtures are
+# shared), in collection order. In alphabetical order several of the longest files came last,
+# and one worker ran them alone at the end (about 4 of the 10 minutes). Order within a file
+# is kept.
+_LONGEST_FIRST = (
+    "test_mug_scene.py",
+    "test_docs.py",
+    "test_engine.py",
+    "test_examples.py",
+    "test_invariance.py",
+    "test_demos.py",
+    "test_reach.py",
+    "test_sim.py",
+    "test_safe_rollout.py",
+    "test_rollout_reliability.py",
+    "test_arm_jacobian.py",
+    "test_tangent.py",
+    "test_plan.py",
+    "test_integrate.py",
+    "test_web.py",
+    "test_minima.py",
+    "test_derivatives.py",
+    "test_retrace.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

@@ -27,8 +27,13 @@ EXPECTED = {
 @pytest.mark.parametrize(
     "name",
     # the consistency demo's figures are computed in tests/test_baselines.py too (and its
-    # paper mode in tests/test_paper_mode.py): its CLI run is behind -m slow, for the budget
-    [pytest.param(n, marks=pytest.mark.slow) if n == "consistency" else n for n in EXPECTED],
+    # paper mode in tests/test_paper_mode.py), the sphere demo's policy in tests/test_fig5.py
+    # and tests/test_examples.py: their CLI runs (the sphere's 25-40 s) are behind -m slow,
+    # for the budget
+    [
+        pytest.param(n, marks=pytest.mark.slow) if n in ("consistency", "sphere") else n
+        for n in EXPECTED
+    ],
 )
 def test_demo_writes_and_reports(name, tmp_path, capsys):
     assert main(["--no-progress", "demo", name, "--out", str(tmp_path)]) == 0

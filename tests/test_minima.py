@@ -80,6 +80,7 @@ def test_padding_does_not_change_the_policy():
         np.testing.assert_allclose(a1, a8, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.slow  # 20 s, compile-bound (every method on every trap); the 10-minute budget
 def test_benchmark_small(tmp_path):
     res = minima.run(n_scenes=1, seed=0, out_dir=tmp_path)  # 200 scenes: -m slow
     table = minima.format_table(res)
@@ -95,7 +96,7 @@ def test_benchmark_small(tmp_path):
     assert (tmp_path / "minima.png").read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.slow  # ~35 s of CPU; test_benchmark_small runs in `make test`
+@pytest.mark.slow  # ~35 s of CPU
 def test_benchmark_acceptance(tmp_path):
     res = minima.run(n_scenes=200, seed=0, out_dir=tmp_path, quick=True)
     s = res["summary"]["PBDS"]

@@ -7,6 +7,10 @@ from browser import console_errors, need_browser, offline, visit
 from pbds.demos import mug
 
 
+# behind -m slow for the 10-minute `make test` (25-30 s): scenario 1's closed loop is
+# checked in tests/test_mug_scene.py::test_scenario_succeeds[1], a 3D page's offline
+# rendering in tests/test_web.py
+@pytest.mark.slow
 def test_mug_demo_scenario_1(tmp_path):
     pytest.importorskip("matplotlib")
     result = mug.run(1, tmp_path)

@@ -430,13 +430,16 @@ def test_shortcut_of_a_plan_in_a_scene(controller, problems, judge):
 
 @pytest.mark.parametrize(
     "scenario",
+    # three kinds in every `make test`, three more behind -m slow (10-16 s each; the
+    # 10-minute budget), cage (10-25 s of planning) in the slow test below
     [
         "box",
         "table_pick",
-        "bookshelf_small",
-        "bookshelf_tall",
         "bookshelf_thin",
-        "table_under_pick",
+        *(
+            pytest.param(s, marks=pytest.mark.slow)
+            for s in ("bookshelf_small", "bookshelf_tall", "table_under_pick")
+        ),
     ],
 )
 def test_planned_and_executed_without_collision(controller, problems, judge, scenario):

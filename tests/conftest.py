@@ -85,11 +85,12 @@ def pbds_cli(monkeypatch):
     return run
 
 
-# The longest test files first (measured per file, `--durations=0`, 2026-12-17): `make test`
-# hands whole files to its two workers (`--dist loadfile`, so a file's compiled fixtures are
-# shared), in collection order. In alphabetical order several of the longest files came last,
-# and one worker ran them alone at the end (about 4 of the 10 minutes). Order within a file
-# is kept.
+# The longest test files first (ranked by a `--durations=0` run, 2026-12-17): `make test` hands
+# whole files to its two workers (`--dist loadfile`, so a file's compiled fixtures are
+# shared), in collection order, and in alphabetical order several of the longest files come
+# near the end, where one worker can be left to run them alone. Measured once on a machine
+# that was slowing down: 643 s against 629 s alphabetically, i.e. no clear gain either way;
+# kept for the schedule it guarantees (longest first). Order within a file is kept.
 _LONGEST_FIRST = (
     "test_mug_scene.py",
     "test_docs.py",

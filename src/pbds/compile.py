@@ -180,15 +180,15 @@ def pack(arrays: list[Any]) -> tuple[tuple[jax.Array, ...], Layout]:
     buffers: list[jax.Array] = []
     where: dict[int, tuple[int, int, tuple[int, ...]]] = {}
     for members in groups.values():
+        if len(members) == 1:  # a buffer of its own: offset -1
+            where[members[0]] = (len(buffers), -1, tuple(arrays[members[0]].shape))
+            buffers.append(arrays[members[0]])
+            continue
         offset = 0
         for i in members:
             where[i] = (len(buffers), offset, tuple(arrays[i].shape))
             offset += arrays[i].size
-        if len(members) == 1:
-            buffers.append(arrays[members[0]])
-            where[members[0]] = (len(buffers) - 1, -1, tuple(arrays[members[0]].shape))
-        else:
-            buffers.append(jnp.concatenate([arrays[i].reshape(-1) for i in members]))
+        buffers.append(jnp.concatenate([arrays[i].reshape(-1) for i in members]))
     return tuple(buffers), tuple(where[i] for i in range(len(arrays)))
 
 

@@ -106,3 +106,17 @@ def test_projection_and_bad_arguments():
     with pytest.raises(DomainError):
         S2.chart_index("east")
     assert manifolds.Sphere(2) == manifolds.Sphere(2)  # value equality: shared jit caches
+
+
+@FAST
+@given(x=vec3, v=vec3, n=st.sampled_from([1, 2]))
+def test_sphere_project_state_fast_path_equals_the_default(x, v, n):
+    """Sphere.project_state (one norm, one dot product) == the base class's composition
+    of project, project_tangent, distance_to_manifold and tangent_residual."""
+    assume(np.linalg.norm(x[: n + 1]) > 1e-3)
+    M = manifolds.Sphere(n)
+    x, v = jnp.asarray(x[: n + 1]), jnp.asarray(v[: n + 1])
+    fast = M.project_state(x, v)
+    default = manifolds.Manifold.project_state(M, x, v)
+    for a, b in zip(fast, default, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)

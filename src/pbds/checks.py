@@ -138,11 +138,8 @@ def check_constraints(policy: Any, x: Any) -> None:
 # -- states: shape, range and manifold membership ----------------------------------------
 def project_state(M: Manifold, x: Array, v: Array) -> tuple[Array, Array, Array, Array]:
     """(x projected onto M, v projected onto its tangent space there, the distance of x
-    from M, the relative tangent error of v) (jit-able)."""
-    dist = M.distance_to_manifold(x)
-    xp = M.project(x)
-    res = M.tangent_residual(xp, v)
-    return xp, M.project_tangent(xp, v), dist, res
+    from M, the relative tangent error of v) (jit-able): ``M.project_state``."""
+    return M.project_state(x, v)
 
 
 @functools.partial(jax.jit, static_argnums=0)

@@ -238,21 +238,23 @@ class PolicyBase:
         """
         M = self.manifold
         x, v = as_arrays(M, x, v)
-        c = None if chart is None else M.chart_index(chart_choice(chart))
-        tc = task_chart_choice(task_charts)
-        out = np.asarray(self._checked_call(c, tc)(np.concatenate((x, v))))
-        d = M.embed_dim
-        cond, dist, res, finite_in, finite_out, margin = out[d:].tolist()
+        if chart is None and task_charts is None:  # the common call: one lookup
+            call = self.__dict__.get("_default_checked_call") or self._checked_call(None, None)
+        else:
+            c = None if chart is None else M.chart_index(chart_choice(chart))
+            call = self._checked_call(c, task_chart_choice(task_charts))
+        out = np.asarray(call(np.concatenate((x, v))))
+        d = x.shape[0]
         a = out[:d]
-        if finite_in and finite_out and dist <= MANIFOLD_TOL and res <= MANIFOLD_TOL:
-            if margin > CONTACT_DISTANCE and cond > self.rcond:  # every check passed
-                return a
-        if not finite_in:
+        if out[d]:  # every check passed (one flag, computed in the program)
+            return a
+        cond, dist, res, margin = out[d + 1 :].tolist()
+        if not (np.all(np.abs(x) <= MAX_VALUE) and np.all(np.abs(v) <= MAX_VALUE)):
             raise checks.bad_state(x, v)
         check_on_manifold(M, x, v, dist, res)
         if margin <= CONTACT_DISTANCE:
             raise ConstraintViolationError(self.constraint_cause(x, margin))
-        if not finite_out:
+        if not (np.all(np.abs(a) <= MAX_VALUE) and np.isfinite(cond)):
             raise checks.bad_result(self, x, a, cond)
         if not cond > self.rcond:
             raise IllPosedPolicyError(
@@ -290,6 +292,8 @@ class PolicyBase:
             # program serves every chart (the charts' formulas take a traced index)
             index = jnp.asarray(0 if chart is None else chart, jnp.int32)
             cache[key] = functools.partial(program.top(), buffers, index)
+            if key == (None, None, 0):
+                self.__dict__["_default_checked_call"] = cache[key]
         return cache[key]
 
     def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
@@ -332,9 +336,7 @@ class PolicyBase:
         n = realtime.usable_cpus() if workers is None else int_at_least(workers, "workers", 1)
         XV = np.concatenate((X, V), axis=1)
         out = np.asarray(batch.on_threads(fn, (XV,), n, min_states=chunk))
-        cond, dist, res, finite_in, finite_out, margin = out[:, d:].T
-        bad = (finite_in != 1.0) | ~(dist <= MANIFOLD_TOL) | ~(res <= MANIFOLD_TOL)
-        bad |= (finite_out != 1.0) | ~(cond > self.rcond) | (margin <= CONTACT_DISTANCE)
+        bad = out[:, d] != 1.0
         if np.any(bad):
             i = int(np.argmax(bad))
             try:  # the single-state call says what is wrong
@@ -516,8 +518,7 @@ def _checked_program(
         full = [fixed[i] if i in fixed else next(it) for i in range(treedef.num_leaves)]
         policy = jax.tree.unflatten(treedef, full)
         chart = index if forced else None
-        d = xv.shape[-1] // 2
-        return _checked_acceleration(policy, xv[:d], xv[d:], chart, task_charts)
+        return _checked_acceleration(policy, xv, chart, task_charts)
 
     if chunk == 0:
         return jit(one)
@@ -529,20 +530,31 @@ def _checked_program(
     return jit(many, options=BATCHED_COMPILE_OPTIONS)
 
 
-def _checked_acceleration(policy: PolicyBase, x, v, chart, task_charts):
-    """(a, rcond, distance of x from M, relative tangent error of v, inputs finite, outputs
-    finite, margin) in one vector: the state is projected onto M (and v onto its tangent
-    space) before the policy runs."""
+def _checked_acceleration(policy: PolicyBase, xv, chart, task_charts):
+    """(a, ok, rcond, distance of x from M, relative tangent error of v, margin) in one
+    vector at ``xv = (x, v)``, ``ok`` = 1 when every check passes (inputs and outputs finite
+    and within ``MAX_VALUE``, x on M, v tangent, no constraint reached, (A2)): the caller then
+    reads no other entry, and on failure tells which check failed (finiteness in NumPy).
+    The state is projected onto M (and v onto its tangent space) before the policy runs."""
     M = policy.manifold
+    d = xv.shape[-1] // 2
+    x, v = xv[:d], xv[d:]
     if M.is_euclidean:  # every x is on M, every v tangent (|x - x| would cost 3 kernels)
         xp, vp, dist, res = x, v, jnp.zeros((), x.dtype), jnp.zeros((), x.dtype)
     else:
         xp, vp, dist, res = project_state(M, x, v)
     a, cond, margin = policy.embedding_acceleration_margin(xp, vp, chart, task_charts)
-    # |.| <= MAX_VALUE is false for NaN and inf too: one comparison checks both
-    finite_in = jnp.all(jnp.abs(x) <= MAX_VALUE) & jnp.all(jnp.abs(v) <= MAX_VALUE)
-    finite_out = jnp.all(jnp.abs(a) <= MAX_VALUE) & jnp.isfinite(cond)
-    flags = jnp.stack([cond, dist, res, finite_in, finite_out, margin]).astype(a.dtype)
+    # each entry must be >= 0 (> 0 for the last two); a comparison with NaN is false, so
+    # one reduction checks finiteness too (|.| <= MAX_VALUE fails for NaN and inf)
+    slack = jnp.concatenate(
+        [
+            MAX_VALUE - jnp.abs(xv),
+            MAX_VALUE - jnp.abs(a),
+            jnp.stack([MANIFOLD_TOL - dist, MANIFOLD_TOL - res]),
+        ]
+    )
+    ok = jnp.all(slack >= 0.0) & (margin > CONTACT_DISTANCE) & (cond > policy.rcond)
+    flags = jnp.stack([ok.astype(a.dtype), cond, dist, res, margin])
     return jnp.concatenate([a, flags])
 
 

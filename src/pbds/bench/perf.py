@@ -25,7 +25,7 @@ import numpy as np
 import pbds
 from pbds import manifolds, maps, tasks
 from pbds.bench.reference import NumpyPlanarPBDS, NumpyPlanarRMPflow, NumpySphereAttractor
-from pbds.bench.timing import time_calls
+from pbds.bench.timing import time_calls, time_pair
 from pbds.files import atomic_path
 from pbds.policy import jit
 
@@ -72,9 +72,8 @@ def bench_sphere(n: int) -> list[dict[str, Any]]:
     fast = policy.jit()
     xj, vj = jnp.asarray(x), jnp.asarray(v)
     ref = NumpySphereAttractor(GOAL_5A)
-    ours = time_calls(lambda: fast(xj, vj), n)
+    ours, checked = time_pair(lambda: fast(xj, vj), lambda: policy.acceleration(x, v), n)
     numpy_ref = time_calls(lambda: ref.acceleration(x, v), n)
-    checked = time_calls(lambda: policy.acceleration(x, v), n)
     return [
         _row("S^2 attractor + damping (Fig. 5a), one call", ours, 20.0, "plain NumPy", numpy_ref),
         _over_row("  the same through policy.acceleration (validated)", checked, ours, 2.0),
@@ -105,8 +104,7 @@ def bench_panda_public(n: int, quick: bool) -> list[dict[str, Any]]:
     Q, QD = public_panda_states(1024)
     fast = policy.jit()
     q, qd = jnp.asarray(Q[0]), jnp.asarray(QD[0])
-    ours = time_calls(lambda: fast(q, qd), n)
-    checked = time_calls(lambda: policy.acceleration(Q[0], QD[0]), n)
+    ours, checked = time_pair(lambda: fast(q, qd), lambda: policy.acceleration(Q[0], QD[0]), n)
     batched = time_calls(lambda: policy.batched_acceleration(Q, QD), 3 if quick else 20, 2)
     rate = 1024 / (batched["median_us"] * 1e-6)
     what = "Panda public API: 800 sphere-box + 360 self-collision rows, joint goal and limits"

@@ -103,6 +103,18 @@ class Manifold:
         """|v - project_tangent(x, v)| / (1 + |v|): how far v is from the tangent space."""
         return jnp.linalg.norm(v - self.project_tangent(x, v)) / (1.0 + jnp.linalg.norm(v))
 
+    def project_state(self, x: Array, v: Array) -> tuple[Array, Array, Array, Array]:
+        """(xp, vp, distance of x from M, tangent residual of v at xp), xp = project(x),
+        vp = project_tangent(xp, v): what a validated call checks and evaluates at (a fast
+        path may share the pieces; the default composes the four methods above)."""
+        xp = self.project(x)
+        return (
+            xp,
+            self.project_tangent(xp, v),
+            self.distance_to_manifold(x),
+            self.tangent_residual(xp, v),
+        )
+
     # Derived, generic: velocities and accelerations through charts.
     def tangent_to_chart(self, chart: Any, x: Array, v: Array) -> tuple[Array, Array]:
         """(p, pdot) = (phi(x), Dphi(x) v) for the chart map phi = embedding_to_chart."""

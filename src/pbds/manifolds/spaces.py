@@ -143,6 +143,14 @@ class Sphere(_OfDimension):
     def distance_to_manifold(self, x: Array) -> Array:
         return jnp.abs(jnp.linalg.norm(x) - 1.0)
 
+    def project_state(self, x: Array, v: Array) -> tuple[Array, Array, Array, Array]:
+        """One norm and one dot product: xp = x / |x|, s = v . xp, vp = v - s xp, distance
+        ||x| - 1|, residual |s| / (1 + |v|) (= the default's, as |xp| = 1)."""
+        n = jnp.linalg.norm(x)
+        xp = x / n
+        s = v @ xp
+        return xp, v - s * xp, jnp.abs(n - 1.0), jnp.abs(s) / (1.0 + jnp.linalg.norm(v))
+
     def __repr__(self) -> str:
         return f"Sphere({self.n})"
 

@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+# (the compile options live in pbds.compile; the `X as X` names stay importable from here)
 from pbds import checks
 from pbds._pytree import pytree, static
 from pbds._validate import chart_choice, int_at_least, rcond_value, task_chart_choice
@@ -39,18 +40,13 @@ from pbds.checks import (
     project_state,
     validate_state,
 )
-from pbds.compile import (
-    ARM_COMPILE_OPTIONS,
-    BATCHED_COMPILE_OPTIONS,
-    CPU_COMPILE_OPTIONS,
-    LOOP_EMITTERS,
-    NO_YNN_FUSION,
-    SEQUENTIAL_SCHEDULE,
-    compile_options,
-    jit,
-    pack,
-    unpack,
-)
+from pbds.compile import ARM_COMPILE_OPTIONS as ARM_COMPILE_OPTIONS
+from pbds.compile import BATCHED_COMPILE_OPTIONS, jit, pack, unpack
+from pbds.compile import CPU_COMPILE_OPTIONS as CPU_COMPILE_OPTIONS
+from pbds.compile import LOOP_EMITTERS as LOOP_EMITTERS
+from pbds.compile import NO_YNN_FUSION as NO_YNN_FUSION
+from pbds.compile import SEQUENTIAL_SCHEDULE as SEQUENTIAL_SCHEDULE
+from pbds.compile import compile_options as compile_options
 from pbds.errors import (
     ConstraintViolationError,
     DomainError,
@@ -68,19 +64,12 @@ from pbds.shares import leaf_chart_jet as _leaf_chart_jet  # noqa: F401 (pbds.en
 from pbds.tasks.task import Task
 
 __all__ = [
-    "ARM_COMPILE_OPTIONS",
-    "BATCHED_COMPILE_OPTIONS",
-    "CPU_COMPILE_OPTIONS",
-    "LOOP_EMITTERS",
-    "NO_YNN_FUSION",
-    "SEQUENTIAL_SCHEDULE",
     "Jet",
     "Node",
     "Policy",
     "PolicyBase",
     "Share",
     "TaskTree",
-    "compile_options",
     "jit",
     "leaf_share",
     "pinv_solve",

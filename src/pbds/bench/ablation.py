@@ -16,8 +16,8 @@ perf`` prints these rows beside the figures; see docs/BENCHMARKS.md).
   matrix read by the sphere-distance families, and barrier exponents folded into products
   (``pbds.tasks.components.power``) against XLA's general ``pow``: ``policy.chart_terms`` of
   the mug policy, one state and vmapped over 256 states;
-- XLA's loop emitters and no YNN fusions (:data:`pbds.policy.LOOP_EMITTERS`,
-  :data:`pbds.policy.NO_YNN_FUSION`) for the single call and for batched programs, and the
+- XLA's loop emitters and no YNN fusions (:data:`pbds.compile.LOOP_EMITTERS`,
+  :data:`pbds.compile.NO_YNN_FUSION`) for the single call and for batched programs, and the
   1024-state batch split over one thread per CPU (``scene.batched_acceleration(workers=)``).
 
 The alternatives are compiled side by side and timed interleaved (5 rounds of n calls; the
@@ -145,19 +145,19 @@ def single_rows(quick: bool = False) -> list[dict[str, Any]]:
     eng = _interleaved({k: (lambda f=f: f(q, qd)) for k, f in fns.items()}, n)
     return [
         _row(
-            "XLA CPU schedule: memory-optimised (pbds.policy.SEQUENTIAL_SCHEDULE) for single calls",
+            "XLA CPU schedule: memory-optimised (pbds.compile.SEQUENTIAL_SCHEDULE), single calls",
             sched["default"],
             sched["tuned"],
             "one mug-scene call (compiled core of scene.acceleration)",
         ),
         _row(
-            "no YNN fusions (pbds.policy.NO_YNN_FUSION; CPU_COMPILE_OPTIONS)",
+            "no YNN fusions (pbds.compile.NO_YNN_FUSION; CPU_COMPILE_OPTIONS)",
             sched["tuned"],
             sched["noynn"],
             "the same call, both with the memory-optimised schedule",
         ),
         _row(
-            "XLA loop emitters on top (pbds.policy.LOOP_EMITTERS; ARM_COMPILE_OPTIONS)",
+            "XLA loop emitters on top (pbds.compile.LOOP_EMITTERS; ARM_COMPILE_OPTIONS)",
             sched["noynn"],
             sched["full"],
             "the same call",
@@ -245,7 +245,7 @@ def batched_rows(quick: bool = False) -> list[dict[str, Any]]:
             "per state of policy.chart_terms vmapped over 256 states",
         ),
         _row(
-            "batched programs: pbds.policy.BATCHED_COMPILE_OPTIONS (no YNN, loop emitters)",
+            "batched programs: pbds.compile.BATCHED_COMPILE_OPTIONS (no YNN, loop emitters)",
             bat["ynn"] / B,
             bat["tuned"] / B,
             "per state of a 256-state batched mug-scene call",

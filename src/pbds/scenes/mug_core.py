@@ -14,9 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import batch, geometry, integrate
+from pbds.compile import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
 from pbds.limit_stage import AccelerationLimit
 from pbds.maps.jacobian import Identity
-from pbds.policy import ARM_COMPILE_OPTIONS, BATCHED_COMPILE_OPTIONS, jit
 from pbds.scenes.mug_azimuth import GraspSelector
 from pbds.scenes.mug_tasks import MugDesign, build_policy, set_inputs
 
@@ -91,7 +91,7 @@ class _Core:
         self.selector = GraspSelector(
             self.robot, self.boxes, mug_radius, mug_height, preferred_reach=design.preferred_reach
         )
-        # single-state call: pbds.policy.ARM_COMPILE_OPTIONS; batched: BATCHED_COMPILE_OPTIONS;
+        # single-state call: pbds.compile.ARM_COMPILE_OPTIONS; batched: BATCHED_COMPILE_OPTIONS;
         # scan programs keep XLA's defaults (see there)
         self.accel = jit(self._accel, options=ARM_COMPILE_OPTIONS)
         self.batched = jit(

@@ -22,6 +22,21 @@ def test_perf_rows_in_process():
         assert isinstance(r["ok"], bool) and r["value"] and r["target"]
 
 
+def test_time_pair_alternates_and_the_header_gives_the_machine_speed():
+    """time_pair times both calls, alternated (each call sees the other's count of calls
+    before it); the table header states the trivial-call time and the load."""
+    from pbds.bench import perf
+    from pbds.bench.timing import time_pair
+
+    order: list[str] = []
+    a, b = time_pair(lambda: order.append("a"), lambda: order.append("b"), 5, warmup=1)
+    assert order == ["a", "b"] * 6
+    assert a["calls"] == b["calls"] == 5 and 0 < a["p10_us"] <= a["median_us"] <= a["p90_us"]
+    m = perf.machine()
+    assert m["trivial_jit_us"] > 0
+    assert "a trivial jax.jit call" in perf.machine_line(m)
+
+
 @pytest.mark.slow
 def test_bench_perf_quick(tmp_path):
     out = tmp_path / "perf.json"

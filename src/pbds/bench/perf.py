@@ -387,7 +387,30 @@ def machine() -> dict[str, Any]:
         "jax": jax.__version__,
         "numpy": np.__version__,
         "x64": bool(jax.config.jax_enable_x64),
+        "load": _load(),
+        "trivial_jit_us": trivial_jit_us(),
     }
+
+
+TRIVIAL_JIT_IDLE_US = 5.0
+"""A trivial jitted call (``x + 1`` on 3 numbers) on an idle machine of the kind the targets
+were set on (DESIGN.md); the table's header gives this run's figure, so that absolute
+targets can be read against the machine's speed that day."""
+
+
+def _load() -> float:
+    """The one-minute load average (NaN where the platform has none)."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return float("nan")
+
+
+def trivial_jit_us(n: int = 2000) -> float:
+    """Median time of a trivial jitted call (``x + 1``, a JAX array in), in microseconds."""
+    f = jax.jit(lambda a: a + 1.0)
+    x = jnp.ones(3)
+    return time_calls(lambda: f(x), n)["median_us"]
 
 
 def run(
@@ -421,11 +444,19 @@ def run(
     return result
 
 
-def format_table(result: dict[str, Any]) -> str:
-    m = result["machine"]
-    lines = [
+def machine_line(m: dict[str, Any]) -> str:
+    """The table's first line: the machine, its load and its speed that day."""
+    return (
         f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, JAX {m['jax']}, "
-        f"float64={m['x64']}",
+        f"float64={m['x64']}; load {m.get('load', float('nan')):.1f}; a trivial jax.jit call "
+        f"{m.get('trivial_jit_us', float('nan')):.1f} us (about {TRIVIAL_JIT_IDLE_US:g} us on "
+        "an idle machine of this kind: absolute figures scale with it)"
+    )
+
+
+def format_table(result: dict[str, Any]) -> str:
+    lines = [
+        machine_line(result["machine"]),
         "",
         "| figure | pbds | target | reference (same run) | ratio |",
         "|---|---|---|---|---|",

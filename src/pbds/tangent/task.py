@@ -25,7 +25,6 @@ import jax.numpy as jnp
 from pbds._pytree import pytree, static
 from pbds.errors import DomainError, ShapeError
 from pbds.manifolds import SO3, Euclidean, Manifold, Product, Sphere
-from pbds.maps.base import Map
 from pbds.tangent.metrics import (
     FunctionTangentMetric,
     IdentityTangentMetric,
@@ -33,10 +32,8 @@ from pbds.tangent.metrics import (
     lift_metric,
 )
 from pbds.tasks.components import (
-    Force,
     Metric,
     MetricWeight,
-    Potential,
     Weight,
 )
 from pbds.tasks.task import Task, TaskFields, as_dissipation, as_potential, as_weight
@@ -146,24 +143,12 @@ class TangentTask(TaskFields):
     (x, xdot), or a ``pbds.tasks`` Weight (eq. 13 toggles work on distances as before).
     """
 
-    map: Map
-    metric: TangentMetric
-    potential: Potential | None
-    dissipation: Force | None
-    weight: Weight
+    metric: TangentMetric = None
     name: str = static(default="tangent_task")
 
-    def __init__(
-        self,
-        map: Map,
-        metric: Any = None,
-        potential: Any = None,
-        dissipation: Any = None,
-        weight: Any = None,
-        name: str = "tangent_task",
-    ) -> None:
-        if not isinstance(map, Map):
-            raise DomainError(f"a tangent task needs a pbds map, got {type(map).__name__}")
+    _noun = "tangent task"
+
+    def _components(self, map, metric, potential, dissipation, weight, name) -> tuple:
         N = map.codomain
         _refuse(N, f"TangentTask {name!r}")
         metric = _as_tangent_metric(metric)
@@ -181,7 +166,7 @@ class TangentTask(TaskFields):
             (weight, "weight"),
         ):
             _check_embedding(comp, label, N, f"TangentTask {name!r}")
-        self._set_fields(map, metric, potential, dissipation, weight, name)
+        return map, metric, potential, dissipation, weight, str(name)
 
     def weight_matrix(self, x: Array, xdot: Array) -> Array:
         """w^a(x, xdot) (d, d)."""

@@ -95,17 +95,36 @@ def as_dissipation(dissipation: Any, where: str, call: str) -> Force | None:
 _TASK_FIELDS = ("map", "metric", "potential", "dissipation", "weight", "name")
 
 
+@pytree
 class TaskFields:
     """What every task class shares (``Task``, ``pbds.tangent.TangentTask``): the fields
-    map, metric, potential, dissipation, weight, name, set once by the validating
-    constructor, and the task manifold and family size read from the map."""
+    map, metric, potential, dissipation, weight, name, one validating constructor (the
+    dataclass ``__init__``; ``__post_init__`` checks the map, then the class's
+    :meth:`_components` coerces and checks the rest), and the task manifold and family
+    size read from the map."""
 
-    def _set_fields(
-        self, map: Map, metric: Any, potential: Any, dissipation: Any, weight: Any, name: str
-    ) -> None:
-        fields = (map, metric, potential, dissipation, weight, str(name))
+    map: Map
+    metric: Any = None
+    potential: Potential | None = None
+    dissipation: Force | None = None
+    weight: Weight | None = None
+    name: str = static(default="task")
+
+    _noun = "task"
+    """Names the class in the DomainError for a map that is not a pbds map."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.map, Map):
+            raise DomainError(f"a {self._noun} needs a pbds map, got {type(self.map).__name__}")
+        fields = self._components(*(getattr(self, k) for k in _TASK_FIELDS))
         for k, v in zip(_TASK_FIELDS, fields, strict=True):
             object.__setattr__(self, k, v)
+
+    def _components(
+        self, map: Map, metric: Any, potential: Any, dissipation: Any, weight: Any, name: Any
+    ) -> tuple:
+        """The six fields as stored, from what the user passed (coerced and checked)."""
+        raise NotImplementedError
 
     @property
     def manifold(self) -> Manifold:
@@ -129,24 +148,9 @@ class Task(TaskFields):
     coordinates of N).
     """
 
-    map: Map
-    metric: Metric
-    potential: Potential | None
-    dissipation: Force | None
-    weight: Weight
-    name: str = static(default="task")
+    metric: Metric = None
 
-    def __init__(
-        self,
-        map: Map,
-        metric: Any = None,
-        potential: Any = None,
-        dissipation: Any = None,
-        weight: Any = None,
-        name: str = "task",
-    ) -> None:
-        if not isinstance(map, Map):
-            raise DomainError(f"a task needs a pbds map, got {type(map).__name__}")
+    def _components(self, map, metric, potential, dissipation, weight, name) -> tuple:
         name = _check_name(name)
         if isinstance(metric, str):
             raise DomainError(
@@ -168,7 +172,7 @@ class Task(TaskFields):
         if metric.is_barrier and map.codomain.dim != 1:
             raise DomainError("barrier metrics are defined on 1-D task manifolds (distances)")
         _check_components(map.codomain, metric, potential, dissipation, weight, name)
-        self._set_fields(map, metric, potential, dissipation, weight, name)
+        return map, metric, potential, dissipation, weight, name
 
     # -- chart representations (eq. 15) ----------------------------------------------------
     def _pulled(self, coords: str) -> bool:

@@ -11,15 +11,7 @@ from matplotlib import colormaps
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon
 
-from pbds.viz._common import (
-    GOAL_COLOR,
-    OBSTACLE_COLOR,
-    START_COLOR,
-    as_array,
-    color_for,
-    new_figure,
-    save_png,
-)
+from pbds.viz import _common
 
 __all__ = ["box_corners", "plot_planar"]
 
@@ -46,7 +38,7 @@ def _parse_obstacles(obstacles, circles, boxes):
     cc, rr = np.zeros((0, 2)), np.zeros(0)
     if circles is not None:
         if isinstance(circles, tuple) and len(circles) == 2 and np.ndim(circles[1]) == 1:
-            cc = as_array(circles[0], (2,), "circle centres").reshape(-1, 2)
+            cc = _common.as_array(circles[0], (2,), "circle centres").reshape(-1, 2)
             rr = np.asarray(circles[1], dtype=float).reshape(-1)
         else:  # list of (centre, radius)
             items = list(circles)
@@ -100,35 +92,42 @@ def plot_planar(
     cc, rr, bx = _parse_obstacles(obstacles, circles, boxes)
     if isinstance(trajs, Mapping):
         groups = {
-            str(k): as_array(v, (2,), f"trajs[{k!r}]").reshape(-1, *np.shape(v)[-2:])
+            str(k): _common.as_array(v, (2,), f"trajs[{k!r}]").reshape(-1, *np.shape(v)[-2:])
             for k, v in trajs.items()
         }
     else:
-        a = as_array(trajs, (2,), "trajs")
+        a = _common.as_array(trajs, (2,), "trajs")
         groups = {"": a.reshape(-1, *a.shape[-2:])}
 
-    fig = new_figure(*size)
+    fig = _common.new_figure(*size)
     ax = fig.add_subplot()
     handles: list[Any] = []
     for c, r in zip(cc, rr, strict=True):
-        ax.add_patch(Circle(c, r, facecolor=OBSTACLE_COLOR, edgecolor="black", alpha=0.6, lw=0.8))
+        ax.add_patch(
+            Circle(c, r, facecolor=_common.OBSTACLE_COLOR, edgecolor="black", alpha=0.6, lw=0.8)
+        )
     for centre, half, angle in bx:
         poly = box_corners(centre, half, angle)
         ax.add_patch(
             Polygon(
-                poly, closed=True, facecolor=OBSTACLE_COLOR, edgecolor="black", alpha=0.6, lw=0.8
+                poly,
+                closed=True,
+                facecolor=_common.OBSTACLE_COLOR,
+                edgecolor="black",
+                alpha=0.6,
+                lw=0.8,
             )
         )
     if len(cc) or bx:
         handles.append(
-            Patch(facecolor=OBSTACLE_COLOR, edgecolor="black", alpha=0.6, label="obstacle")
+            Patch(facecolor=_common.OBSTACLE_COLOR, edgecolor="black", alpha=0.6, label="obstacle")
         )
 
     all_pts = [np.zeros((0, 2))]
     for gi, (name, g) in enumerate(groups.items()):
         B = g.shape[0]
         if name:
-            col = [color_for(name, gi, dict(colors) if colors else None)] * B
+            col = [_common.color_for(name, gi, dict(colors) if colors else None)] * B
             handles.insert(gi, Line2D([], [], color=col[0], lw=1.5, label=name))
         else:
             col = colormaps[cmap](np.linspace(0.0, 0.9, B)) if B > 1 else ["#1f77b4"]
@@ -140,22 +139,26 @@ def plot_planar(
     s = (
         np.concatenate([g[:, 0] for g in groups.values()])
         if starts is None
-        else as_array(starts, (2,), "starts").reshape(-1, 2)
+        else _common.as_array(starts, (2,), "starts").reshape(-1, 2)
     )
-    ax.plot(s[:, 0], s[:, 1], "o", ls="", mfc=START_COLOR, mec="black", ms=5, mew=0.6, zorder=5)
+    ax.plot(
+        s[:, 0], s[:, 1], "o", ls="", mfc=_common.START_COLOR, mec="black", ms=5, mew=0.6, zorder=5
+    )
     handles.append(
-        Line2D([], [], marker="o", ls="", mfc=START_COLOR, mec="black", ms=6, label="start")
+        Line2D([], [], marker="o", ls="", mfc=_common.START_COLOR, mec="black", ms=6, label="start")
     )
     if goal is not None:
         gx = np.asarray(goal, float).reshape(2)
-        ax.plot(*gx, marker="*", ms=16, mfc=GOAL_COLOR, mec="black", zorder=6)
+        ax.plot(*gx, marker="*", ms=16, mfc=_common.GOAL_COLOR, mec="black", zorder=6)
         handles.append(
-            Line2D([], [], marker="*", ls="", mfc=GOAL_COLOR, mec="black", ms=12, label="goal")
+            Line2D(
+                [], [], marker="*", ls="", mfc=_common.GOAL_COLOR, mec="black", ms=12, label="goal"
+            )
         )
         all_pts.append(gx[None])
 
     if highlight is not None:
-        hp = as_array(highlight[0], (2,), "highlight points").reshape(-1, 2)
+        hp = _common.as_array(highlight[0], (2,), "highlight points").reshape(-1, 2)
         if len(hp):
             ax.plot(hp[:, 0], hp[:, 1], "o", ls="", mfc="none", mec="#d62728", ms=11, mew=1.8)
             handles.append(
@@ -201,4 +204,4 @@ def plot_planar(
     )
     if title:
         ax.set_title(title)
-    return save_png(fig, path)
+    return _common.save_png(fig, path)

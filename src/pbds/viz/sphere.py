@@ -21,15 +21,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from pbds.files import atomic_path
-from pbds.viz._common import (
-    GOAL_COLOR,
-    OBSTACLE_COLOR,
-    START_COLOR,
-    as_array,
-    color_for,
-    new_figure,
-    save_png,
-)
+from pbds.viz import _common
 from pbds.viz._geom import cap as _cap
 from pbds.viz._geom import cap_boundary, direction_angles, start_direction_angles, view_direction
 from pbds.viz._geom import cap_grid as _cap_grid
@@ -136,7 +128,7 @@ def _draw_base(ax, start, goal, obstacles: Obstacles, eye: np.ndarray, elev: flo
                 X,
                 Y,
                 Z,
-                color=OBSTACLE_COLOR,
+                color=_common.OBSTACLE_COLOR,
                 alpha=0.55 if facing else 0.25,
                 linewidth=0,
                 shade=False,
@@ -145,13 +137,17 @@ def _draw_base(ax, start, goal, obstacles: Obstacles, eye: np.ndarray, elev: flo
             ring = cap_boundary(centre, radius)
             if ring is not None:
                 _polyline(ax, 1.003 * ring, eye, color="black", linewidth=0.9)
-        handles.append(Patch(facecolor=OBSTACLE_COLOR, alpha=0.55, label="obstacle (ball ∩ S²)"))
+        handles.append(
+            Patch(facecolor=_common.OBSTACLE_COLOR, alpha=0.55, label="obstacle (ball ∩ S²)")
+        )
 
-    _point(ax, start, eye, s=60, color=START_COLOR, marker="o")
-    _point(ax, goal, eye, s=140, color=GOAL_COLOR, marker="*")
+    _point(ax, start, eye, s=60, color=_common.START_COLOR, marker="o")
+    _point(ax, goal, eye, s=140, color=_common.GOAL_COLOR, marker="*")
     handles += [
-        Line2D([], [], marker="o", ls="", mfc=START_COLOR, mec="black", ms=7, label="start"),
-        Line2D([], [], marker="*", ls="", mfc=GOAL_COLOR, mec="black", ms=11, label="goal"),
+        Line2D(
+            [], [], marker="o", ls="", mfc=_common.START_COLOR, mec="black", ms=7, label="start"
+        ),
+        Line2D([], [], marker="*", ls="", mfc=_common.GOAL_COLOR, mec="black", ms=11, label="goal"),
     ]
     _frame(ax, elev, azim)
     return handles
@@ -251,13 +247,19 @@ def plot_sphere_panels(
     if not panels:
         raise ValueError("panels: need at least one panel")
     curves = [
-        (str(t), {str(k): as_array(v, (3,), f"trajs[{k!r}]").reshape(-1, 3) for k, v in c.items()})
+        (
+            str(t),
+            {
+                str(k): _common.as_array(v, (3,), f"trajs[{k!r}]").reshape(-1, 3)
+                for k, v in c.items()
+            },
+        )
         for t, c in panels
     ]
     extra = [c.mean(axis=0) for _, cs in curves for c in cs.values() if len(c)]
     elev, azim, eye = _resolve_view(view, start, goal, extra)
     one = len(curves) == 1
-    fig = new_figure(*(size or (5.5 * len(curves), 6.0)))
+    fig = _common.new_figure(*(size or (5.5 * len(curves), 6.0)))
     handles: list[Any] = []
     for j, (ptitle, cs) in enumerate(curves):
         ax = fig.add_subplot(1, len(curves), j + 1, projection="3d")
@@ -265,7 +267,7 @@ def plot_sphere_panels(
         lines = []
         n = len(cs)
         for i, (name, c) in enumerate(cs.items()):
-            color = color_for(name, i, dict(colors) if colors else None)
+            color = _common.color_for(name, i, dict(colors) if colors else None)
             ls = (linestyles or {}).get(name, "-")
             # Later curves thinner so identical trajectories (PBDS: all charts agree) still
             # show every colour.
@@ -291,7 +293,7 @@ def plot_sphere_panels(
         _note(fig, note)
     if title:
         fig.suptitle(title, fontsize=11)
-    return save_png(fig, path)
+    return _common.save_png(fig, path)
 
 
 def _fan_colors(x: np.ndarray, cmap: str) -> tuple[np.ndarray, ScalarMappable]:
@@ -352,7 +354,7 @@ def plot_sphere_fan(
             PNG 1650 x 825 px and GIF 825 x 412 px with both sides, else 900 x 900 and
             450 x 450.
     """
-    x = as_array(trajs, (3,), "trajs")
+    x = _common.as_array(trajs, (3,), "trajs")
     if x.ndim != 3:
         raise ValueError(f"trajs: expected shape (B, N, 3), got {x.shape}")
     B, N, _ = x.shape
@@ -373,7 +375,7 @@ def plot_sphere_fan(
     titles = ["seen from the start's side", "seen from the goal's side"] if both_sides else [None]
 
     def build():
-        fig = new_figure(11.0, 5.5) if both_sides else new_figure(6.0, 6.0)
+        fig = _common.new_figure(11.0, 5.5) if both_sides else _common.new_figure(6.0, 6.0)
         axes = [
             _fan_axes(
                 fig,
@@ -400,7 +402,7 @@ def plot_sphere_fan(
     for ax, (_, _, eye) in zip(axes, views, strict=True):
         for b in range(B):
             _polyline(ax, x[b], eye, color=cols[b], linewidth=1.0)
-    png = save_png(fig, path_png)
+    png = _common.save_png(fig, path_png)
 
     gif = None
     if path_gif is not None:
@@ -426,7 +428,7 @@ def _fan_gif(
     still.canvas.draw()
     image = np.asarray(still.canvas.buffer_rgba()).copy()
     rects = [ax.get_position().bounds for ax in still_axes]
-    fig = new_figure(*still.get_size_inches(), layout=None)
+    fig = _common.new_figure(*still.get_size_inches(), layout=None)
     fig.set_dpi(75)
     bg = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     bg.imshow(image, aspect="auto", interpolation="antialiased")
@@ -437,8 +439,8 @@ def _fan_gif(
         ax.patch.set_visible(False)
         ax.computed_zorder = False
         _frame(ax, elev, azim)
-        _point(ax, start, eye, s=60, color=START_COLOR, marker="o")
-        _point(ax, goal, eye, s=140, color=GOAL_COLOR, marker="*")
+        _point(ax, start, eye, s=60, color=_common.START_COLOR, marker="o")
+        _point(ax, goal, eye, s=140, color=_common.GOAL_COLOR, marker="*")
         axes.append(ax)
     lines = [
         [_polyline(ax, x[b, :1], eye, color=cols[b], linewidth=1.0) for b in range(B)]
@@ -499,7 +501,7 @@ def plot_sphere_fans(
     """Fans of trajectories side by side from one camera (e.g. Fig. 5c under two
     formulations): ``fans`` maps a panel title to (B, N, 3); colours by initial direction
     as in :func:`plot_sphere_fan`. 5 x 5.5 inches per panel, one colour bar."""
-    xs = {str(k): as_array(v, (3,), f"fans[{k!r}]") for k, v in fans.items()}
+    xs = {str(k): _common.as_array(v, (3,), f"fans[{k!r}]") for k, v in fans.items()}
     if not xs or any(v.ndim != 3 for v in xs.values()):
         raise ValueError("fans: need at least one (B, N, 3) array per panel")
     first = next(iter(xs.values()))
@@ -507,7 +509,7 @@ def plot_sphere_fans(
     elev, azim, eye = _resolve_view(
         view, start, goal, list(first.reshape(-1, 3)[:: max(1, N // 4)])
     )
-    fig = new_figure(5.0 * len(xs) + 0.8, 5.5)
+    fig = _common.new_figure(5.0 * len(xs) + 0.8, 5.5)
     axes = []
     sm = None
     for j, (ptitle, x) in enumerate(xs.items()):
@@ -522,4 +524,4 @@ def plot_sphere_fans(
     if title:
         fig.suptitle(title, fontsize=11)
     _note(fig, note)
-    return save_png(fig, path)
+    return _common.save_png(fig, path)

@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+from collections.abc import Sequence
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["FrozenIndex", "pytree", "replace", "static"]
+__all__ = ["FrozenIndex", "pytree", "replace", "stack", "static"]
 
 
 def static(default: Any = dataclasses.MISSING, **kwargs: Any) -> Any:
@@ -25,7 +27,9 @@ def static(default: Any = dataclasses.MISSING, **kwargs: Any) -> Any:
 
 
 def pytree(cls: type) -> type:
-    """Register ``cls`` as a frozen dataclass pytree (fields marked ``static`` are aux data)."""
+    """Register ``cls`` as a frozen dataclass pytree (fields marked ``static`` are aux data).
+
+    A subclass without fields of its own inherits its base's ``__init__``."""
     # Classes with only static fields (manifolds, ...) compare and hash by value, so equal
     # objects used as static data hit the same jit cache; others compare by identity.
     own = inspect.get_annotations(cls)
@@ -35,7 +39,10 @@ def pytree(cls: type) -> type:
         and cls.__dict__[n].metadata.get("static", False)
         for n in own
     )
-    cls = dataclasses.dataclass(frozen=True, eq=all_static, repr=True)(cls)
+    # A subclass that adds no fields keeps the constructor it inherits (e.g. a validating
+    # ``__init__`` of its base), rather than a generated one over the same fields.
+    init = bool(own) or not inherited
+    cls = dataclasses.dataclass(frozen=True, init=init, eq=all_static, repr=True)(cls)
     fields = dataclasses.fields(cls)
     data = tuple(f.name for f in fields if not f.metadata.get("static", False))
     meta = tuple(f.name for f in fields if f.metadata.get("static", False))
@@ -71,6 +78,12 @@ def replace(obj: Any, **changes: Any) -> Any:
     if changes:
         raise TypeError(f"{type(obj).__name__} has no fields {sorted(changes)}")
     return new
+
+
+def stack(trees: Sequence[Any]) -> Any:
+    """Pytrees of one structure stacked leaf-wise into one: every array leaf gains a leading
+    axis B = len(trees) (e.g. B policies for ``pbds.rollout_policies``)."""
+    return jax.tree.map(lambda *a: jnp.stack(a), *trees)
 
 
 class FrozenIndex:

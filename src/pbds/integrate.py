@@ -42,6 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from pbds._pytree import stack
 from pbds.errors import DomainError
 
 __all__ = [
@@ -208,7 +209,7 @@ def rk_step(
     if tableau.e is not None:
         zero = jax.tree.map(jnp.zeros_like, y)
         err = _axpy(zero, h, list(zip(tableau.e, ks, strict=True)))
-    stages = jax.tree.map(lambda *a: jnp.stack(a), *ks)
+    stages = stack(ks)
     return RKStep(y1, err, aux0, stages)
 
 

@@ -35,11 +35,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from pbds import manifolds, maps, tasks
+from pbds._pytree import stack
 from pbds.baselines import APF, RMPflow
 from pbds.bench._json import jsonable as _jsonable
 from pbds.bench.scenes2d import Scene2D, classic_traps, random_scenes
@@ -143,7 +143,7 @@ def rollout_scenes(
     dt = CONFIG["dt"] if dt is None else dt
     k = n_circles or max(s.n_circles for s in scenes)
     policies = [build_policy(method, s, k) for s in scenes]
-    stacked = jax.tree.map(lambda *a: jnp.stack(a), *policies)
+    stacked = stack(policies)
     X0 = jnp.asarray(np.stack([s.start for s in scenes]))
     V0 = jnp.asarray(np.stack([s.v0 for s in scenes]))
     traj = rollout_policies(stacked, X0, V0, duration, dt, charts=0)

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import geometry
+from pbds._pytree import stack
 from pbds.errors import ConstraintViolationError
 from pbds.scenes import mug_grasp
 from pbds.scenes.mug_core import MugState
@@ -195,10 +196,6 @@ def generate(seed: int = 0, per_class: Sequence[int] | None = None) -> list[Pand
     return cases
 
 
-def _stack(trees: Sequence[Any]) -> Any:
-    return jax.tree.map(lambda *a: jnp.stack(a), *trees)
-
-
 def rollout_cases(cases: Sequence[PandaCase]) -> tuple[dict[str, np.ndarray], float]:
     """Every case's closed loop in one vmapped, compiled rollout: (arrays (B, N, ...), s)."""
     core = cases[0].scene._core
@@ -210,7 +207,7 @@ def rollout_cases(cases: Sequence[PandaCase]) -> tuple[dict[str, np.ndarray], fl
     # mug motions, starts and initial states (the scene's rollout_fn is jitted on its own)
     one = functools.partial(core._rollout, n=n)
     fn = jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, None)))
-    mugs = _stack([c.mug for c in cases])
+    mugs = stack([c.mug for c in cases])
     q0 = jnp.asarray(np.stack([c.q0 for c in cases]))
     qd0 = jnp.zeros_like(q0)
     st0 = MugState(jnp.asarray(np.stack([np.asarray(c.scene.initial_state.data) for c in cases])))

@@ -48,6 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from pbds import safe
+from pbds._pytree import stack
 from pbds.bench import stress_scenes as ss
 from pbds.bench._json import jsonable as _jsonable
 from pbds.energy import embedding_lyapunov
@@ -87,10 +88,6 @@ CONFIG: dict[str, Any] = {
 
 
 # -- rollouts -------------------------------------------------------------------------------------
-def _stack(policies: Sequence[Any]) -> Any:
-    return jax.tree.map(lambda *a: jnp.stack(a), *policies)
-
-
 @jax.jit
 def _energies(policies, X0, V0):
     def one(p, x, v):
@@ -141,7 +138,7 @@ def run_scenes(
             V0 = jnp.asarray(np.stack([s.v0 for s in sub]))
             for conf in configurations:
                 form = "paper" if conf == "paper" else "fixed"
-                stacked = _stack([ss.build_policy(s, form, slots) for s in sub])
+                stacked = stack([ss.build_policy(s, form, slots) for s in sub])
                 E0 = np.asarray(_energies(stacked, X0, V0))
                 t0 = time.perf_counter()
                 stats = None

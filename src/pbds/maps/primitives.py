@@ -193,7 +193,6 @@ class SphereSphereSlots(SphereSlotDistances):
     """Robot spheres against world balls (``size = (radius, 0, 0)``)."""
 
     kind = "sphere"
-    __init__ = SphereSlotDistances.__init__  # keep the validating constructor
 
     def local(self, p, size, pu):
         n, g, curv = _point_distance(p, pu, pu)
@@ -205,7 +204,6 @@ class SphereBoxSlots(SphereSlotDistances):
     """Robot spheres against oriented boxes (``size`` = half extents)."""
 
     kind = "box"
-    __init__ = SphereSlotDistances.__init__  # keep the validating constructor
 
     def local(self, p, size, pu):
         q = jnp.abs(p) - size
@@ -238,7 +236,6 @@ class SphereCylinderSlots(SphereSlotDistances):
     axis the object z)."""
 
     kind = "cylinder"
-    __init__ = SphereSlotDistances.__init__  # keep the validating constructor
 
     def local(self, p, size, pu):
         rho, e_rho, sz = _meridian(p)
@@ -268,7 +265,6 @@ class SphereCapsuleSlots(SphereSlotDistances):
     object z)."""
 
     kind = "capsule"
-    __init__ = SphereSlotDistances.__init__  # keep the validating constructor
 
     def local(self, p, size, pu):
         h = size[1]
@@ -283,7 +279,6 @@ class SphereHalfSpaceSlots(SphereSlotDistances):
     """Robot spheres against half-spaces ``{z <= 0}`` of the object frames."""
 
     kind = "halfspace"
-    __init__ = SphereSlotDistances.__init__  # keep the validating constructor
 
     def local(self, p, size, pu):
         return p[2], jnp.array([0.0, 0.0, 1.0], p.dtype), jnp.zeros((), p.dtype)

@@ -143,7 +143,6 @@ class TangentTask(TaskFields):
     (x, xdot), or a ``pbds.tasks`` Weight (eq. 13 toggles work on distances as before).
     """
 
-    metric: TangentMetric = None
     name: str = static(default="tangent_task")
 
     _noun = "tangent task"

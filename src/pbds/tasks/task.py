@@ -103,11 +103,12 @@ class TaskFields:
     :meth:`_components` coerces and checks the rest), and the task manifold and family
     size read from the map."""
 
+    # annotated as the constructor takes them; stored as coerced by ``_components``
     map: Map
     metric: Any = None
-    potential: Potential | None = None
-    dissipation: Force | None = None
-    weight: Weight | None = None
+    potential: Any = None
+    dissipation: Any = None
+    weight: Any = None
     name: str = static(default="task")
 
     _noun = "task"
@@ -147,8 +148,6 @@ class Task(TaskFields):
     ``pbds.tasks.components`` or, for convenience, plain callables/arrays (in embedding
     coordinates of N).
     """
-
-    metric: Metric = None
 
     def _components(self, map, metric, potential, dissipation, weight, name) -> tuple:
         name = _check_name(name)

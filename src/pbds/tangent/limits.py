@@ -144,30 +144,6 @@ class FibreDamping(Force):
         return -self.gain * jnp.exp(jnp.minimum(m.log_factor(x, xdot), 600.0)) * Gx
 
 
-def _limit_task(
-    map: Map,
-    vmax: float,
-    barrier: Any,
-    activation: float,
-    weight: float,
-    name: str,
-    damping: float = 0.0,
-) -> TangentTask:
-    act = float(activation)
-    if not (np.isfinite(act) and 0.0 <= act < 1.0):
-        raise DomainError(f"{name}: activation must be in [0, 1), got {activation}")
-    w = _positive_vector(weight, f"{name}: weight")
-    if w.size != 1:
-        raise ShapeError(f"{name}: weight must be a scalar, got shape {w.shape}")
-    metric = VelocityBarrierMetric(vmax, tuple(float(v) for v in barrier))
-    wt = SpeedActivationWeight(jnp.asarray(float(vmax)), jnp.asarray(act), jnp.asarray(float(w[0])))
-    c = float(damping)
-    if not (np.isfinite(c) and c >= 0):
-        raise DomainError(f"{name}: damping must be finite and >= 0, got {damping}")
-    diss = FibreDamping(metric, jnp.asarray(c)) if c > 0 else None
-    return TangentTask(map, metric, weight=wt, dissipation=diss, name=name)
-
-
 def joint_velocity_limit(
     vmax: Any,
     barrier: tuple[float, float] = (1.0, 1.0),
@@ -183,7 +159,7 @@ def joint_velocity_limit(
     y_i = q_i / vmax_i, so one barrier with limit 1 serves every joint.
     """
     v = _positive_vector(vmax, f"{name}: vmax")
-    return _limit_task(ScaledCoordinates(1.0 / v), 1.0, barrier, activation, weight, name, damping)
+    return speed_limit(ScaledCoordinates(1.0 / v), 1.0, barrier, activation, weight, name, damping)
 
 
 def speed_limit(
@@ -203,7 +179,20 @@ def speed_limit(
     v = _positive_vector(vmax, f"{name}: vmax")
     if v.size != 1:
         raise ShapeError(f"{name}: vmax must be a scalar, got shape {v.shape}")
-    return _limit_task(map, float(v[0]), barrier, activation, weight, name, damping)
+    limit = float(v[0])
+    act = float(activation)
+    if not (np.isfinite(act) and 0.0 <= act < 1.0):
+        raise DomainError(f"{name}: activation must be in [0, 1), got {activation}")
+    w = _positive_vector(weight, f"{name}: weight")
+    if w.size != 1:
+        raise ShapeError(f"{name}: weight must be a scalar, got shape {w.shape}")
+    metric = VelocityBarrierMetric(limit, tuple(float(b) for b in barrier))
+    wt = SpeedActivationWeight(jnp.asarray(limit), jnp.asarray(act), jnp.asarray(float(w[0])))
+    c = float(damping)
+    if not (np.isfinite(c) and c >= 0):
+        raise DomainError(f"{name}: damping must be finite and >= 0, got {damping}")
+    diss = FibreDamping(metric, jnp.asarray(c)) if c > 0 else None
+    return TangentTask(map, metric, weight=wt, dissipation=diss, name=name)
 
 
 # -- braking barriers on distances -----------------------------------------------------------

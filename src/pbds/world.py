@@ -463,20 +463,25 @@ class World:
     def capacity(self) -> Capacity:
         return Capacity(*(self.slots(k).capacity for k in KINDS))
 
+    @staticmethod
+    def _field(kind: str) -> str:
+        """The field holding the block of ``kind`` (one of :data:`KINDS`)."""
+        return "boxes" if _kind(kind) == "box" else kind + "s"
+
     def slots(self, kind: str) -> Slots:
         """The block of ``kind`` (one of :data:`KINDS`)."""
-        return getattr(self, _kind(kind) + "s" if kind != "box" else "boxes")
+        return getattr(self, self._field(kind))
 
-    def _with(self, slots: Slots) -> World:
-        name = "boxes" if slots.kind == "box" else slots.kind + "s"
-        return dataclasses.replace(self, **{name: slots})
+    def with_slots(self, slots: Slots) -> World:
+        """This world with its block of ``slots.kind`` replaced by ``slots``."""
+        return dataclasses.replace(self, **{self._field(slots.kind): slots})
 
     def with_primitive(self, slot: Any, obj: Primitive) -> World:
         """This world with ``obj`` in ``slot`` of its kind (validated; DomainError naming the
         object when the slot is beyond the capacity)."""
         if not isinstance(obj, Primitive):
             raise DomainError(f"unknown primitive type {type(obj).__name__}")
-        return self._with(self.slots(obj.kind).with_primitive(slot, obj))
+        return self.with_slots(self.slots(obj.kind).with_primitive(slot, obj))
 
     def with_sphere(self, slot, radius, p_world_obj, v_world_obj=(0, 0, 0), name=None) -> World:
         """This world with a ball in sphere slot ``slot``."""
@@ -526,14 +531,14 @@ class World:
 
     def without(self, kind: str, slot: Any) -> World:
         """This world with slot ``slot`` of ``kind`` emptied."""
-        return self._with(self.slots(kind).without(slot))
+        return self.with_slots(self.slots(kind).without(slot))
 
     def with_allowed_contact(
         self, kind: str, slot: Any, group: Any = 0, allowed: bool = True
     ) -> World:
         """This world with the robot's contact group ``group`` allowed to touch (``allowed``
         False: no longer allowed) object ``slot`` of ``kind``: those rows are masked."""
-        return self._with(self.slots(kind).with_allowed_contact(slot, group, allowed))
+        return self.with_slots(self.slots(kind).with_allowed_contact(slot, group, allowed))
 
     def at(self, t: Any) -> World:
         """The world at time t (every object moved by its velocity; trace-safe)."""

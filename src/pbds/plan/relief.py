@@ -59,10 +59,6 @@ from pbds.world import KINDS, World
 __all__ = ["GoalRelief", "goal_relief", "radii", "relieved", "with_radii"]
 
 
-def _field(kind: str) -> str:
-    return "boxes" if kind == "box" else kind + "s"
-
-
 def relieved(
     policy: Any,
     world: World,
@@ -101,7 +97,7 @@ def relieved(
         else:
             shrunk = np.where(size > 0, size - delta[:, None], size)
             new = dataclasses.replace(sl, size=np.maximum(shrunk, least * size))
-        world = dataclasses.replace(world, **{_field(kind): new})
+        world = world.with_slots(new)
     return world, deltas
 
 

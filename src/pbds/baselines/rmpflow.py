@@ -71,9 +71,10 @@ import numpy as np
 from pbds._pytree import pytree, static
 from pbds._validate import rcond_value
 from pbds.errors import DomainError
+from pbds.fold import Node, check_children, leaves
 from pbds.manifolds import Manifold
 from pbds.manifolds.base import check_manifold
-from pbds.policy import Node, PolicyBase, push_jet
+from pbds.policy import PolicyBase, push_jet
 from pbds.tasks.components import ConstantWeight, Metric, MetricWeight
 from pbds.tasks.task import Task
 
@@ -314,8 +315,7 @@ class RMPflow(PolicyBase):
         if isinstance(tasks, (Task, Node)):
             tasks = [tasks]
         children = tuple(tasks)
-        if not children:
-            raise DomainError("RMPflow: the task list is empty")
+        check_children(children, manifold.embed_dim, f"RMPflow on {manifold!r}")
         object.__setattr__(self, "manifold", manifold)
         object.__setattr__(self, "children", children)
         object.__setattr__(self, "task_charts", task_charts)
@@ -326,26 +326,11 @@ class RMPflow(PolicyBase):
         object.__setattr__(self, "heavy_rows", int(heavy_rows))
         for t in self.tasks:
             _check_task(t)
-        for c in children:
-            if isinstance(c, (Task, Node)):
-                c.map.check_domain(manifold.embed_dim, f"RMPflow on {manifold!r}")
 
     @property
     def tasks(self) -> list[Task]:
         """The leaf tasks, depth first."""
-        out: list[Task] = []
-
-        def visit(children):
-            for c in children:
-                if isinstance(c, Node):
-                    visit(c.children)
-                elif isinstance(c, Task):
-                    out.append(c)
-                else:
-                    raise DomainError(f"children must be Task or Node, got {type(c).__name__}")
-
-        visit(self.children)
-        return out
+        return leaves(self.children)
 
     # -- pure core -------------------------------------------------------------------------
     def _accumulate(self, chart, q, qd, task_charts=None):

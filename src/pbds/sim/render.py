@@ -92,6 +92,16 @@ def ffmpeg_executable() -> str | None:
         return None
 
 
+def _require_ffmpeg() -> str:
+    """:func:`ffmpeg_executable`, or RuntimeError naming what to install."""
+    exe = ffmpeg_executable()
+    if exe is None:
+        raise RuntimeError(
+            "no ffmpeg executable: install Debian's ffmpeg or pip install imageio-ffmpeg"
+        )
+    return exe
+
+
 class OffscreenRenderer:
     """Minimal offscreen renderer on MuJoCo's C API (``mjv_updateScene``/``mjr_render``)."""
 
@@ -234,11 +244,7 @@ def _frames(sim, record, fps, width, height, camera, overlay):
 
 def write_mp4(frames: Any, path: str, fps: float = 30.0, crf: int = 23) -> str:
     """Encode an iterable of equally sized RGB uint8 frames to H.264 MP4 at ``path``."""
-    exe = ffmpeg_executable()
-    if exe is None:
-        raise RuntimeError(
-            "no ffmpeg executable: install Debian's ffmpeg or pip install imageio-ffmpeg"
-        )
+    exe = _require_ffmpeg()
     it = iter(frames)
     first = next(it)
     h, w = first.shape[:2]
@@ -283,10 +289,7 @@ def render_video(
     (GL backend or ffmpeg)."""
     if gl_backend() is None:
         raise RuntimeError(gl_backend_problem())
-    if ffmpeg_executable() is None:
-        raise RuntimeError(
-            "no ffmpeg executable: install Debian's ffmpeg or pip install imageio-ffmpeg"
-        )
+    _require_ffmpeg()
     last: list[np.ndarray] = []
     n_frames = len(np.arange(0.0, record.n_steps / record.rate, 1.0 / fps)) + 1
 

@@ -39,7 +39,7 @@ from pbds import manifolds, maps, tasks
 from pbds._pytree import pytree, static
 from pbds.files import atomic_path
 from pbds.tangent import TangentPolicy, TangentTask, VelocityBarrierMetric
-from pbds.tasks.components import LinearDamping, Potential, Weight
+from pbds.tasks.components import LinearDamping, Potential, Weight, smooth_step
 
 __all__ = ["Params", "SpeedToggleWeight", "SpringPotential", "format_table", "policies", "run"]
 
@@ -101,9 +101,8 @@ class SpeedToggleWeight(Weight):
     coords: str = static(default="embedding")
 
     def __call__(self, y: Array, ydot: Array) -> Array:
-        t = jnp.clip((jnp.linalg.norm(ydot) - self.v_on) / (self.v_full - self.v_on), 0.0, 1.0)
-        n = ydot.shape[-1]
-        return self.kappa * (t * t * (3.0 - 2.0 * t)) * jnp.eye(n)
+        s = smooth_step((jnp.linalg.norm(ydot) - self.v_on) / (self.v_full - self.v_on))
+        return self.kappa * s * jnp.eye(ydot.shape[-1])
 
 
 def policies(p: Params, goal: float, stiffness: float | None = None) -> dict[str, Any]:

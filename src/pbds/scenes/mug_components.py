@@ -13,7 +13,7 @@ import numpy as np
 
 from pbds import geometry
 from pbds._pytree import pytree, static
-from pbds.tasks.components import BarrierWeight, Metric, Weight, power
+from pbds.tasks.components import BarrierWeight, Metric, Weight, power, smooth_step
 
 __all__ = [
     "GatedBarrierWeight",
@@ -71,11 +71,6 @@ def closing_potential(k: float):
 
 
 # -- weights -------------------------------------------------------------------------------
-def _step(t: Array) -> Array:
-    t = jnp.clip(t, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
 @pytree
 class GatedToggleWeight(Weight):
     """w = gate * s((beta - d) / width) * (length + l)^power * diag(mask), embedding coords.
@@ -104,7 +99,9 @@ class GatedToggleWeight(Weight):
     def __call__(self, y: Array, ydot: Array) -> Array:
         d = y[self.toggle]
         finite = jnp.isfinite(self.beta)
-        s = jnp.where(finite, _step((jnp.where(finite, self.beta, 0.0) - d) / self.width), 1.0)
+        s = jnp.where(
+            finite, smooth_step((jnp.where(finite, self.beta, 0.0) - d) / self.width), 1.0
+        )
         w = self.gate * s
         if self.power:
             ell = d if self.scaled < 0 else y[self.scaled]
@@ -270,7 +267,7 @@ class GatedBarrierWeight(Weight):
 
     def __call__(self, y: Array, ydot: Array) -> Array:
         on = (ydot[0] < 0.0) & (y[0] < self.beta) & (y[0] > 0.0)
-        s = _step((self.beta_d - y[1]) / self.width)
+        s = smooth_step((self.beta_d - y[1]) / self.width)
         w = jnp.where(on, self.gate * self.scale * s, 0.0)
         return jnp.diag(jnp.stack([w, jnp.zeros(())]))
 

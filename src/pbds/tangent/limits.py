@@ -42,7 +42,7 @@ from pbds.maps.base import Map
 from pbds.maps.jacobian import Dense
 from pbds.tangent.metrics import VelocityBarrierMetric, _ConformalBase
 from pbds.tangent.task import TangentTask
-from pbds.tasks.components import Force, Metric, Weight, power
+from pbds.tasks.components import Force, Metric, Weight, power, smooth_step
 
 __all__ = [
     "BrakingActivationWeight",
@@ -116,8 +116,8 @@ class SpeedActivationWeight(Weight):
 
     def __call__(self, x: Array, xdot: Array) -> Array:
         speed = jnp.sqrt(xdot @ xdot + 1e-300) / self.vmax
-        t = jnp.clip((speed - self.activation) / (0.5 * (1.0 - self.activation)), 0.0, 1.0)
-        return self.scale * t * t * (3.0 - 2.0 * t) * jnp.eye(xdot.shape[-1])
+        s = smooth_step((speed - self.activation) / (0.5 * (1.0 - self.activation)))
+        return self.scale * s * jnp.eye(xdot.shape[-1])
 
     def is_diagonal(self, metric: Metric) -> bool:
         return True
@@ -261,8 +261,7 @@ class BrakingActivationWeight(Weight):
 
     def __call__(self, x: Array, xdot: Array) -> Array:
         u = 1.0 - self.metric.slack(x, xdot)
-        t = jnp.clip((u - self.activation) / (0.5 * (1.0 - self.activation)), 0.0, 1.0)
-        w = self.scale * t * t * (3.0 - 2.0 * t)
+        w = self.scale * smooth_step((u - self.activation) / (0.5 * (1.0 - self.activation)))
         d = x.shape[-1]
         first = np.zeros((d, d))
         first[0, 0] = 1.0

@@ -48,10 +48,18 @@ __all__ = [
     "christoffel",
     "geodesic_term",
     "power",
+    "smooth_step",
     "stiffness_reference",
 ]
 
 Array = jax.Array
+
+
+def smooth_step(t: Array) -> Array:
+    """The C1 step s(t) = 0 for t <= 0, 3 t^2 - 2 t^3 on (0, 1), 1 for t >= 1 (the smooth
+    toggles and activation weights)."""
+    t = jnp.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
 
 
 def power(x: Array, e: Any) -> Array:
@@ -388,16 +396,11 @@ class SmoothToggleWeight(Weight):
     x_width: Array
     coords: Coords = static(default="embedding")
 
-    @staticmethod
-    def _step(t: Array) -> Array:
-        t = jnp.clip(t, 0.0, 1.0)
-        return t * t * (3.0 - 2.0 * t)
-
     def __call__(self, y: Array, ydot: Array) -> Array:
-        sv = self._step(-ydot[0] / self.v_width)
+        sv = smooth_step(-ydot[0] / self.v_width)
         finite = jnp.isfinite(self.beta)
         sx = jnp.where(
-            finite, self._step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
+            finite, smooth_step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width), 1.0
         )
         return (sv * sx).reshape(1, 1)
 
@@ -470,10 +473,10 @@ class BarrierWeight(Weight):
         finite = jnp.isfinite(self.beta)
         sx = jnp.where(
             finite,
-            SmoothToggleWeight._step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width),
+            smooth_step((jnp.where(finite, self.beta, 0.0) - y[0]) / self.x_width),
             1.0,
         )
-        return SmoothToggleWeight._step(-ydot[0] / self.v_width) * sx
+        return smooth_step(-ydot[0] / self.v_width) * sx
 
     def __call__(self, y: Array, ydot: Array) -> Array:
         on = self.toggle(y, ydot)

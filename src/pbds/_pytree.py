@@ -39,9 +39,10 @@ def pytree(cls: type) -> type:
         and cls.__dict__[n].metadata.get("static", False)
         for n in own
     )
-    # A subclass that adds no fields keeps the constructor it inherits (e.g. a validating
-    # ``__init__`` of its base), rather than a generated one over the same fields.
-    init = bool(own) or not inherited
+    # A subclass that adds no fields (nor a __post_init__) keeps the constructor it inherits
+    # (e.g. a validating ``__init__`` of its base), rather than a generated one over the same
+    # fields.
+    init = bool(own) or not inherited or "__post_init__" in cls.__dict__
     cls = dataclasses.dataclass(frozen=True, init=init, eq=all_static, repr=True)(cls)
     fields = dataclasses.fields(cls)
     data = tuple(f.name for f in fields if not f.metadata.get("static", False))

@@ -58,9 +58,11 @@ def kinematic_ratios(v: np.ndarray, dt: float) -> dict[str, float]:
     }
 
 
-def _mujoco_ratios(result: dict) -> dict[str, float]:
+def _mujoco_figures(result: dict) -> dict[str, float]:
+    """A MuJoCo run's largest limit ratios and its robot-obstacle contacts."""
     hw = result["hardware"]
-    return {k: hw[k]["max_ratio"] for k in ("velocity", "acceleration", "jerk", "torque")}
+    ratios = {k: hw[k]["max_ratio"] for k in ("velocity", "acceleration", "jerk", "torque")}
+    return ratios | {"contacts": result["contacts"]["robot_obstacle"]}
 
 
 def mug_rows(scenarios: Any = (1, 2, 3, 4, 5), mujoco: bool = False) -> list[dict]:
@@ -91,8 +93,7 @@ def mug_rows(scenarios: Any = (1, 2, 3, 4, 5), mujoco: bool = False) -> list[dic
                 rows.append(
                     base
                     | {"run": "mujoco", "grasp": grasp, "success": res["success"]}
-                    | _mujoco_ratios(res)
-                    | {"contacts": res["contacts"]["robot_obstacle"]}
+                    | _mujoco_figures(res)
                 )
                 print(rows[-1], flush=True)
     return rows
@@ -117,8 +118,7 @@ def perturbed_rows(mujoco: bool = False) -> list[dict]:
         res = simulate_scene(c.scene, reference=None, limits=c.scene.hardware_limits)
         rows.append(
             {"case": c.name, "cls": c.cls, "run": "mujoco", "success": res["success"]}
-            | _mujoco_ratios(res)
-            | {"contacts": res["contacts"]["robot_obstacle"]}
+            | _mujoco_figures(res)
         )
         print(rows[-1], flush=True)
     return rows

@@ -73,21 +73,31 @@ def test_dense_default_rows_equal_the_screw_form(panda_policy):
     kin = panda_policy.children[-1].map
     rng = np.random.default_rng(0)
     q, qd = (jnp.asarray(a[0]) for a in public_panda_states(1))
-    y, _, _, J = kin.jet((q, qd, jnp.zeros(7), Identity(7)))
-    D = Dense(J.dense())
     S = kin.layout.num_spheres
-    c = np.asarray(y)[: 3 * S].reshape(S, 3)
     a, b = rng.integers(0, S, 10), rng.integers(0, S, 10)
     g = jnp.asarray(rng.normal(size=(10, 3)))
-    np.testing.assert_allclose(J.block_rows(a, g, c[a]), D.block_rows(a, g, c[a]), atol=1e-12)
-    e = jnp.asarray(c[a] - c[b])
-    np.testing.assert_allclose(
-        J.block_pair_rows(a, b, e, c[a], c[b]), D.block_pair_rows(a, b, e, c[a], c[b]), atol=1e-12
-    )
+    A = jnp.asarray(rng.normal(size=(7, 7)))
+
+    # one compiled program (evaluated op by op, the same numbers took ~150 small programs)
+    @jax.jit
+    def rows(q, qd):
+        y, _, _, J = kin.jet((q, qd, jnp.zeros(7), Identity(7)))
+        D = Dense(J.dense())
+        c = y[: 3 * S].reshape(S, 3)
+        e = c[a] - c[b]
+        return (
+            J,
+            (J.block_rows(a, g, c[a]), D.block_rows(a, g, c[a])),
+            (J.block_pair_rows(a, b, e, c[a], c[b]), D.block_pair_rows(a, b, e, c[a], c[b])),
+            (Dense(A).chain(J).dense(), J.dense() @ A),
+        )
+
+    J, single, pair, chained = rows(q, qd)
+    np.testing.assert_allclose(*single, atol=1e-12)
+    np.testing.assert_allclose(*pair, atol=1e-12)
     # chain: the identity keeps the structure, a dense input Jacobian makes it dense
     assert Identity(7).chain(J) is J
-    A = jnp.asarray(rng.normal(size=(7, 7)))
-    np.testing.assert_allclose(Dense(A).chain(J).dense(), J.dense() @ A, atol=1e-12)
+    np.testing.assert_allclose(*chained, atol=1e-12)
 
 
 def _reference_terms(task, q, qd):
@@ -117,13 +127,18 @@ def test_diagonal_rows_equal_dense_terms():
         weight=FunctionWeight(lambda y, u: jnp.array([[2.0, 0.5], [0.5, 1.0]])),
     )
     q, qd = jnp.array([0.1, 0.2]), jnp.array([-0.7, 0.4])
-    jet = (q, qd, jnp.zeros(2), Identity(2))
     for t, rows in ((obst, True), (toggled, True), (scaled, True), (full, False)):
         assert t.diagonal_weight == rows
-        share = policy.leaf_share(t, jet)
+
+        # one compiled program per task (op by op, the same numbers took ~250 small programs)
+        @jax.jit
+        def both(q, qd, t=t):
+            share = policy.leaf_share(t, (q, qd, jnp.zeros(2), Identity(2)))
+            P, r, _, _ = policy.sum_shares([share], 2)
+            return share, (P, r), _reference_terms(t, q, qd)
+
+        share, (P, r), (Pd, rd) = both(q, qd)
         assert (share.rows is not None) == rows
-        P, r, _, _ = policy.sum_shares([share], 2)
-        Pd, rd = _reference_terms(t, q, qd)
         assert np.linalg.norm(Pd) > 0  # an active task
         np.testing.assert_allclose(P, Pd, atol=1e-12)
         np.testing.assert_allclose(r, rd, atol=1e-12)
@@ -172,13 +187,22 @@ def test_batched_equals_single_calls(panda_policy):
 def test_pushed_jets_are_used(panda_policy):
     node = panda_policy.children[-1]
     q, qd = (jnp.asarray(a[0]) for a in public_panda_states(1))
-    kin = node.map.jet((q, qd, jnp.zeros(7), Identity(7)))
-    P0, r0 = panda_policy.chart_terms(0, q, qd)
-    P1, r1 = panda_policy.chart_terms(0, q, qd, pushed={node.name: kin})
+
+    # one compiled program (op by op, the same numbers took ~240 small programs)
+    @jax.jit
+    def terms(q, qd):
+        kin = node.map.jet((q, qd, jnp.zeros(7), Identity(7)))
+        bent = (kin[0], kin[1], kin[2] * jnp.nan, kin[3])  # a poisoned jet
+        return (
+            panda_policy.chart_terms(0, q, qd),
+            panda_policy.chart_terms(0, q, qd, pushed={node.name: kin}),
+            panda_policy.chart_terms(0, q, qd, pushed={node.name: bent}),
+        )
+
+    (P0, r0), (P1, r1), (_, r_bent) = terms(q, qd)
     np.testing.assert_allclose(P1, P0, atol=1e-12)
     np.testing.assert_allclose(r1, r0, atol=1e-12)
-    bent = (kin[0], kin[1], kin[2] * np.nan, kin[3])  # a poisoned jet poisons the result
-    assert not np.any(np.isfinite(panda_policy.chart_terms(0, q, qd, pushed={node.name: bent})[1]))
+    assert not np.any(np.isfinite(r_bent))  # a poisoned jet poisons the result
 
 
 def test_nan_from_a_map_names_the_task():

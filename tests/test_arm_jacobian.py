@@ -44,6 +44,10 @@ def test_screw_jacobian_and_jet_equal_autodiff(panda):
     ref = ArmKinematics(panda, analytic=False)
     struct = jax.jit(lambda q, qd, k: kin.jet((q, qd, k, Identity(7))))
     auto = jax.jit(lambda q, qd, k: push_jet(ref, (q, qd, k, jnp.eye(7))))
+    # the dense jet and the chain rule compiled too (op by op they took ~200 small programs)
+    dense = jax.jit(lambda q, qd, k: kin.jet((q, qd, k, Identity(7)))[3].dense())
+    chained = jax.jit(lambda q, qd, k, A: kin.jet((q, A @ qd[:3], k, Dense(A))))
+    chained_auto = jax.jit(lambda q, qd, k, A: push_jet(ref, (q, A @ qd[:3], k, A)))
     rng = np.random.default_rng(1)
     for q, qd in _states(panda, 4):
         k_in = jnp.asarray(rng.normal(size=7))  # a non-zero incoming second-order term
@@ -57,12 +61,12 @@ def test_screw_jacobian_and_jet_equal_autodiff(panda):
         rates = jnp.asarray(rng.normal(size=7))
         np.testing.assert_allclose(J.apply(rates), J_r @ rates, atol=1e-12)
         # the dense jet and a non-identity incoming Jacobian (the chain rule)
-        np.testing.assert_allclose(kin.jet((q, qd, k_in, Identity(7)))[3].dense(), J_r, atol=1e-12)
+        np.testing.assert_allclose(dense(q, qd, k_in), J_r, atol=1e-12)
         A = jnp.asarray(rng.normal(size=(7, 3)))
-        got = kin.jet((q, A @ qd[:3], k_in, Dense(A)))
+        got = chained(q, qd, k_in, A)
         assert isinstance(got[3], Dense)  # the chain rule makes it dense
         got = (*got[:3], got[3].dense())
-        want = push_jet(ref, (q, A @ qd[:3], k_in, A))
+        want = chained_auto(q, qd, k_in, A)
         for a, b in zip(got, want, strict=True):
             np.testing.assert_allclose(a, b, atol=1e-11)
 
@@ -71,28 +75,34 @@ def test_point_and_pair_rows_equal_dense_rows(panda):
     kin = ArmKinematics(panda)
     rng = np.random.default_rng(2)
     S = kin.layout.num_spheres
-    for q, qd in _states(panda, 3, seed=3):
+
+    # the jet and the rows in one compiled program (op by op: ~100 small programs)
+    @jax.jit
+    def rows(q, qd, idx, g, ia, ib):
         y, _, _, J = kin.jet((q, qd, jnp.zeros(7), Identity(7)))
-        Jd = np.asarray(J.dense())[: 3 * S].reshape(S, 3, 7)
-        c = np.asarray(y)[: 3 * S].reshape(S, 3)
+        c = y[: 3 * S].reshape(S, 3)
+        e = c[ia] - c[ib]  # rows along the pair's own direction (a distance gradient)
+        return (
+            J.dense(),
+            c,
+            J.block_rows(idx, g, c[idx]),
+            # the generic rows of any Jacobian (the protocol's default on the dense matrix)
+            Dense(J.dense()).block_rows(idx, g, None),
+            J.block_pair_rows(ia, ib, e, c[ia], c[ib]),
+        )
+
+    for q, qd in _states(panda, 3, seed=3):
         idx = rng.integers(0, S, 20)
         g = rng.normal(size=(20, 3))
-        np.testing.assert_allclose(
-            J.block_rows(idx, jnp.asarray(g), jnp.asarray(c[idx])),
-            np.einsum("ka,kam->km", g, Jd[idx]),
-            atol=1e-12,
-        )
-        # the generic rows of any Jacobian (the protocol's default on the dense matrix)
-        np.testing.assert_allclose(
-            Dense(J.dense()).block_rows(idx, jnp.asarray(g), None),
-            np.einsum("ka,kam->km", g, Jd[idx]),
-            atol=1e-12,
-        )
         ia, ib = rng.integers(0, S, 20), rng.integers(0, S, 20)
-        e = c[ia] - c[ib]  # rows along the pair's own direction (a distance gradient)
-        rows = J.block_pair_rows(ia, ib, jnp.asarray(e), jnp.asarray(c[ia]), jnp.asarray(c[ib]))
+        Jd, c, point, generic, pair = rows(q, qd, idx, jnp.asarray(g), ia, ib)
+        Jd = np.asarray(Jd)[: 3 * S].reshape(S, 3, 7)
+        c = np.asarray(c)
+        np.testing.assert_allclose(point, np.einsum("ka,kam->km", g, Jd[idx]), atol=1e-12)
+        np.testing.assert_allclose(generic, np.einsum("ka,kam->km", g, Jd[idx]), atol=1e-12)
+        e = c[ia] - c[ib]
         want = np.einsum("ka,kam->km", e, Jd[ia] - Jd[ib])
-        np.testing.assert_allclose(rows, want, atol=1e-12)
+        np.testing.assert_allclose(pair, want, atol=1e-12)
 
 
 def test_families_give_the_same_jet_from_either_jacobian(panda):
@@ -110,12 +120,21 @@ def test_families_give_the_same_jet_from_either_jacobian(panda):
         SphereCupDistances(L, sph, r[sph], (0.4, 0.1, 0.3), 0.04, 0.1, moving=True),
         SpherePairDistances(L, sph[:-1], sph[1:], r[sph[:-1]] + r[sph[1:]]),
     ]
-    for q, qd in _states(panda, 3, seed=5):
+
+    # every family from either Jacobian in one compiled program (op by op: ~135 programs)
+    @jax.jit
+    def jets(q, qd):
         jet_s = kin.jet((q, qd, jnp.zeros(7), Identity(7)))
         jet_d = (*jet_s[:3], Dense(jet_s[3].dense()))
+        out = []
         for f in fams:
             got, want = f.jet(jet_s), f.jet(jet_d)
-            for a, b in zip((*got[:3], got[3].dense()), (*want[:3], want[3].dense()), strict=True):
+            out.append(((*got[:3], got[3].dense()), (*want[:3], want[3].dense())))
+        return out
+
+    for q, qd in _states(panda, 3, seed=5):
+        for got, want in jets(q, qd):
+            for a, b in zip(got, want, strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
 
 

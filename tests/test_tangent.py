@@ -281,11 +281,12 @@ def test_reduction_to_base_policy(name):
         a1 = tb.acceleration(x, v, chart=0)
         assert np.linalg.norm(a1 - a0) <= 1e-10 * np.linalg.norm(a0)
         done += 1
-    # the lifted tasks have no "mass" term
+    # the lifted tasks have no "mass" term (compiled: op by op, ~100 small programs)
     q, qd = M.tangent_to_chart(0, jnp.asarray(x), jnp.asarray(v))
-    c = 0
-    for terms in tb.task_terms(c, q, qd):
-        assert float(jnp.max(jnp.abs(terms["xi_v"]))) == 0.0
+    xi_v = jax.jit(lambda q, qd: [terms["xi_v"] for terms in tb.task_terms(0, q, qd)])(q, qd)
+    assert len(xi_v) == len(ts)
+    for xi in xi_v:
+        assert float(jnp.max(jnp.abs(xi))) == 0.0
 
 
 def test_reduction_needs_a_metric_weight_on_curved_task_manifolds():

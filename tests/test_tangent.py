@@ -73,11 +73,11 @@ def test_christoffel_matches_finite_differences(d):
         L = fd[:d, :, :d] @ xd
         np.testing.assert_allclose(np.asarray(Lx), L[:, :d], atol=1e-8)
         np.testing.assert_allclose(np.asarray(Lv), L[:, d:], atol=1e-8)
-    # the generic helper on a plain function of z
+    # the generic helper on a plain function of z (compiled: op by op, ~50 small programs)
     z = jnp.asarray(rng.normal(size=2 * d))
     np.testing.assert_allclose(
-        np.asarray(christoffel(lambda z_: coupled_metric(z_[:d], z_[d:]), z)),
-        np.asarray(metric.christoffel(z[:d], z[d:])),
+        np.asarray(jax.jit(lambda z: christoffel(lambda z_: coupled_metric(z_[:d], z_[d:]), z))(z)),
+        np.asarray(gamma_fn(z[:d], z[d:])),
         atol=1e-14,
     )
 

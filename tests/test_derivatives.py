@@ -34,17 +34,22 @@ def christoffel_fd(g_fn, y, h=1e-5):
     return np.einsum("kh,hij->kij", ginv, first)
 
 
+# compiled once for every seed (op by op, the first seed took ~70 small programs)
+_christoffel_2d = jax.jit(lambda y: christoffel(metric_2d, y))
+_geodesic_2d = jax.jit(lambda y, ydot: geodesic_term(metric_2d, y, ydot))
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_christoffel_matches_finite_differences(seed):
     rng = np.random.default_rng(seed)
     y = rng.normal(size=2)
-    G = np.asarray(christoffel(metric_2d, jnp.asarray(y)))
-    np.testing.assert_allclose(G, christoffel_fd(metric_2d, y), atol=1e-8)
+    G = np.asarray(_christoffel_2d(jnp.asarray(y)))
+    np.testing.assert_allclose(G, christoffel_fd(jax.jit(metric_2d), y), atol=1e-8)
     assert np.allclose(G, np.swapaxes(G, 1, 2))  # torsion-free: symmetric in i, j
     ydot = rng.normal(size=2)
     contracted = np.einsum("kij,i,j->k", G, ydot, ydot)
     np.testing.assert_allclose(
-        np.asarray(geodesic_term(metric_2d, jnp.asarray(y), jnp.asarray(ydot))),
+        np.asarray(_geodesic_2d(jnp.asarray(y), jnp.asarray(ydot))),
         contracted,
         rtol=1e-10,
         atol=1e-12,
@@ -73,9 +78,10 @@ def test_pulled_back_round_metric_geodesic_matches_generic():
         _, _, geodesic, _ = task._chart_metric(chart)
         matrix = task._chart_metric(chart)[0]
         y, yd = jnp.asarray(RNG.normal(size=2)), jnp.asarray(RNG.normal(size=2))
-        np.testing.assert_allclose(
-            np.asarray(geodesic(y, yd)), np.asarray(geodesic_term(matrix, y, yd)), rtol=1e-9
-        )
+        # both in one compiled program (op by op: ~50 small programs per chart)
+        both = jax.jit(lambda y, yd: (geodesic(y, yd), geodesic_term(matrix, y, yd)))
+        shortcut, generic = both(y, yd)
+        np.testing.assert_allclose(np.asarray(shortcut), np.asarray(generic), rtol=1e-9)
 
 
 def _sphere_state():
@@ -251,12 +257,13 @@ def test_tree_equals_flat(seed):
     M, tree_children, flat_children = _random_tree(rng)
     tree = pbds.TaskTree(M, tree_children)
     flat = pbds.Policy(M, flat_children)
+    pull = jax.jit(lambda q, qd: pullup_acceleration(tree, 0, q, qd)[0])  # one compile
     for _ in range(3):
         x, v = rng.normal(size=3), rng.normal(size=3)
         a_tree = tree.acceleration(x, v)
         a_flat = flat.acceleration(x, v)
         np.testing.assert_allclose(a_tree, a_flat, rtol=1e-10, atol=1e-12)
-        a_pull, _ = pullup_acceleration(tree, 0, jnp.asarray(x), jnp.asarray(v))
+        a_pull = pull(jnp.asarray(x), jnp.asarray(v))
         np.testing.assert_allclose(np.asarray(a_pull), a_flat, rtol=1e-10, atol=1e-12)
 
 
@@ -270,10 +277,19 @@ def test_pullup_on_sphere_equals_forward():
     x /= np.linalg.norm(x)
     v = np.array([-0.5, 0.1, 0.2])
     v -= (v @ x) * x
-    for chart in (0, 1):
-        q, qd = S2.tangent_to_chart(chart, jnp.asarray(x), jnp.asarray(v))
-        a_fwd, _ = policy.chart_acceleration(chart, q, qd)
-        a_pull, _ = pullup_acceleration(policy, chart, q, qd)
+
+    # both charts, both evaluations in one compiled program (op by op: ~150 small programs)
+    @jax.jit
+    def both(x, v):
+        out = []
+        for chart in (0, 1):
+            q, qd = S2.tangent_to_chart(chart, x, v)
+            a_fwd, _ = policy.chart_acceleration(chart, q, qd)
+            a_pull, _ = pullup_acceleration(policy, chart, q, qd)
+            out.append((a_pull, a_fwd))
+        return out
+
+    for a_pull, a_fwd in both(jnp.asarray(x), jnp.asarray(v)):
         np.testing.assert_allclose(np.asarray(a_pull), np.asarray(a_fwd), rtol=1e-10)
 
 

@@ -273,9 +273,13 @@ def test_small_solve_equals_the_lapack_one(m, monkeypatch):
     mats.append(np.outer(mats[0][0], mats[0][0]))  # singular: the eigen branch
     mats.append(np.full((m, m), np.nan))
     r = rng.normal(size=m)
-    small = [policy.pinv_solve(jnp.asarray(P), jnp.asarray(r)) for P in mats]
+    # one compile per branch (op by op: one per matrix); a new function after the patch,
+    # since SMALL_SOLVE is read when the solve is traced
+    solve = jax.jit(lambda P, r: policy.pinv_solve(P, r))
+    small = [solve(jnp.asarray(P), jnp.asarray(r)) for P in mats]
     monkeypatch.setattr(policy, "SMALL_SOLVE", 0)
+    lapack = jax.jit(lambda P, r: policy.pinv_solve(P, r))
     for P, (x, c) in zip(mats, small, strict=True):
-        x0, c0 = policy.pinv_solve(jnp.asarray(P), jnp.asarray(r))
+        x0, c0 = lapack(jnp.asarray(P), jnp.asarray(r))
         np.testing.assert_allclose(x, x0, rtol=1e-10, atol=1e-10)
         np.testing.assert_allclose(c, c0, rtol=1e-10, atol=1e-12)

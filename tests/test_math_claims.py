@@ -54,11 +54,12 @@ def test_cholesky_rcond_estimate_never_understates(seed):
     [lambda_min, lambda_max] (d_k^2 = 1 / (P_k^-1)_kk >= lambda_min(P_k) >= lambda_min(P) by
     interlacing; d_k^2 <= P_kk <= lambda_max). Round-off margin 1e-9 relative."""
     rng = np.random.default_rng(seed)
+    solve = jax.jit(lambda P, r: pinv_solve(P, r))  # one compile (op by op: one per matrix)
     for _ in range(20):
         Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
         lam = 10.0 ** rng.uniform(-5, 0, size=4)
         P = (Q * lam) @ Q.T
-        _, cond = pinv_solve(jnp.asarray(P), jnp.zeros(4))
+        _, cond = solve(jnp.asarray(P), jnp.zeros(4))
         assert float(cond) >= lam.min() / lam.max() * (1 - 1e-9)
 
 

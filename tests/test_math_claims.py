@@ -126,8 +126,12 @@ def test_weighted_energy_rate_needs_metric_weights_off_the_barriers():
     rates = []
     for weight in (None, 3.0 * np.eye(1)):
         p = _energy_policy(weight)
-        a = p.embedding_acceleration(x, v)[0]
-        _, rate = jax.jvp(lambda x_, v_, p=p: embedding_lyapunov(p, x_, v_), (x, v), (v, a))
-        rates.append(float(rate))
+
+        @jax.jit  # one compiled program per policy (op by op: ~150 small programs)
+        def rate(x, v, p=p):
+            a = p.embedding_acceleration(x, v)[0]
+            return jax.jvp(lambda x_, v_: embedding_lyapunov(p, x_, v_), (x, v), (v, a))[1]
+
+        rates.append(float(rate(x, v)))
     np.testing.assert_allclose(rates[0], predicted, rtol=1e-12)
     assert rates[1] > 0.5  # measured 0.77

@@ -167,15 +167,20 @@ def test_fixed_step_carries_a_state_machine_across_periods():
     assert np.all(aux == s)  # ...and the field saw the state of its own period
     assert q.max() > 0.9 and abs(float(yN[0][0]) + 1.0) < 1e-3  # then went to the second goal
     assert int(sN) == 1
-    # the same with a Python loop of single steps (the definition of the hook)
+    # the same with a Python loop of single steps (the definition of the hook); each step
+    # compiled once (op by op, the 800 steps' dispatches took ~4 s)
     y, st, h = (np.zeros(1), np.zeros(1)), 0, 0.01
+    one_update = jax.jit(update)
+    one_step = jax.jit(
+        lambda t, y, st: (
+            integrate.rk_step(integrate.RK4, lambda ti, yi: field(ti, yi, st), t, y, h).y
+        )
+    )
     for j in range(400):
         tj = j * 0.02
-        y, st = update(tj, y, st)
+        y, st = one_update(tj, y, st)
         for i in range(2):
-            y = integrate.rk_step(
-                integrate.RK4, lambda ti, yi: field(ti, yi, st), tj + i * h, y, h
-            ).y
+            y = one_step(tj + i * h, y, st)
     np.testing.assert_allclose(np.asarray(y[0]), np.asarray(yN[0]), atol=1e-13)
     with pytest.raises(DomainError):
         integrate.fixed_step(integrate.RK4, field, y0, 0, 3, 0.1, substeps=0)

@@ -287,11 +287,7 @@ def test_moving_mug_pushes_a_resting_arm_away():
     scene = mug_grasp(1)
     core = scene._core
     q = jnp.asarray(scene.q0)
-    # the kinematics and its screw-form Jacobian made dense, compiled together (op by op the
-    # dense form took ~30 small programs)
-    kin, J_dense = jax.jit(lambda q, qd: (k := core._kinematics(q, qd), k[3].dense()))(
-        q, jnp.zeros(7)
-    )
+    kin = jax.jit(core._kinematics)(q, jnp.zeros(7))
     S = scene.robot.num_spheres
     c = np.asarray(kin[0][: 3 * S]).reshape(S, 3)
     k = scene.robot.sphere_bodies.index("left_finger") + 2  # a finger sphere
@@ -303,7 +299,7 @@ def test_moving_mug_pushes_a_resting_arm_away():
     fn = jax.jit(lambda p, v: core.policy_accel(p, v, st, q, jnp.zeros(7), kin))
     qdd_moving = fn(jnp.asarray(base), jnp.asarray(v))
     qdd_static = fn(jnp.asarray(base), jnp.zeros(3))
-    J = np.asarray(J_dense)[3 * k : 3 * k + 3]  # the screw form, made dense
+    J = np.asarray(kin[3].dense())[3 * k : 3 * k + 3]  # the screw form, made dense
     acc_x = lambda a: float((J @ np.asarray(a))[0])  # noqa: E731
     assert acc_x(qdd_moving) < acc_x(qdd_static) - 1.0  # pushed along -x, with the mug
     d = float(geometry.cup_distance(c[k], base, np.array([0, 0, 1.0]), 0.04, 0.105)) - r

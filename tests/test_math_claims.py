@@ -54,11 +54,12 @@ def test_cholesky_rcond_estimate_never_understates(seed):
     [lambda_min, lambda_max] (d_k^2 = 1 / (P_k^-1)_kk >= lambda_min(P_k) >= lambda_min(P) by
     interlacing; d_k^2 <= P_kk <= lambda_max). Round-off margin 1e-9 relative."""
     rng = np.random.default_rng(seed)
+    solve = jax.jit(lambda P, r: pinv_solve(P, r))  # one compile (op by op: one per matrix)
     for _ in range(20):
         Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
         lam = 10.0 ** rng.uniform(-5, 0, size=4)
         P = (Q * lam) @ Q.T
-        _, cond = pinv_solve(jnp.asarray(P), jnp.zeros(4))
+        _, cond = solve(jnp.asarray(P), jnp.zeros(4))
         assert float(cond) >= lam.min() / lam.max() * (1 - 1e-9)
 
 
@@ -125,8 +126,12 @@ def test_weighted_energy_rate_needs_metric_weights_off_the_barriers():
     rates = []
     for weight in (None, 3.0 * np.eye(1)):
         p = _energy_policy(weight)
-        a = p.embedding_acceleration(x, v)[0]
-        _, rate = jax.jvp(lambda x_, v_, p=p: embedding_lyapunov(p, x_, v_), (x, v), (v, a))
-        rates.append(float(rate))
+
+        @jax.jit  # one compiled program per policy (op by op: ~150 small programs)
+        def rate(x, v, p=p):
+            a = p.embedding_acceleration(x, v)[0]
+            return jax.jvp(lambda x_, v_: embedding_lyapunov(p, x_, v_), (x, v), (v, a))[1]
+
+        rates.append(float(rate(x, v)))
     np.testing.assert_allclose(rates[0], predicted, rtol=1e-12)
     assert rates[1] > 0.5  # measured 0.77

@@ -85,7 +85,8 @@ def pbds_cli(monkeypatch):
     return run
 
 
-# The longest test files first (ranked by a `--durations=0` run, 2026-12-17): `make test` hands
+# The longest test files first (ranked by a `--durations=0` run, 2026-12-17, re-ranked after
+# the tests' compiled-call changes of the same day): `make test` hands
 # whole files to its two workers (`--dist loadfile`, so a file's compiled fixtures are
 # shared), in collection order, and in alphabetical order several of the longest files come
 # near the end, where one worker can be left to run them alone. Measured once on a machine
@@ -93,23 +94,23 @@ def pbds_cli(monkeypatch):
 # kept for the schedule it guarantees (longest first). Order within a file is kept.
 _LONGEST_FIRST = (
     "test_mug_scene.py",
-    "test_docs.py",
-    "test_engine.py",
-    "test_examples.py",
-    "test_invariance.py",
-    "test_demos.py",
-    "test_reach.py",
-    "test_sim.py",
-    "test_safe_rollout.py",
-    "test_rollout_reliability.py",
-    "test_arm_jacobian.py",
-    "test_tangent.py",
     "test_plan.py",
-    "test_integrate.py",
+    "test_reach.py",
+    "test_rollout_reliability.py",
+    "test_examples.py",
+    "test_tangent.py",
+    "test_safe_rollout.py",
+    "test_sim.py",
+    "test_baselines.py",
     "test_web.py",
-    "test_minima.py",
+    "test_engine.py",
+    "test_docs.py",
+    "test_invariance.py",
+    "test_mbm.py",
     "test_derivatives.py",
-    "test_retrace.py",
+    "test_geometry.py",
+    "test_viz.py",
+    "test_cli_files.py",
 )
 
 

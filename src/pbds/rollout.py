@@ -253,8 +253,13 @@ def _rollout_core(policy: Any, x0: Array, v0: Array, n: int, fixed: int | None, 
 def barrier_distances(policy: Any, x: Any) -> np.ndarray:
     """Task values of every barrier-metric (constraint) task at the point x (flattened)."""
     x = _validate.float_array(x, "barrier_distances: the point x", nonfinite=NonFiniteError)
-    found = barrier_values(getattr(policy, "children", ()), jnp.asarray(x))
+    found = _barrier_values(getattr(policy, "children", ()), jnp.asarray(x))
     return np.concatenate([np.asarray(y).reshape(-1) for y in found]) if found else np.zeros(0)
+
+
+# compiled once per tree structure: run op by op, the maps' conditionals (lax.cond) were
+# compiled again at every call (examples call this hundreds of times)
+_barrier_values = jax.jit(barrier_values)
 
 
 def task_values(policy: Any, x: Array) -> tuple[Array, ...]:

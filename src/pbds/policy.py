@@ -26,7 +26,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# (the compile options live in pbds.compile; the `X as X` names stay importable from here)
 from pbds import checks
 from pbds._pytree import pytree, static
 from pbds._validate import chart_choice, int_at_least, rcond_value, task_chart_choice
@@ -40,6 +39,8 @@ from pbds.checks import (
     project_state,
     validate_state,
 )
+
+# the compile options live in pbds.compile; the `X as X` names stay importable from here
 from pbds.compile import ARM_COMPILE_OPTIONS as ARM_COMPILE_OPTIONS
 from pbds.compile import BATCHED_COMPILE_OPTIONS, jit, pack, unpack
 from pbds.compile import CPU_COMPILE_OPTIONS as CPU_COMPILE_OPTIONS
@@ -533,8 +534,8 @@ def _checked_acceleration(policy: PolicyBase, xv, chart, task_charts):
     else:
         xp, vp, dist, res = project_state(M, x, v)
     a, cond, margin = policy.embedding_acceleration_margin(xp, vp, chart, task_charts)
-    # each entry must be >= 0 (> 0 for the last two); a comparison with NaN is false, so
-    # one reduction checks finiteness too (|.| <= MAX_VALUE fails for NaN and inf)
+    # every slack must be >= 0; a comparison with NaN is false, so the one reduction checks
+    # finiteness too (MAX_VALUE - |.| < 0 for inf, NaN for NaN); margin and rcond must be > 0
     slack = jnp.concatenate(
         [
             MAX_VALUE - jnp.abs(xv),

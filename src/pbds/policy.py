@@ -228,8 +228,8 @@ class PolicyBase:
         """
         M = self.manifold
         x, v = as_arrays(M, x, v)
-        if chart is None and task_charts is None:  # the common call: one lookup
-            call = self.__dict__.get("_default_checked_call") or self._checked_call(None, None)
+        if chart is None and task_charts is None:  # the common call: no argument to read
+            call = self._checked_call(None, None)
         else:
             c = None if chart is None else M.chart_index(chart_choice(chart))
             call = self._checked_call(c, task_chart_choice(task_charts))
@@ -264,9 +264,10 @@ class PolicyBase:
         dtype (:func:`pbds.compile.pack`) and bound to the program: passing the policy
         itself would flatten its tree in Python at every call (measured 65 us on Fig. 5a),
         and every argument of a compiled call costs its dispatch."""
-        cache = self.__dict__.setdefault("_checked_calls", {})
         key = (chart, task_charts, chunk)
-        if key not in cache:
+        cache = self.__dict__.setdefault("_checked_calls", {})
+        call = cache.get(key)
+        if call is None:
             leaves, treedef = jax.tree.flatten(self)
             const = tuple(
                 (i, leaf.dtype.str, leaf.shape, leaf.tobytes())
@@ -281,10 +282,8 @@ class PolicyBase:
             # a forced robot chart is an argument of the program, not a constant: one
             # program serves every chart (the charts' formulas take a traced index)
             index = jnp.asarray(0 if chart is None else chart, jnp.int32)
-            cache[key] = functools.partial(program.top(), buffers, index)
-            if key == (None, None, 0):
-                self.__dict__["_default_checked_call"] = cache[key]
-        return cache[key]
+            call = cache[key] = functools.partial(program.top(), buffers, index)
+        return call
 
     def nonfinite_cause(self, x: np.ndarray, probes: Any = ()) -> str:
         """A clause naming what made the acceleration at x non-finite (for error messages;
@@ -529,10 +528,7 @@ def _checked_acceleration(policy: PolicyBase, xv, chart, task_charts):
     M = policy.manifold
     d = xv.shape[-1] // 2
     x, v = xv[:d], xv[d:]
-    if M.is_euclidean:  # every x is on M, every v tangent (|x - x| would cost 3 kernels)
-        xp, vp, dist, res = x, v, jnp.zeros((), x.dtype), jnp.zeros((), x.dtype)
-    else:
-        xp, vp, dist, res = project_state(M, x, v)
+    xp, vp, dist, res = project_state(M, x, v)
     a, cond, margin = policy.embedding_acceleration_margin(xp, vp, chart, task_charts)
     # every slack must be >= 0; a comparison with NaN is false, so the one reduction checks
     # finiteness too (MAX_VALUE - |.| < 0 for inf, NaN for NaN); margin and rcond must be > 0

@@ -107,7 +107,8 @@ def bench_panda_public(n: int, quick: bool) -> list[dict[str, Any]]:
     ours, checked = time_pair(lambda: fast(q, qd), lambda: policy.acceleration(Q[0], QD[0]), n)
     batched = time_calls(lambda: policy.batched_acceleration(Q, QD), 3 if quick else 20, 2)
     rate = 1024 / (batched["median_us"] * 1e-6)
-    boxes, pairs = (t.map.batch for t in policy.tasks[-2:])  # the two sphere families
+    rows = {t.name: t.map.batch for t in policy.tasks}
+    boxes, pairs = rows["arm_vs_boxes"], rows["self"]  # the two sphere families
     what = (
         f"Panda public API: {boxes} sphere-box + {pairs} self-collision rows, joint goal and limits"
     )

@@ -106,7 +106,12 @@ class Manifold:
     def project_state(self, x: Array, v: Array) -> tuple[Array, Array, Array, Array]:
         """(xp, vp, distance of x from M, tangent residual of v at xp), xp = project(x),
         vp = project_tangent(xp, v): what a validated call checks and evaluates at (a fast
-        path may share the pieces; the default composes the four methods above)."""
+        path may share the pieces; the default composes the four methods above). On a
+        Euclidean manifold (``is_euclidean``, products of them too) every x is on M and every
+        v tangent: (x, v, 0, 0) with no op (|x - x| would cost 3 kernels)."""
+        if self.is_euclidean:
+            zero = jnp.zeros((), x.dtype)
+            return x, v, zero, zero
         xp = self.project(x)
         return (
             xp,
